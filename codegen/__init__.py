@@ -1,0 +1,1 @@
+"""C programs that drive the generated kernels (benchmark, closed-loop example)."""

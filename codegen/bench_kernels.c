@@ -1,0 +1,63 @@
+/* Time every generated kernel from C, with no Python in the loop.
+ *
+ * Built by `mmbc bench kernels`: compiled together with the generated source and a
+ * kernel_list.h of X(name) lines written from mmbc_casadi.kernels.KERNELS.
+ * Prints one line per kernel: "<name> <nanoseconds per call>".
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+
+#include "kernel_header.h"
+
+typedef int (*kernel_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
+typedef int (*work_fn)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
+typedef const casadi_int *(*sparsity_fn)(casadi_int);
+typedef casadi_int (*count_fn)(void);
+
+static double now_s(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static casadi_real *filled(casadi_int nnz, casadi_real value) {
+  casadi_real *p = malloc(sizeof(casadi_real) * (nnz > 0 ? nnz : 1));
+  for (casadi_int i = 0; i < nnz; ++i) p[i] = value;
+  return p;
+}
+
+static void bench(const char *name, kernel_fn f, work_fn work, sparsity_fn sp_in, sparsity_fn sp_out,
+                  count_fn n_in, count_fn n_out, double min_seconds) {
+  casadi_int sz_arg, sz_res, sz_iw, sz_w;
+  work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  const casadi_real **arg = calloc(sz_arg, sizeof(*arg));
+  casadi_real **res = calloc(sz_res, sizeof(*res));
+  casadi_int *iw = calloc(sz_iw > 0 ? sz_iw : 1, sizeof(*iw));
+  casadi_real *w = calloc(sz_w > 0 ? sz_w : 1, sizeof(*w));
+  for (casadi_int i = 0; i < n_in(); ++i) {
+    const casadi_int *s = sp_in(i); /* dense: s[0] rows, s[1] cols */
+    arg[i] = filled(s[0] * s[1], 0.1);
+  }
+  for (casadi_int i = 0; i < n_out(); ++i) {
+    const casadi_int *s = sp_out(i);
+    res[i] = filled(s[0] * s[1], 0.0);
+  }
+  long calls = 0, batch = 16;
+  double t0 = now_s(), t;
+  do {
+    for (long k = 0; k < batch; ++k) f(arg, res, iw, w, 0);
+    calls += batch;
+    if (batch < (1L << 20)) batch *= 2;
+    t = now_s() - t0;
+  } while (t < min_seconds);
+  printf("%s %.1f\n", name, 1e9 * t / calls);
+}
+
+int main(int argc, char **argv) {
+  double min_seconds = argc > 1 ? atof(argv[1]) : 0.2;
+#define X(name) bench(#name, name, name##_work, name##_sparsity_in, name##_sparsity_out, name##_n_in, name##_n_out, min_seconds);
+#include "kernel_list.h"
+#undef X
+  return 0;
+}

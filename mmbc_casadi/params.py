@@ -1,0 +1,220 @@
+"""Arm parameter files: read, check and hold the physical data of a serial DH arm.
+
+A parameter file is TOML (see ``data/puma560.toml``).  Lengths in metres, masses in kg,
+inertias in kg m^2, angles in degrees in the file and radians everywhere in code.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ValidationError, reject_unknown
+
+_JOINT_KEYS = {
+    "d_m": "float", "a_m": "float", "alpha_deg": "float", "mass_kg": "nonneg",
+    "com_m": "vec3", "inertia_kg_m2": "vec6", "motor_inertia_kg_m2": "nonneg",
+    "gear_ratio": "nonzero", "motor_viscous_nm_s_rad": "nonneg", "motor_coulomb_nm": "vec2",
+    "torque_limit_nm": "positive", "encoder_counts_per_deg": "positive",
+    "limits_deg": "vec2", "paper_sign": "sign", "paper_offset_deg": "float",
+}
+_TOP_KEYS = {"name", "description", "gravity_m_s2", "payload", "joints"}
+_PAYLOAD_KEYS = {"link", "offset_m", "max_kg"}
+
+
+@dataclass(frozen=True)
+class Joint:
+    """One revolute joint and the link it drives (standard DH, SI units)."""
+
+    d_m: float
+    a_m: float
+    alpha_rad: float
+    mass_kg: float
+    com_m: tuple[float, float, float]
+    inertia_kg_m2: tuple[float, ...]  # about the COM, in DH frame i: xx, yy, zz, xy, yz, xz
+    motor_inertia_kg_m2: float
+    gear_ratio: float
+    motor_viscous_nm_s_rad: float
+    motor_coulomb_nm: tuple[float, float]  # (qdot > 0, qdot < 0), motor side
+    torque_limit_nm: float
+    encoder_counts_per_deg: float
+    limits_rad: tuple[float, float]  # paper angles
+    paper_sign: int
+    paper_offset_rad: float
+
+    @property
+    def reflected_inertia(self) -> float:
+        """Motor inertia seen at the link, Jm G^2 (kg m^2)."""
+        return self.motor_inertia_kg_m2 * self.gear_ratio**2
+
+    @property
+    def viscous_link(self) -> float:
+        """Link-side viscous friction G^2 B (N m s/rad), DH joint direction."""
+        return self.motor_viscous_nm_s_rad * self.gear_ratio**2
+
+    @property
+    def coulomb_link(self) -> tuple[float, float]:
+        """Link-side Coulomb friction |G| Tc (N m) for qdot > 0 and qdot < 0 (DH direction)."""
+        g = abs(self.gear_ratio)
+        return (self.motor_coulomb_nm[0] * g, self.motor_coulomb_nm[1] * g)
+
+    @property
+    def quantum_rad(self) -> float:
+        """Joint position resolution of the encoder (rad)."""
+        return math.radians(1.0 / self.encoder_counts_per_deg)
+
+
+@dataclass(frozen=True)
+class ArmParams:
+    """Everything the symbolic builder needs to know about an arm."""
+
+    name: str
+    description: str
+    gravity_m_s2: float
+    joints: tuple[Joint, ...]
+    payload_link: int  # 1-based index of the link carrying the payload
+    payload_offset_m: tuple[float, float, float]  # in that link's DH frame
+    payload_max_kg: float
+    source_text: str  # the file's bytes, decoded: part of the kernels' content hash
+
+    @property
+    def dof(self) -> int:
+        return len(self.joints)
+
+    def array(self, attr: str) -> np.ndarray:
+        """One joint attribute as an array over the joints, e.g. ``array('torque_limit_nm')``."""
+        return np.array([getattr(j, attr) for j in self.joints], dtype=float)
+
+    @property
+    def paper_sign(self) -> np.ndarray:
+        return self.array("paper_sign")
+
+    @property
+    def paper_offset(self) -> np.ndarray:
+        return self.array("paper_offset_rad")
+
+    @property
+    def joint_limits(self) -> np.ndarray:
+        """(dof, 2) lower and upper limits in the paper's angles (rad)."""
+        return np.array([j.limits_rad for j in self.joints])
+
+    @property
+    def quantum(self) -> np.ndarray:
+        return self.array("quantum_rad")
+
+
+def _number(field: str, value: object, kind: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValidationError(field, f"expected a number, got {type(value).__name__}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValidationError(field, "must be finite")
+    if kind == "nonneg" and v < 0:
+        raise ValidationError(field, f"must be >= 0, got {v}")
+    if kind == "positive" and v <= 0:
+        raise ValidationError(field, f"must be > 0, got {v}")
+    if kind == "nonzero" and v == 0:
+        raise ValidationError(field, "must be non-zero")
+    if kind == "sign" and v not in (-1.0, 1.0):
+        raise ValidationError(field, f"must be 1 or -1, got {value}")
+    return v
+
+
+def _vector(field: str, value: object, n: int) -> tuple[float, ...]:
+    if not isinstance(value, list) or len(value) != n:
+        raise ValidationError(field, f"expected a list of {n} numbers, got {value!r}")
+    return tuple(_number(f"{field}[{i}]", v, "float") for i, v in enumerate(value))
+
+
+def _joint(i: int, raw: object) -> Joint:
+    table = f"joints[{i}]"
+    if not isinstance(raw, dict):
+        raise ValidationError(table, "expected a table")
+    reject_unknown(table, raw, _JOINT_KEYS)
+    vals: dict[str, object] = {}
+    for key, kind in _JOINT_KEYS.items():
+        if key not in raw:
+            raise ValidationError(f"{table}.{key}", "missing")
+        field = f"{table}.{key}"
+        if kind.startswith("vec"):
+            vals[key] = _vector(field, raw[key], int(kind[3:]))
+        else:
+            vals[key] = _number(field, raw[key], kind)
+    lo, hi = vals["limits_deg"]  # type: ignore[misc]
+    if not lo < hi:
+        raise ValidationError(f"{table}.limits_deg", f"lower limit must be below upper, got {[lo, hi]}")
+    inertia = vals["inertia_kg_m2"]
+    if min(inertia[:3]) < 0:  # type: ignore[index]
+        raise ValidationError(f"{table}.inertia_kg_m2", "principal moments must be >= 0")
+    return Joint(
+        d_m=vals["d_m"], a_m=vals["a_m"], alpha_rad=math.radians(vals["alpha_deg"]),  # type: ignore[arg-type]
+        mass_kg=vals["mass_kg"], com_m=vals["com_m"], inertia_kg_m2=inertia,  # type: ignore[arg-type]
+        motor_inertia_kg_m2=vals["motor_inertia_kg_m2"], gear_ratio=vals["gear_ratio"],  # type: ignore[arg-type]
+        motor_viscous_nm_s_rad=vals["motor_viscous_nm_s_rad"],  # type: ignore[arg-type]
+        motor_coulomb_nm=vals["motor_coulomb_nm"],  # type: ignore[arg-type]
+        torque_limit_nm=vals["torque_limit_nm"],  # type: ignore[arg-type]
+        encoder_counts_per_deg=vals["encoder_counts_per_deg"],  # type: ignore[arg-type]
+        limits_rad=(math.radians(lo), math.radians(hi)),
+        paper_sign=int(vals["paper_sign"]), paper_offset_rad=math.radians(vals["paper_offset_deg"]),  # type: ignore[arg-type]
+    )
+
+
+def parse_params(text: str, origin: str = "<string>") -> ArmParams:
+    """Parse and check the TOML text of a parameter file."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValidationError(origin, f"not valid TOML: {exc}") from None
+    reject_unknown("", raw, _TOP_KEYS)
+    for key in ("name", "joints", "payload", "gravity_m_s2"):
+        if key not in raw:
+            raise ValidationError(key, "missing")
+    if not isinstance(raw["name"], str) or not raw["name"].isidentifier():
+        raise ValidationError("name", "must be an identifier (letters, digits, _)")
+    joints_raw = raw["joints"]
+    if not isinstance(joints_raw, list) or not joints_raw:
+        raise ValidationError("joints", "expected at least one [[joints]] table")
+    joints = tuple(_joint(i, j) for i, j in enumerate(joints_raw))
+    pay = raw["payload"]
+    if not isinstance(pay, dict):
+        raise ValidationError("payload", "expected a table")
+    reject_unknown("payload", pay, _PAYLOAD_KEYS)
+    link = pay.get("link", len(joints))
+    if isinstance(link, bool) or not isinstance(link, int) or not 1 <= link <= len(joints):
+        raise ValidationError("payload.link", f"must be an integer in 1..{len(joints)}, got {link!r}")
+    return ArmParams(
+        name=raw["name"],
+        description=str(raw.get("description", "")),
+        gravity_m_s2=_number("gravity_m_s2", raw["gravity_m_s2"], "nonneg"),
+        joints=joints,
+        payload_link=link,
+        payload_offset_m=_vector("payload.offset_m", pay.get("offset_m", [0.0, 0.0, 0.0]), 3),  # type: ignore[arg-type]
+        payload_max_kg=_number("payload.max_kg", pay.get("max_kg", 10.0), "positive"),
+        source_text=text,
+    )
+
+
+BUILTIN_MODELS = ("puma560",)
+
+
+def load_params(name_or_path: str | Path = "puma560") -> ArmParams:
+    """Load a shipped model by name (``"puma560"``) or a parameter file by path."""
+    if isinstance(name_or_path, str) and name_or_path in BUILTIN_MODELS:
+        text = resources.files("mmbc_casadi.data").joinpath(f"{name_or_path}.toml").read_text("utf-8")
+        return parse_params(text, f"{name_or_path}.toml")
+    path = Path(name_or_path)
+    if not path.suffix == ".toml" or not path.is_file():
+        raise ValidationError(
+            "name", f"unknown model {str(name_or_path)!r}; built-in models: {', '.join(BUILTIN_MODELS)}, "
+            "or the path of a .toml parameter file"
+        )
+    try:
+        text = path.read_text("utf-8")
+    except UnicodeDecodeError:
+        raise ValidationError(str(path), "not UTF-8 text") from None
+    return parse_params(text, str(path))

@@ -1,0 +1,215 @@
+"""Load the kernels of an arm: compiled C through ctypes, or CasADi's VM as a fallback.
+
+Each kernel is bound once with preallocated numpy buffers: fill ``kernel.inp[port]``,
+call ``kernel()``, read ``kernel.out[port]``.  A compiled call costs about a microsecond
+and allocates nothing; the VM fallback has the same interface and gives the same numbers.
+Matrices are column-major (Fortran order), as CasADi stores them.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import tempfile
+import warnings
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from . import codegen, compiler
+from .errors import KernelError
+from .kernels import KERNELS, Kernel, dim, input_shape
+from .params import BUILTIN_MODELS, ArmParams
+
+BACKENDS = ("auto", "compiled", "vm")
+
+
+class KernelBackendWarning(UserWarning):
+    """The kernels run slower than they could (no compiler, a bad cache, ...)."""
+
+
+def _buffers(kernel: Kernel, n: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    inp = {p: np.zeros(input_shape(p, n), order="F") for p in kernel.inputs}
+    out = {o: np.zeros((dim(r, n), dim(c, n)), order="F") for o, r, c in kernel.outputs}
+    for arrays in (inp, out):
+        for k, a in arrays.items():
+            if a.shape[1] == 1:
+                arrays[k] = a[:, 0]  # vectors as 1-D views of the same memory
+            if a.shape == (1, 1):
+                arrays[k] = a.reshape(1)
+    return inp, out
+
+
+class CompiledKernel:
+    """A generated C function bound with preallocated buffers."""
+
+    def __init__(self, lib: ctypes.CDLL, kernel: Kernel, n: int) -> None:
+        self.name = kernel.name
+        self.inp, self.out = _buffers(kernel, n)
+        fn = getattr(lib, kernel.name)
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
+        work = getattr(lib, f"{kernel.name}_work")
+        sizes = [ctypes.c_int() for _ in range(4)]
+        if work(*[ctypes.byref(s) for s in sizes]) != 0:
+            raise KernelError(f"{kernel.name}_work failed")
+        sz_arg, sz_res, sz_iw, sz_w = (max(s.value, 1) for s in sizes)
+        self._arg = (ctypes.c_void_p * sz_arg)(*[self.inp[p].ctypes.data for p in kernel.inputs])
+        self._res = (ctypes.c_void_p * sz_res)(*[self.out[o[0]].ctypes.data for o in kernel.outputs])
+        self._iw = (ctypes.c_int * sz_iw)()
+        self._w = (ctypes.c_double * sz_w)()
+        self._fn = fn
+        self._ptrs = tuple(ctypes.addressof(o) for o in (self._arg, self._res, self._iw, self._w))
+
+    def __call__(self) -> None:
+        if self._fn(*self._ptrs, 0) != 0:
+            raise KernelError(f"kernel {self.name} returned an error")
+
+
+class VMKernel:
+    """The same kernel evaluated by CasADi's virtual machine (slow; no compiler needed)."""
+
+    def __init__(self, function, kernel: Kernel, n: int) -> None:
+        self.name = kernel.name
+        self.inp, self.out = _buffers(kernel, n)
+        self._f = function
+        self._in_order = kernel.inputs
+        self._out_order = [o[0] for o in kernel.outputs]
+
+    def __call__(self) -> None:
+        res = self._f.call([self.inp[p] for p in self._in_order])
+        for name, value in zip(self._out_order, res):
+            self.out[name].reshape(-1, order="F")[:] = np.asarray(value).reshape(-1, order="F")
+
+
+@dataclass
+class KernelSet:
+    """Every kernel of one arm, bound and ready, plus where they came from."""
+
+    params: ArmParams
+    backend: str  # "compiled" or "vm"
+    manifest: dict
+    library: Path | None = None
+    kernels: dict[str, CompiledKernel | VMKernel] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> CompiledKernel | VMKernel:
+        return self.kernels[name]
+
+    def fresh(self, name: str) -> CompiledKernel | VMKernel:
+        """A second, independent binding of one kernel (its own buffers)."""
+        if self.backend == "compiled":
+            return CompiledKernel(ctypes.CDLL(str(self.library)), _declared(name), self.params.dof)
+        return VMKernel(self[name]._f, _declared(name), self.params.dof)  # type: ignore[union-attr]
+
+
+def _declared(name: str) -> Kernel:
+    return next(k for k in KERNELS if k.name == name)
+
+
+def _generated_files(params: ArmParams) -> tuple[bytes, dict]:
+    """C source and manifest for ``params``: shipped ones for a built-in model, else generated."""
+    base = codegen.c_basename(params)
+    want = codegen.inputs_hash(params)
+    if params.name in BUILTIN_MODELS and params.source_text == _builtin_text(params.name):
+        pkg = resources.files("mmbc_casadi._generated")
+        try:
+            manifest = json.loads(pkg.joinpath("manifest.json").read_text("utf-8"))
+            source = pkg.joinpath(f"{base}.c").read_bytes()
+        except (FileNotFoundError, json.JSONDecodeError) as exc:
+            raise KernelError(f"generated kernels missing or unreadable ({exc}); "
+                              "run 'python -m mmbc_casadi.codegen'") from None
+        if manifest.get("inputs_hash") != want:
+            raise KernelError(
+                "generated/ is stale: it was made from another model, parameter file or CasADi version "
+                "than the one installed; run 'python -m mmbc_casadi.codegen' and reinstall"
+            )
+        import hashlib
+
+        if hashlib.sha256(source).hexdigest() != manifest["files"].get(f"{base}.c"):
+            raise KernelError(f"generated/{base}.c does not match its manifest (edited by hand?); "
+                              "run 'python -m mmbc_casadi.codegen'")
+        return source, manifest
+    folder = _writable(compiler.cache_dir() / "models") / f"{params.name}-{want[:16]}"
+    files = None
+    if not (folder / "manifest.json").is_file():
+        files = codegen.render(params)
+        codegen.write(files, folder)
+    return (folder / f"{base}.c").read_bytes(), json.loads((folder / "manifest.json").read_text("utf-8"))
+
+
+def _builtin_text(name: str) -> str:
+    return resources.files("mmbc_casadi.data").joinpath(f"{name}.toml").read_text("utf-8")
+
+
+def _writable(folder: Path) -> Path:
+    """``folder`` if it can be written, else a private temporary folder (with a warning)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe-"):
+            return folder
+    except OSError as exc:
+        alt = Path(tempfile.gettempdir()) / f"mmbc_casadi-{os.getuid()}" / folder.name
+        warnings.warn(f"kernel cache {folder} is not writable ({exc.strerror}); using {alt}",
+                      KernelBackendWarning, stacklevel=3)
+        alt.mkdir(parents=True, exist_ok=True)
+        return alt
+
+
+def _load_compiled(params: ArmParams, source: bytes, manifest: dict, cc: str) -> KernelSet:
+    folder = _writable(compiler.cache_dir() / "lib")
+    stem = codegen.c_basename(params)
+    target = compiler.library_path(source, cc, compiler.compiler_flags(), stem, folder)
+    if target.parent.exists() and not compiler.is_intact(target):
+        warnings.warn(f"cached kernel library {target} is corrupt (checksum mismatch); rebuilding",
+                      KernelBackendWarning, stacklevel=3)
+        compiler.discard(target)
+    path = compiler.compile_library(source, stem, cc, folder)
+    lib = ctypes.CDLL(str(path))
+    kernels = {k.name: CompiledKernel(lib, k, params.dof) for k in KERNELS}
+    return KernelSet(params, "compiled", manifest, path, kernels)
+
+
+def load_vm(params: ArmParams, manifest: dict | None = None) -> KernelSet:
+    """Kernels evaluated by CasADi's VM from the symbolic model (no compiler involved)."""
+    from .kernels import build_functions
+    from .symbolic import build
+
+    funcs = build_functions(build(params))
+    kernels = {k.name: VMKernel(funcs[k.name], k, params.dof) for k in KERNELS}
+    return KernelSet(params, "vm", manifest or {}, None, kernels)
+
+
+_CACHE: dict[tuple[str, str], KernelSet] = {}
+
+
+def load_kernels(params: ArmParams, backend: str = "auto") -> KernelSet:
+    """Bind every kernel of ``params``.
+
+    ``backend``: ``"compiled"`` (C; error if no compiler), ``"vm"`` (CasADi VM), or
+    ``"auto"`` (C, falling back to the VM with one warning when no compiler works).
+    One set per (model, backend) is kept per process.
+    """
+    if backend not in BACKENDS:
+        raise KernelError(f"backend: unknown {backend!r}; allowed: {', '.join(BACKENDS)}")
+    key = (codegen.inputs_hash(params), backend)
+    if key in _CACHE:
+        return _CACHE[key]
+    if backend == "vm":
+        ks = load_vm(params)
+    else:
+        source, manifest = _generated_files(params)
+        cc = compiler.find_compiler()
+        try:
+            if cc is None:
+                raise compiler.CompileError("no C compiler found (set MMBC_CC, or install gcc)")
+            ks = _load_compiled(params, source, manifest, cc)
+        except compiler.CompileError as exc:
+            if backend == "compiled":
+                raise KernelError(str(exc)) from None
+            warnings.warn(f"{exc}; kernels run in CasADi's VM, about 30x slower", KernelBackendWarning, stacklevel=2)
+            ks = load_vm(params, manifest)
+    _CACHE[key] = ks
+    return ks

@@ -1,0 +1,66 @@
+"""Code generation: deterministic output, and --check catching a stale or edited folder."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from mmbc_casadi import codegen
+from mmbc_casadi.kernels import KERNELS
+from mmbc_casadi.params import load_params
+
+REPO_GENERATED = Path(__file__).resolve().parents[1] / "generated"
+
+
+@pytest.fixture(scope="module")
+def rendered():
+    return codegen.render(load_params("puma560"))
+
+
+def test_render_is_deterministic(rendered):
+    again = codegen.render(load_params("puma560"))
+    assert again.keys() == rendered.keys()
+    for name in rendered:
+        assert again[name] == rendered[name], name
+
+
+def test_committed_generated_folder_is_current(rendered):
+    assert codegen.differences(rendered, REPO_GENERATED) == []
+
+
+def test_manifest_lists_every_declared_kernel(rendered):
+    manifest = json.loads(rendered["manifest.json"])
+    assert [k["name"] for k in manifest["kernels"]] == [k.name for k in KERNELS]
+    assert manifest["casadi_version"]
+    assert len(manifest["model_hash"]) == 64
+    for k, spec in zip(manifest["kernels"], KERNELS):
+        assert [p[0] for p in k["inputs"]] == list(spec.inputs)
+
+
+def test_check_catches_a_hand_edit(tmp_path, capsys):
+    out = tmp_path / "generated"
+    shutil.copytree(REPO_GENERATED, out)
+    assert codegen.main(["--check", "--out", str(out)]) == 0
+    c_file = out / "mmbc_puma560.c"
+    c_file.write_text(c_file.read_text().replace("casadi_real", "double", 1))
+    assert codegen.main(["--check", "--out", str(out)]) == 1
+    assert "mmbc_puma560.c: differs" in capsys.readouterr().err
+    assert codegen.main(["--out", str(out)]) == 0  # regenerate repairs it
+    assert codegen.main(["--check", "--out", str(out)]) == 0
+
+
+def test_check_catches_a_missing_file(tmp_path, capsys):
+    out = tmp_path / "generated"
+    shutil.copytree(REPO_GENERATED, out)
+    (out / "manifest.json").unlink()
+    assert codegen.main(["--check", "--out", str(out)]) == 1
+    assert "manifest.json: missing" in capsys.readouterr().err
+
+
+def test_inputs_hash_changes_with_the_parameter_file():
+    p = load_params("puma560")
+    edited = codegen.inputs_hash(type(p)(**{**p.__dict__, "source_text": p.source_text + "\n# edit\n"}))
+    assert edited != codegen.inputs_hash(p)

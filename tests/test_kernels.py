@@ -1,0 +1,69 @@
+"""Every compiled C kernel against CasADi's symbolic (VM) evaluation of the same Function."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mmbc_casadi.kernels import INPUTS, KERNELS, KERNELS_BY_NAME, input_shape
+
+N_DRAWS = 25
+
+
+def random_input(port: str, n: int, params, rng: np.random.Generator) -> np.ndarray:
+    """A plausible random value for each declared input port."""
+    shape = input_shape(port, n)
+    lim = params.joint_limits
+    if port in ("q", "q_des"):
+        return rng.uniform(lim[:, 0], lim[:, 1])
+    if port == "x":
+        return np.concatenate([rng.uniform(lim[:, 0], lim[:, 1]), rng.uniform(-2.5, 2.5, n)])
+    if port in ("payload",):
+        return np.array([rng.uniform(0.0, 10.0)])
+    if port == "mismatch":
+        return np.array([rng.uniform(-10.0, 10.0)])
+    if port == "friction_scale":
+        return np.array([float(rng.integers(0, 2))])
+    if port in ("dt", "h"):
+        return np.array([rng.uniform(1e-3, 1e-2)])
+    if port in ("kp",):
+        return rng.uniform(50, 500, n)
+    if port in ("kv",):
+        return rng.uniform(5, 50, n)
+    if port in ("qw", "r_var"):
+        return rng.uniform(1e-9, 1e-2, n) if port == "r_var" else rng.uniform(1e-3, 1.0, n)
+    if port == "P":
+        a = rng.normal(size=shape) * 1e-3
+        return a @ a.T + 1e-8 * np.eye(shape[0])
+    if port == "tau":
+        return rng.uniform(-80, 80, n)
+    if port == "xhat":
+        return rng.normal(size=shape[0]) * 1e-3
+    if port == "z":
+        return rng.normal(size=n) * 1e-3
+    if shape[1] == 1:
+        return rng.uniform(-3, 3, shape[0])
+    return rng.uniform(-1, 1, shape)
+
+
+def test_every_port_has_a_generator():
+    assert set(INPUTS) == {p for k in KERNELS for p in k.inputs}
+
+
+@pytest.mark.parametrize("name", [k.name for k in KERNELS])
+def test_compiled_equals_symbolic(name, model, vm_model, params):
+    rng = np.random.default_rng(abs(hash(name)) % 2**32)
+    c, v = model.kernels[name], vm_model.kernels[name]
+    assert model.backend == "compiled" and vm_model.backend == "vm"
+    for _ in range(N_DRAWS):
+        for port in KERNELS_BY_NAME[name].inputs:
+            value = random_input(port, params.dof, params, rng)
+            c.inp[port][...] = value.reshape(c.inp[port].shape)
+            v.inp[port][...] = value.reshape(v.inp[port].shape)
+        c()
+        v()
+        for out in c.out:
+            a, b = c.out[out], v.out[out]
+            assert np.all(np.isfinite(b)), (name, out)
+            rel = np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300)
+            assert rel <= 1e-12, f"{name}.{out}: relative error {rel:.2e}"
