@@ -10,7 +10,48 @@ import argparse
 import sys
 from pathlib import Path
 
-from .errors import MMBCError
+from .errors import MMBCError, ValidationError
+
+
+def parse_sets(items: list[str]) -> dict:
+    """``["payload.mass_kg=3.0", ...]`` -> ``{"payload.mass_kg": 3.0}``; values are TOML."""
+    import tomllib
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValidationError("--set", f"expected FIELD=VALUE, got {item!r}")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = value  # a bare word: a string
+    return out
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from .closed_loop import simulate
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario, overrides=parse_sets(args.set))
+    result = simulate(scenario)
+    written = result.write(args.out)
+    print(summary_table(result.metrics()))
+    print(f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def summary_table(metrics: dict) -> str:
+    """A Markdown table of per-controller errors and estimates."""
+    n = len(next(iter(metrics["controllers"].values()))["joints"])
+    head = "| controller | " + " | ".join(f"joint {i + 1} RMS / peak (deg)" for i in range(n))
+    lines = [head + " | final a_hat (kg) | lock time (s) |", "|---" * (n + 3) + "|"]
+    for name, c in metrics["controllers"].items():
+        cells = [f"{j['rms_error_deg']:.4f} / {j['peak_abs_error_deg']:.4f}" for j in c["joints"]]
+        lock = c["payload_estimate_kg"]["lock_time_s"]
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {c['payload_estimate_kg']['final']:.3f} | "
+                     + ("never" if lock is None else f"{lock:.3f}") + " |")
+    return "\n".join(lines)
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -22,6 +63,12 @@ def _bench(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mmbc", description="Multiple Model-Based Control of a PUMA-560")
     sub = parser.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("simulate", help="run one scenario, write metrics.json and timeseries.csv")
+    s.add_argument("scenario", nargs="?", default=None, help="scenario TOML (default: the built-in defaults)")
+    s.add_argument("--out", type=Path, default=Path("results/simulate"), help="output folder")
+    s.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a scenario field, e.g. --set payload.mass_kg=3.0 (repeatable)")
+    s.set_defaults(run=_simulate)
     b = sub.add_parser("bench", help="print kernel and loop timings")
     b.add_argument("what", nargs="?", default="all", choices=["kernels", "all"])
     b.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")
@@ -34,9 +81,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.run(args))
-    except MMBCError as exc:
+    except ValidationError as exc:
         print(f"mmbc: error: {exc}", file=sys.stderr)
         return 2
+    except MMBCError as exc:
+        print(f"mmbc: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("mmbc: interrupted", file=sys.stderr)
         return 130

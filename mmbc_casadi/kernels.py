@@ -89,11 +89,12 @@ KERNELS: tuple[Kernel, ...] = (
         "filter_step",
         "one Kalman filter of the bank: predict (eqs. 8-9 with the payload forcing Gamma u,"
         " u = -mismatch yp) and update (eqs. 10-12, Joseph form); Gaussian log-likelihood of"
-        " the residual; dz_da = -H Gamma yp, the measurement's sensitivity to the payload",
+        " the residual and its whitened form A^-1 r; dz_da = -H Gamma yp, the measurement's sensitivity"
+        " to the payload (rad/kg)",
         ("xhat", "P", "z", "q", "qd", "tau", "payload", "friction_scale", "kp", "kv", "qw", "dt",
          "r_var", "yp", "mismatch"),
         (("xhat_new", "2n", "1"), ("P_new", "2n", "2n"), ("residual", "n", "1"), ("loglik", "1", "1"),
-         ("dz_da", "n", "1")),
+         ("whitened", "n", "1"), ("dz_da", "n", "1")),
     ),
     Kernel(
         "control_law", "eq. 18: M(q; a) qdd_des + c(q, qd; a) + g(q; a) + friction(qd_des) + kv e' + kp e",
@@ -176,7 +177,8 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list[ca.SX], list[ca.
     ikh = eye2 - ca.mtimes(k_gain, hmat)
     p_post = ca.mtimes([ikh, p_pri, ikh.T]) + ca.mtimes([k_gain, ca.diag(r_var), k_gain.T])
     p_post = 0.5 * (p_post + p_post.T)
-    loglik = -0.5 * (ca.dot(resid, ca.solve(a_cov, resid)) + ca.log(ca.det(a_cov)) + n * ca.log(2 * ca.pi))
+    whitened = ca.solve(a_cov, resid)
+    loglik = -0.5 * (ca.dot(resid, whitened) + ca.log(ca.det(a_cov)) + n * ca.log(2 * ca.pi))
     dz_da = -ca.mtimes([hmat, gamma, sym["yp"]])
 
     e, ed = sym["q_des"] - arm.q, sym["qd_des"] - arm.qd
@@ -200,7 +202,7 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list[ca.SX], list[ca.
         "noise_input": [g_noise],
         "closed_loop_matrix": [f_closed],
         "transition": [phi, q_d, gamma],
-        "filter_step": [x_pri + ca.mtimes(k_gain, resid), p_post, resid, loglik, dz_da],
+        "filter_step": [x_pri + ca.mtimes(k_gain, resid), p_post, resid, loglik, whitened, dz_da],
         "control_law": [control],
         "rk4_substep": [_rk4(arm, fd, x, arm.tau, sym["h"])],
         "payload_position": [arm.payload_position],

@@ -23,7 +23,7 @@ _JOINT_KEYS = {
     "torque_limit_nm": "positive", "encoder_counts_per_deg": "positive",
     "limits_deg": "vec2", "paper_sign": "sign", "paper_offset_deg": "float",
 }
-_TOP_KEYS = {"name", "description", "gravity_m_s2", "payload", "joints"}
+_TOP_KEYS = {"name", "description", "gravity_m_s2", "coulomb_smoothing_rad_s", "payload", "joints"}
 _PAYLOAD_KEYS = {"link", "offset_m", "max_kg"}
 
 
@@ -76,6 +76,7 @@ class ArmParams:
     name: str
     description: str
     gravity_m_s2: float
+    coulomb_smoothing_rad_s: float  # Coulomb friction ~ tanh(qdot / this); 0 = a discontinuous sign
     joints: tuple[Joint, ...]
     payload_link: int  # 1-based index of the link carrying the payload
     payload_offset_m: tuple[float, float, float]  # in that link's DH frame
@@ -191,6 +192,7 @@ def parse_params(text: str, origin: str = "<string>") -> ArmParams:
         name=raw["name"],
         description=str(raw.get("description", "")),
         gravity_m_s2=_number("gravity_m_s2", raw["gravity_m_s2"], "nonneg"),
+        coulomb_smoothing_rad_s=_number("coulomb_smoothing_rad_s", raw.get("coulomb_smoothing_rad_s", 0.0), "nonneg"),
         joints=joints,
         payload_link=link,
         payload_offset_m=_vector("payload.offset_m", pay.get("offset_m", [0.0, 0.0, 0.0]), 3),  # type: ignore[arg-type]

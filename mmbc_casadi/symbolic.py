@@ -154,7 +154,9 @@ def build(params: ArmParams) -> SymbolicArm:
         s = params.paper_sign[i]
         v = s * qd[i]
         pos, neg = joint.coulomb_link
-        coulomb = ca.if_else(v > 0, pos, ca.if_else(v < 0, neg, 0.0))
+        eps = params.coulomb_smoothing_rad_s
+        sig = ca.tanh(v / eps) if eps > 0 else ca.sign(v)
+        coulomb = ca.if_else(v > 0, pos * sig, -neg * sig)  # pos for qdot > 0, neg (< 0) for qdot < 0
         fr.append(s * (joint.viscous_link * v + coulomb))
     friction = friction_scale * ca.vertcat(*fr)
 

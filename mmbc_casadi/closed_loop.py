@@ -1,0 +1,242 @@
+"""The closed loop: plant, controller, Delta-MMAE, for each controller of a scenario.
+
+``simulate(scenario)`` runs every controller on the same noise sequence (same seed) and
+returns a :class:`Result` holding the time series as arrays and the metrics as a dict.
+Errors are desired minus actual position, e = q_des - q (the plant's true position).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .codegen import write_atomic
+from .controller import ControlLaw, Gains, design_gains
+from .errors import SimulationError, ValidationError
+from .estimator import DeltaMMAE
+from .model import Model, load_model
+from .plant import Plant
+from .scenario import load_scenario
+from .trajectory import Trajectory
+
+LOCK_TOLERANCE_KG = 0.3
+"""An estimate within this of the true payload counts as locked (the paper's figure-2 claim)."""
+
+MAX_JOINT_SPEED = 50.0
+"""rad/s; beyond it the simulation is declared diverged."""
+
+MAX_TRACKING_ERROR = math.radians(45.0)
+"""rad; a tracking error beyond it means the loop is unstable: the run stops with an error."""
+
+
+@dataclass
+class Run:
+    """Time series of one controller, one row per control sample."""
+
+    controller: str
+    t: np.ndarray  # s
+    q: np.ndarray  # rad, true position
+    q_des: np.ndarray  # rad
+    tau: np.ndarray  # N m, applied (after saturation, before noise)
+    payload_true: np.ndarray  # kg
+    payload_estimate: np.ndarray  # kg, the a_hat used by the controller
+    probabilities: np.ndarray | None = None  # (samples, K), MMBC only
+    saturated: int = 0  # samples with a saturated joint torque
+
+    @property
+    def error(self) -> np.ndarray:
+        """e = q_des - q (rad)."""
+        return self.q_des - self.q
+
+    def metrics(self, events: list[dict]) -> dict[str, Any]:
+        e = np.degrees(self.error)
+        joints = [{"peak_abs_error_deg": float(np.max(np.abs(e[:, i]))),
+                   "rms_error_deg": float(np.sqrt(np.mean(e[:, i] ** 2))),
+                   "final_error_deg": float(e[-1, i])} for i in range(e.shape[1])]
+        miss = np.abs(self.payload_estimate - self.payload_true) > LOCK_TOLERANCE_KG
+        ev_out = []
+        for i, ev in enumerate(events):
+            t0 = ev["time_s"]
+            t1 = events[i + 1]["time_s"] if i + 1 < len(events) else math.inf
+            window = (self.t >= t0) & (self.t < t1)
+            settle = _settle_time(self.t[window], miss[window])
+            ev_out.append({**ev, "recovery_time_s": None if settle is None else settle - t0})
+        return {
+            "joints": joints,
+            "payload_estimate_kg": {"final": float(self.payload_estimate[-1]),
+                                    "lock_time_s": _settle_time(self.t, miss)},
+            "events": ev_out,
+            "saturated_samples": int(self.saturated),
+        }
+
+
+def _settle_time(t: np.ndarray, miss: np.ndarray) -> float | None:
+    """First time after which ``miss`` stays False to the end of ``t``; None if it never does."""
+    if len(t) == 0 or miss[-1]:
+        return None
+    bad = np.flatnonzero(miss)
+    return float(t[0]) if len(bad) == 0 else float(t[bad[-1] + 1])
+
+
+@dataclass
+class Result:
+    scenario: dict[str, Any]
+    gains: Gains
+    runs: dict[str, Run] = field(default_factory=dict)
+
+    def metrics(self) -> dict[str, Any]:
+        events = self.scenario["payload"]["events"]
+        return {"scenario": self.scenario,
+                "gains": {"kp_nm_rad": self.gains.kp.tolist(), "kv_nm_s_rad": self.gains.kv.tolist(),
+                          "j_min_kg_m2": self.gains.j_min.tolist()},
+                "controllers": {name: run.metrics(events) for name, run in self.runs.items()}}
+
+    def timeseries_csv(self) -> str:
+        n = next(iter(self.runs.values())).q.shape[1]
+        k = len(self.scenario["estimator"]["bank_kg"])
+        header = (["t_s", "controller"] + [f"q{i + 1}_deg" for i in range(n)] + [f"e{i + 1}_deg" for i in range(n)]
+                  + [f"tau{i + 1}_nm" for i in range(n)] + ["payload_true_kg", "payload_estimate_kg"]
+                  + [f"p{j + 1}" for j in range(k)])
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(header)
+        for name, run in self.runs.items():
+            qd, ed = np.degrees(run.q), np.degrees(run.error)
+            for i in range(len(run.t)):
+                probs = [f"{p:.6g}" for p in run.probabilities[i]] if run.probabilities is not None else [""] * k
+                w.writerow([f"{run.t[i]:.6f}", name, *(f"{v:.9g}" for v in qd[i]), *(f"{v:.9g}" for v in ed[i]),
+                            *(f"{v:.9g}" for v in run.tau[i]), f"{run.payload_true[i]:.6g}",
+                            f"{run.payload_estimate[i]:.9g}", *probs])
+        return buf.getvalue()
+
+    def write(self, out: Path) -> list[Path]:
+        """Write ``metrics.json`` and ``timeseries.csv`` into ``out`` (each atomically)."""
+        out = Path(out)
+        files = {out / "metrics.json": (json.dumps(self.metrics(), indent=2) + "\n").encode(),
+                 out / "timeseries.csv": self.timeseries_csv().encode()}
+        for path, data in files.items():
+            write_atomic(path, data)
+        return list(files)
+
+
+def payload_schedule(scenario: Mapping[str, Any], t: np.ndarray) -> np.ndarray:
+    """True payload (kg) at each time of ``t``: ``mass_kg`` then each event from its time on."""
+    mass = np.full(len(t), scenario["payload"]["mass_kg"], dtype=float)
+    for ev in scenario["payload"]["events"]:
+        mass[t >= ev["time_s"] - 1e-12] = ev["mass_kg"]
+    return mass
+
+
+def check_torque_feasible(model: Model, scenario: Mapping[str, Any], traj: Trajectory, t: np.ndarray) -> None:
+    """Reject a trajectory whose inverse dynamics exceed a joint's torque limit (heaviest payload)."""
+    a = max([scenario["payload"]["mass_kg"]] + [e["mass_kg"] for e in scenario["payload"]["events"]])
+    limit = model.params.array("torque_limit_nm")
+    fric = scenario["simulation"]["friction"]
+    for ti in t:
+        q, qd, qdd = traj.sample(float(ti))
+        tau = model.inverse_dynamics(q, qd, qdd, a, friction=fric)
+        over = np.flatnonzero(np.abs(tau) > limit)
+        if len(over):
+            i = int(over[0])
+            raise ValidationError("trajectory", f"joint {i + 1} needs {abs(tau[i]):.1f} N m at t = {ti:.3f} s with "
+                                  f"{a:g} kg, above its limit of {limit[i]:g} N m; "
+                                  "slow the move or lighten the payload")
+
+
+def simulate(scenario: Mapping[str, Any] | str | Path | None = None, model: Model | None = None,
+             **overrides: Any) -> Result:
+    """Run every controller of ``scenario`` (path, dict or None for the defaults).
+
+    Keyword arguments are dotted-name overrides with ``__`` for the dot, e.g.
+    ``simulate(payload__mass_kg=3.0)``.
+    """
+    dotted = {k.replace("__", "."): v for k, v in overrides.items()}
+    sc = load_scenario(scenario, overrides=dotted) if not (isinstance(scenario, dict) and _is_resolved(scenario)
+                                                           and not dotted) else scenario
+    model = model or load_model(sc["model"])
+    sim, ctl = sc["simulation"], sc["controller"]
+    dt = 1.0 / sim["sample_rate_hz"]
+    steps = round(sim["duration_s"] * sim["sample_rate_hz"])
+    t = np.arange(steps + 1) * dt
+    traj = Trajectory(np.radians(sc["trajectory"]["start_deg"]), np.radians(sc["trajectory"]["end_deg"]),
+                      sc["trajectory"]["duration_s"], sc["trajectory"]["profile"])
+    q_des, qd_des, qdd_des = traj.table(t)
+    check_torque_feasible(model, sc, traj, t)
+    gains = design_gains(model, q_des, ctl["natural_frequency_rad_s"], ctl["damping_ratio"])
+    truth = payload_schedule(sc, t)
+    result = Result(sc, gains)
+    for name in ctl["controllers"]:
+        result.runs[name] = _run_one(name, model, sc, gains, t, q_des, qd_des, qdd_des, truth, dt)
+    return result
+
+
+def _check_diverged(name: str, t: float, x: np.ndarray, q_des: np.ndarray, n: int) -> None:
+    """Stop with a SimulationError naming the time and the cause when the loop runs away."""
+    err = np.abs(q_des - x[:n])
+    cause = None
+    if not np.all(np.isfinite(x)):
+        cause = "the state is not finite"
+    elif np.max(np.abs(x[n:])) >= MAX_JOINT_SPEED:
+        cause = f"joint {int(np.argmax(np.abs(x[n:]))) + 1} reached {np.max(np.abs(x[n:])):.3g} rad/s"
+    elif err.max() >= MAX_TRACKING_ERROR:
+        cause = f"the tracking error of joint {int(np.argmax(err)) + 1} reached {math.degrees(err.max()):.1f} deg"
+    if cause:
+        raise SimulationError(f"{name}: the simulation diverged at t = {t:.4f} s ({cause}); "
+                              "check the gains and the sample rate")
+
+
+def _is_resolved(s: Mapping[str, Any]) -> bool:
+    return all(k in s for k in ("trajectory", "payload", "simulation", "controller", "estimator"))
+
+
+def _run_one(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t: np.ndarray, q_des: np.ndarray,
+             qd_des: np.ndarray, qdd_des: np.ndarray, truth: np.ndarray, dt: float) -> Run:
+    sim, ctl, est = sc["simulation"], sc["controller"], sc["estimator"]
+    n, steps = model.n, len(t) - 1
+    rng = np.random.default_rng(sim["seed"])
+    plant = Plant(model, q_des[0], dt, sim["substeps"], sim["friction"], sim["torque_noise"], sim["quantization"], rng)
+    law = ControlLaw(model, gains, sim["friction"])
+    bank = None
+    if name == "mmbc":
+        bank = DeltaMMAE(model, gains, est["bank_kg"], est["probability_floor"], est["reading"], est["direction"],
+                         est["forcing"], est["process_noise"], dt, sim["friction"], ctl["initial_estimate_kg"],
+                         est["model_payload"], est["estimate"], est["likelihood_memory_s"])
+    q_log, tau_log, a_log = np.zeros((steps + 1, n)), np.zeros((steps + 1, n)), np.zeros(steps + 1)
+    p_log = np.zeros((steps + 1, len(est["bank_kg"]))) if bank else None
+    limit = model.params.array("torque_limit_nm")
+    q_prev = plant.measure()
+    qd_est = np.zeros(n)
+    tau_prev = np.zeros(n)
+    a_hat = ctl["initial_estimate_kg"] if bank else ctl["fixed_estimate_kg"]
+    saturated = 0
+    for k in range(steps + 1):
+        q_meas = plant.measure()
+        if k > 0:
+            qd_new = (q_meas - q_prev) / dt
+            if bank is not None:
+                a_hat = bank.update(t[k], q_meas - q_des[k], q_prev, qd_est, tau_prev, qdd_des[k - 1])
+            qd_est = qd_new
+        if name == "smbc-informed":
+            a_hat = truth[k]
+        q_log[k] = plant.q
+        a_log[k] = a_hat
+        if p_log is not None and bank is not None:
+            p_log[k] = bank.probabilities
+        tau = law(q_meas, qd_est, q_des[k], qd_des[k], qdd_des[k], a_hat)
+        tau_log[k] = np.clip(tau, -limit, limit)
+        saturated += bool(np.any(np.abs(tau) > limit))
+        if k == steps:
+            break
+        plant.step(tau, truth[k])
+        _check_diverged(name, t[k + 1], plant.x, q_des[k + 1], n)
+        q_prev = q_meas
+        tau_prev = plant.applied.copy()
+    return Run(name, t, q_log, q_des, tau_log, truth, a_log, p_log, saturated)

@@ -1,0 +1,62 @@
+"""The simulated arm: eq. (1) integrated by RK4 with the torque held over each period.
+
+Torque is saturated at the joint limits, then white Gaussian torque noise of strength Q
+(N^2 m^2 s) is added as a piecewise-constant sample of variance Q / dt.  Positions are
+measured through encoders: rounded to whole counts (the paper's uniform +-1/2-count noise).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .kernels import PLANT_SUBSTEPS
+from .model import Model
+
+
+class Plant:
+    def __init__(self, model: Model, q0: np.ndarray, dt: float, substeps: int, friction: bool,
+                 torque_noise: float, quantization: bool, rng: np.random.Generator) -> None:
+        n = model.n
+        self.n = n
+        self.limit = model.params.array("torque_limit_nm")
+        self.quantum = model.params.quantum
+        self.quantization = quantization
+        self.noise_std = float(np.sqrt(torque_noise / dt)) if torque_noise > 0 else 0.0
+        self.rng = rng
+        name = "plant_step" if substeps == PLANT_SUBSTEPS else "rk4_substep"
+        self._k = model.kernels.fresh(name)
+        self._repeat = 1 if substeps == PLANT_SUBSTEPS else substeps
+        inp = self._k.inp
+        inp["dt" if name == "plant_step" else "h"][:] = dt if name == "plant_step" else dt / substeps
+        inp["friction_scale"][:] = 1.0 if friction else 0.0
+        self._x, self._tau, self._a = inp["x"], inp["tau"], inp["payload"]
+        self._x_next = self._k.out["x_next"]
+        self.x = np.concatenate([q0, np.zeros(n)])
+        self.applied = np.zeros(n)
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.x[: self.n]
+
+    @property
+    def qd(self) -> np.ndarray:
+        return self.x[self.n:]
+
+    def measure(self) -> np.ndarray:
+        """Encoder reading of the joint positions (rad)."""
+        if not self.quantization:
+            return self.q.copy()
+        return np.round(self.q / self.quantum) * self.quantum
+
+    def step(self, tau_command: np.ndarray, payload: float) -> None:
+        """Apply ``tau_command`` (saturated, plus noise) for one control period."""
+        np.clip(tau_command, -self.limit, self.limit, out=self.applied)
+        self._tau[:] = self.applied
+        if self.noise_std:
+            self._tau += self.noise_std * self.rng.standard_normal(self.n)
+        self._a[0] = payload
+        self._x[:] = self.x
+        for _ in range(self._repeat):
+            self._k()
+            self._x[:] = self._x_next
+        self.x[:] = self._x_next

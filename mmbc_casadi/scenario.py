@@ -1,0 +1,314 @@
+"""Scenarios: every assumption of a closed-loop run, with documented defaults.
+
+A scenario is a TOML file (or a dict) with the tables below; every field has a default,
+so an empty file is the paper's trajectory-1 case with a 2.3 kg payload.  Degrees in
+files, radians in code.  :func:`load_scenario` returns the resolved, validated scenario as
+a nested dict (the form written to ``metrics.json``); bad input raises
+:class:`~mmbc_casadi.errors.ValidationError` naming the field.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from .errors import ValidationError, did_you_mean, reject_unknown
+from .params import BUILTIN_MODELS, load_params
+from .trajectory import PROFILES
+
+CONTROLLERS = ("mmbc", "smbc", "smbc-informed")
+READINGS = ("absolute", "incremental")
+DIRECTIONS = ("none", "paper", "score")
+MODEL_PAYLOADS = ("estimate", "hypothesis")
+ESTIMATES = ("interpolated", "mean")
+
+# table -> field -> (default, documentation)
+DEFAULTS: dict[str, dict[str, tuple[Any, str]]] = {
+    "trajectory": {
+        "start_deg": ([0.0, -135.0, 135.0], "start pose, paper angles (deg); the paper's trajectory 1"),
+        "end_deg": ([90.0, -90.0, 45.0], "end pose, paper angles (deg)"),
+        "duration_s": (1.5, "move time (s); the arm holds the end pose afterwards"),
+        "profile": ("quintic", f"one of {', '.join(PROFILES)}"),
+    },
+    "payload": {
+        "mass_kg": (2.3, "payload at t = 0 (kg), a point mass at the wrist centre"),
+        "events": ([], "payload changes: a list of {time_s, mass_kg}, in time order"),
+    },
+    "simulation": {
+        "duration_s": (2.0, "simulated time (s)"),
+        "sample_rate_hz": (142.0, "controller, estimator and measurement rate (Hz)"),
+        "substeps": (10, "RK4 sub-steps per control period"),
+        "seed": (0, "seed of the torque noise; the same for every controller"),
+        "torque_noise": (0.01, "strength Q of the white torque noise added to the plant (N^2 m^2 s)"),
+        "quantization": (True, "quantize measured positions to the encoder resolution"),
+        "friction": (True, "viscous + Coulomb friction in the plant (and its compensation)"),
+    },
+    "controller": {
+        "natural_frequency_rad_s": (15.0, "PD design natural frequency (rad/s)"),
+        "damping_ratio": (1.0, "PD design damping ratio (1 = critical)"),
+        "initial_estimate_kg": (0.0, "MMBC's payload estimate at t = 0 (kg)"),
+        "fixed_estimate_kg": (0.0, "the SMBC's constant payload estimate (kg); 0 is the paper's worst case"),
+        "controllers": (list(CONTROLLERS), f"which controllers to run: any of {', '.join(CONTROLLERS)}"),
+    },
+    "estimator": {
+        "bank_kg": ([0.0, 2.5, 5.0], "the filters' payload hypotheses (kg), absolute or variations"),
+        "probability_floor": (1e-3, "lower bound on every hypothesis probability, in (0, 1/K)"),
+        "reading": ("absolute", f"{' or '.join(READINGS)}: how the hypotheses are read (see README)"),
+        "direction": ("none", f"one of {', '.join(DIRECTIONS)}: sign rule f(r) of eq. 16 (incremental only)"),
+        "forcing": (True, "filters include their hypothesis' payload forcing term"),
+        "process_noise": (0.5, "the filters' torque noise strength Q (N^2 m^2 s), scalar or per joint"),
+        "model_payload": ("estimate", f"one of {', '.join(MODEL_PAYLOADS)}: where each filter's F and G are evaluated"),
+        "estimate": ("interpolated", f"one of {', '.join(ESTIMATES)}: how a_hat is formed (absolute reading)"),
+        "likelihood_memory_s": (0.3, "memory of the interpolated estimate's log-likelihood sums (s)"),
+    },
+}
+TOP_LEVEL = {"model": ("puma560", "arm model: built-in name or parameter file"),
+             "description": ("", "free text")}
+
+MAX_SAMPLE_RATE_HZ = 10_000.0
+MAX_SUBSTEPS = 1000
+MAX_DURATION_S = 600.0
+
+
+def defaults() -> dict[str, Any]:
+    """The default scenario, resolved."""
+    out: dict[str, Any] = {k: v[0] for k, v in TOP_LEVEL.items()}
+    for table, fields in DEFAULTS.items():
+        out[table] = {k: copy.deepcopy(v[0]) for k, v in fields.items()}
+    return out
+
+
+def _num(field: str, v: Any, low: float = -math.inf, high: float = math.inf, *, open_low: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ValidationError(field, f"expected a number, got {type(v).__name__} {v!r}")
+    x = float(v)
+    if not math.isfinite(x):
+        raise ValidationError(field, f"must be finite, got {x}")
+    if x < low or (open_low and x == low) or x > high:
+        lo = "(" if open_low else "["
+        raise ValidationError(field, f"must be in {lo}{low:g}, {high:g}], got {x:g}")
+    return x
+
+
+def _int(field: str, v: Any, low: int, high: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise ValidationError(field, f"expected an integer, got {type(v).__name__} {v!r}")
+    if not low <= v <= high:
+        raise ValidationError(field, f"must be in [{low}, {high}], got {v}")
+    return v
+
+
+def _bool(field: str, v: Any) -> bool:
+    if not isinstance(v, bool):
+        raise ValidationError(field, f"expected true or false, got {v!r}")
+    return v
+
+
+def _choice(field: str, v: Any, choices: tuple[str, ...]) -> str:
+    if not isinstance(v, str) or v not in choices:
+        hint = did_you_mean(v, choices) if isinstance(v, str) else ""
+        raise ValidationError(field, f"got {v!r}{hint}; allowed: {', '.join(choices)}")
+    return v
+
+
+def _list(field: str, v: Any, n: int | None = None, min_len: int = 0) -> list:
+    if not isinstance(v, list):
+        raise ValidationError(field, f"expected a list, got {type(v).__name__} {v!r}")
+    if n is not None and len(v) != n:
+        raise ValidationError(field, f"expected {n} values, got {len(v)}")
+    if len(v) < min_len:
+        raise ValidationError(field, f"expected at least {min_len} values, got {len(v)}")
+    return v
+
+
+def merge(base: dict[str, Any], update: Mapping[str, Any], where: str = "") -> dict[str, Any]:
+    """Deep-merge ``update`` into a copy of ``base``; unknown tables and keys are rejected."""
+    out = copy.deepcopy(base)
+    allowed = set(base)
+    for key, value in update.items():
+        name = f"{where}{key}"
+        if key not in allowed:
+            raise ValidationError(name, f"unknown key{did_you_mean(key, allowed)}; "
+                                  f"allowed: {', '.join(sorted(allowed))}")
+        if isinstance(base[key], dict):
+            if not isinstance(value, Mapping):
+                raise ValidationError(name, f"expected a table, got {type(value).__name__}")
+            out[key] = merge(base[key], value, f"{name}.")
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def set_dotted(data: Mapping[str, Any], dotted: Mapping[str, Any]) -> dict[str, Any]:
+    """Apply overrides given as ``{"payload.mass_kg": 3.0, ...}``."""
+    update: dict[str, Any] = {}
+    for key, value in dotted.items():
+        parts = key.split(".")
+        node = update
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = value
+    return merge(dict(data), update)
+
+
+def validate(raw: Mapping[str, Any]) -> dict[str, Any]:
+    """Fill defaults into ``raw`` and check every field; return the resolved scenario."""
+    if not isinstance(raw, Mapping):
+        raise ValidationError("scenario", f"expected a table, got {type(raw).__name__}")
+    s = merge(defaults(), raw)
+    model = s["model"]
+    if not isinstance(model, str) or not (model in BUILTIN_MODELS or model.endswith(".toml")):
+        raise ValidationError("model", f"got {model!r}; allowed: {', '.join(BUILTIN_MODELS)} or a .toml file")
+    if not isinstance(s["description"], str):
+        raise ValidationError("description", "expected a string")
+    params = load_params(model)
+    n, max_kg = params.dof, params.payload_max_kg
+
+    sim = s["simulation"]
+    sim["duration_s"] = _num("simulation.duration_s", sim["duration_s"], 0.0, MAX_DURATION_S, open_low=True)
+    sim["sample_rate_hz"] = _num("simulation.sample_rate_hz", sim["sample_rate_hz"], 1.0, MAX_SAMPLE_RATE_HZ)
+    sim["substeps"] = _int("simulation.substeps", sim["substeps"], 1, MAX_SUBSTEPS)
+    sim["seed"] = _int("simulation.seed", sim["seed"], 0, 2**63 - 1)
+    sim["torque_noise"] = _num("simulation.torque_noise", sim["torque_noise"], 0.0, 1e6)
+    for key in ("quantization", "friction"):
+        sim[key] = _bool(f"simulation.{key}", sim[key])
+
+    tr = s["trajectory"]
+    lim = params.joint_limits
+    for key in ("start_deg", "end_deg"):
+        vals = [_num(f"trajectory.{key}[{i}]", v) for i, v in enumerate(_list(f"trajectory.{key}", tr[key], n))]
+        for i, v in enumerate(vals):
+            lo, hi = math.degrees(lim[i, 0]), math.degrees(lim[i, 1])
+            if not lo <= v <= hi:
+                raise ValidationError(f"trajectory.{key}[{i}]", f"joint {i + 1} at {v:g} deg is outside its limits "
+                                      f"[{lo:g}, {hi:g}] deg")
+        tr[key] = vals
+    tr["duration_s"] = _num("trajectory.duration_s", tr["duration_s"], 0.0, sim["duration_s"], open_low=True)
+    tr["profile"] = _choice("trajectory.profile", tr["profile"], PROFILES)
+
+    pay = s["payload"]
+    pay["mass_kg"] = _num("payload.mass_kg", pay["mass_kg"], 0.0, max_kg)
+    events = []
+    last = 0.0
+    for i, ev in enumerate(_list("payload.events", pay["events"])):
+        field = f"payload.events[{i}]"
+        if not isinstance(ev, Mapping):
+            raise ValidationError(field, "expected a table {time_s, mass_kg}")
+        reject_unknown(field, ev, ("time_s", "mass_kg"))
+        for key in ("time_s", "mass_kg"):
+            if key not in ev:
+                raise ValidationError(f"{field}.{key}", "missing")
+        t = _num(f"{field}.time_s", ev["time_s"], 0.0, sim["duration_s"], open_low=True)
+        if t <= last:
+            raise ValidationError(f"{field}.time_s",
+                                  f"events must be in increasing time order, got {t:g} after {last:g}")
+        if t >= sim["duration_s"]:
+            raise ValidationError(f"{field}.time_s", f"{t:g} s is not before the end ({sim['duration_s']:g} s)")
+        events.append({"time_s": t, "mass_kg": _num(f"{field}.mass_kg", ev["mass_kg"], 0.0, max_kg)})
+        last = t
+    pay["events"] = events
+
+    ctl = s["controller"]
+    ctl["natural_frequency_rad_s"] = _num("controller.natural_frequency_rad_s", ctl["natural_frequency_rad_s"],
+                                          0.0, math.pi * sim["sample_rate_hz"], open_low=True)
+    ctl["damping_ratio"] = _num("controller.damping_ratio", ctl["damping_ratio"], 0.0, 100.0, open_low=True)
+    for key in ("initial_estimate_kg", "fixed_estimate_kg"):
+        ctl[key] = _num(f"controller.{key}", ctl[key], 0.0, max_kg)
+    names = _list("controller.controllers", ctl["controllers"], min_len=1)
+    for i, c in enumerate(names):
+        _choice(f"controller.controllers[{i}]", c, CONTROLLERS)
+    if len(set(names)) != len(names):
+        raise ValidationError("controller.controllers", f"lists a controller twice: {names}")
+
+    est = s["estimator"]
+    est["reading"] = _choice("estimator.reading", est["reading"], READINGS)
+    est["direction"] = _choice("estimator.direction", est["direction"], DIRECTIONS)
+    if est["reading"] == "absolute" and est["direction"] != "none":
+        raise ValidationError("estimator.direction", f"{est['direction']!r} is only used with reading = "
+                              "'incremental'; the absolute reading needs direction = 'none'")
+    low = 0.0 if est["reading"] == "absolute" else -max_kg
+    bank = [_num(f"estimator.bank_kg[{i}]", v, low, max_kg)
+            for i, v in enumerate(_list("estimator.bank_kg", est["bank_kg"], min_len=2))]
+    if len(set(bank)) != len(bank):
+        raise ValidationError("estimator.bank_kg", f"duplicate hypotheses in {bank}")
+    est["bank_kg"] = bank
+    est["probability_floor"] = _num("estimator.probability_floor", est["probability_floor"], 0.0, 1.0, open_low=True)
+    if est["probability_floor"] >= 1.0 / len(bank):
+        raise ValidationError("estimator.probability_floor", f"must be below 1/K = {1 / len(bank):.4g} for "
+                              f"K = {len(bank)} hypotheses, got {est['probability_floor']:g}")
+    est["forcing"] = _bool("estimator.forcing", est["forcing"])
+    est["model_payload"] = _choice("estimator.model_payload", est["model_payload"], MODEL_PAYLOADS)
+    est["estimate"] = _choice("estimator.estimate", est["estimate"], ESTIMATES)
+    if est["estimate"] == "interpolated" and est["reading"] != "absolute":
+        raise ValidationError("estimator.estimate", "'interpolated' needs reading = 'absolute'; the incremental "
+                              "reading uses eq. 15 ('mean')")
+    if est["estimate"] == "interpolated" and len(bank) < 3:
+        raise ValidationError("estimator.estimate", f"'interpolated' fits a quadratic and needs at least 3 "
+                              f"hypotheses, got {len(bank)}; use 'mean'")
+    est["likelihood_memory_s"] = _num("estimator.likelihood_memory_s", est["likelihood_memory_s"], 0.0,
+                                      MAX_DURATION_S, open_low=True)
+    qn = est["process_noise"]
+    if isinstance(qn, list):
+        est["process_noise"] = [_num(f"estimator.process_noise[{i}]", v, 0.0, 1e6, open_low=True)
+                                for i, v in enumerate(_list("estimator.process_noise", qn, n))]
+    else:
+        est["process_noise"] = _num("estimator.process_noise", qn, 0.0, 1e6, open_low=True)
+    return s
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file; unreadable, non-UTF-8 or malformed files raise ValidationError."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise ValidationError(str(p), f"cannot read: {exc.strerror}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValidationError(str(p), f"not UTF-8 text (byte {exc.start})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ValidationError(str(p), f"not valid TOML: {exc}") from None
+
+
+def load_scenario(source: str | Path | Mapping[str, Any] | None = None,
+                  overrides: Mapping[str, Any] | None = None, **tables: Mapping[str, Any]) -> dict[str, Any]:
+    """Resolve a scenario from a TOML path, a dict, or nothing (the defaults).
+
+    ``overrides`` takes dotted names (``{"payload.mass_kg": 3.0}``); keyword arguments take
+    whole tables (``payload={"mass_kg": 3.0}``).  Returns the validated, resolved dict.
+    """
+    if source is None:
+        raw: dict[str, Any] = {}
+    elif isinstance(source, Mapping):
+        raw = copy.deepcopy(dict(source))
+    else:
+        raw = read_toml(source)
+        model = raw.get("model")
+        if isinstance(model, str) and model.endswith(".toml") and not Path(model).is_absolute():
+            raw["model"] = str(Path(source).parent / model)
+    resolved = merge(defaults(), raw)
+    if tables:
+        resolved = merge(resolved, tables)
+    if overrides:
+        resolved = set_dotted(resolved, overrides)
+    return validate(resolved)
+
+
+def describe() -> str:
+    """Every field, its default and meaning, as Markdown (for the README)."""
+    lines = []
+    for table, fields in DEFAULTS.items():
+        lines.append(f"`[{table}]`\n")
+        for key, (default, doc) in fields.items():
+            lines.append(f"- `{key}` = `{default!r}`: {doc}")
+        lines.append("")
+    return "\n".join(lines)
+
+

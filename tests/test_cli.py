@@ -1,0 +1,47 @@
+"""The command line: outputs, exit codes, and no traceback on bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+
+def mmbc(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "mmbc_casadi", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=600)
+
+
+def test_simulate_writes_metrics_and_timeseries(tmp_path):
+    out = tmp_path / "run"
+    res = mmbc("simulate", "--out", str(out), "--set", "simulation.duration_s=1.0",
+               "--set", "trajectory.duration_s=0.8")
+    assert res.returncode == 0, res.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["scenario"]["simulation"]["duration_s"] == 1.0
+    for name in ("mmbc", "smbc", "smbc-informed"):
+        c = m["controllers"][name]
+        assert len(c["joints"]) == 3
+        assert set(c["joints"][0]) == {"peak_abs_error_deg", "rms_error_deg", "final_error_deg"}
+        assert set(c["payload_estimate_kg"]) == {"final", "lock_time_s"}
+    rows = list(csv.DictReader((out / "timeseries.csv").open()))
+    assert len(rows) == 3 * 143
+    assert list(rows[0])[:2] == ["t_s", "controller"] and "p3" in rows[0] and "tau3_nm" in rows[0]
+    assert rows[0]["p1"] != "" and rows[-1]["p1"] == ""  # probabilities for MMBC only
+
+
+def test_bad_scenario_exits_2_with_one_line_and_writes_nothing(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[estimator]\nbank_kg = [0.0]\n")
+    out = tmp_path / "out"
+    res = mmbc("simulate", str(bad), "--out", str(out))
+    assert res.returncode == 2
+    assert res.stderr.strip().count("\n") == 0 and "estimator.bank_kg" in res.stderr
+    assert "Traceback" not in res.stderr
+    assert not out.exists()
+
+
+def test_bad_set_value(tmp_path):
+    res = mmbc("simulate", "--set", "payload.mass_kg=-3", "--out", str(tmp_path / "o"))
+    assert res.returncode == 2 and "payload.mass_kg" in res.stderr and "Traceback" not in res.stderr

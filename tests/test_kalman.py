@@ -1,0 +1,70 @@
+"""The bank's Kalman filter step against independent computations."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.stats import multivariate_normal
+
+N = 3
+
+
+def _set(k, **values):
+    for name, v in values.items():
+        k.inp[name][...] = v
+
+
+def _common(k, rng):
+    _set(k, q=np.radians([10.0, -120.0, 100.0]), qd=[0.3, -0.2, 0.5], tau=[5.0, 40.0, 3.0], payload=1.7,
+         friction_scale=1.0, kp=[150.0, 400.0, 90.0], kv=[20.0, 50.0, 12.0], qw=[0.5, 0.7, 0.3], dt=1 / 142,
+         r_var=[1e-8, 5e-9, 1.2e-8], yp=rng.normal(size=N) * 5, mismatch=0.8)
+
+
+def test_filter_step_equals_textbook_equations(model):
+    """Eqs. 8-12 written out in numpy from the transition kernel's Phi, Qd, Gamma."""
+    rng = np.random.default_rng(1)
+    k = model.kernels.fresh("filter_step")
+    _common(k, rng)
+    a = rng.normal(size=(2 * N, 2 * N)) * 1e-3
+    P = a @ a.T
+    xhat = rng.normal(size=2 * N) * 1e-3
+    z = rng.normal(size=N) * 1e-3
+    _set(k, P=P, xhat=xhat, z=z)
+    k()
+    i = k.inp
+    phi, qd, gamma = model.transition(i["q"], i["qd"], i["tau"], i["payload"][0], i["kp"], i["kv"], i["qw"],
+                                      i["dt"][0])
+    H = np.hstack([np.eye(N), np.zeros((N, N))])
+    R = np.diag(i["r_var"])
+    x_pri = phi @ xhat + gamma @ (-i["mismatch"][0] * i["yp"])  # eq. 8 plus the payload forcing
+    p_pri = phi @ P @ phi.T + qd  # eq. 9
+    A = H @ p_pri @ H.T + R
+    K = p_pri @ H.T @ np.linalg.inv(A)  # eq. 12
+    r = z - H @ x_pri
+    np.testing.assert_allclose(k.out["xhat_new"], x_pri + K @ r, rtol=1e-9, atol=1e-15)  # eq. 10
+    np.testing.assert_allclose(k.out["P_new"], p_pri - K @ H @ p_pri, rtol=1e-7, atol=1e-18)  # eq. 11
+    np.testing.assert_allclose(k.out["residual"], r, rtol=1e-10, atol=1e-16)
+    np.testing.assert_allclose(k.out["whitened"], np.linalg.solve(A, r), rtol=1e-8)
+    np.testing.assert_allclose(k.out["loglik"][0], multivariate_normal(np.zeros(N), A).logpdf(r), rtol=1e-10)
+    np.testing.assert_allclose(k.out["dz_da"], -H @ gamma @ i["yp"], rtol=1e-10)
+    np.testing.assert_allclose(k.out["P_new"], k.out["P_new"].T, rtol=0, atol=0)
+
+
+def test_static_filter_equals_batch_least_squares(model):
+    """dt = 0 makes Phi = I and Qd = 0: the filter must reproduce the batch weighted mean."""
+    rng = np.random.default_rng(2)
+    k = model.kernels.fresh("filter_step")
+    _common(k, rng)
+    r_var = np.array([1e-6, 4e-6, 2.5e-7])
+    prior = 1e-4
+    _set(k, dt=0.0, r_var=r_var, mismatch=0.0, xhat=np.zeros(2 * N), P=np.eye(2 * N) * prior)
+    truth = np.array([1e-3, -2e-3, 5e-4])
+    zs = truth + rng.normal(size=(50, N)) * np.sqrt(r_var)
+    for z in zs:
+        _set(k, z=z)
+        k()
+        _set(k, xhat=k.out["xhat_new"], P=k.out["P_new"])
+    info = 1 / prior + len(zs) / r_var
+    batch = (zs.sum(axis=0) / r_var) / info
+    np.testing.assert_allclose(k.out["xhat_new"][:N], batch, rtol=1e-9)
+    np.testing.assert_allclose(np.diag(k.out["P_new"])[:N], 1 / info, rtol=1e-9)
+    np.testing.assert_allclose(k.out["xhat_new"][N:], 0.0, atol=1e-15)  # velocities unobserved: untouched
