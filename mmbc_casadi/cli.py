@@ -54,10 +54,32 @@ def summary_table(metrics: dict) -> str:
     return "\n".join(lines)
 
 
+def _reproduce(args: argparse.Namespace) -> int:
+    import time
+
+    from .studies import claims_table, reproduce
+
+    t0 = time.perf_counter()
+    outputs = reproduce(args.study, args.out, seeds=args.seeds, quick=args.quick, progress=not args.no_progress)
+    print(claims_table(outputs))
+    print(f"wrote {args.out}/{{{','.join(o.name for o in outputs)}}} in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from . import bench
 
     return bench.run(args.what, args.json)
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -69,6 +91,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a scenario field, e.g. --set payload.mass_kg=3.0 (repeatable)")
     s.set_defaults(run=_simulate)
+    r = sub.add_parser("reproduce", help="reproduce the paper's studies (figures 2-4, trajectory dependence)")
+    r.add_argument("study", nargs="?", default="all", choices=["fig2", "fig3", "fig4", "trajectories", "estimators", "all"])
+    r.add_argument("--out", type=Path, default=Path("results"), help="output folder (default ./results)")
+    r.add_argument("--seeds", type=_positive_int, default=5, help="noise seeds per case (default 5)")
+    r.add_argument("--quick", action="store_true", help="one seed, first and last value of each axis (smoke test)")
+    r.add_argument("--no-progress", action="store_true", help="no progress bars")
+    r.set_defaults(run=_reproduce)
     b = sub.add_parser("bench", help="print kernel and loop timings")
     b.add_argument("what", nargs="?", default="all", choices=["kernels", "all"])
     b.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")

@@ -1,0 +1,324 @@
+"""The paper's section-3.2 studies: ``mmbc reproduce [fig2|fig3|fig4|trajectories|all]``.
+
+Each study is built on shipped scenario or sweep files (``mmbc_casadi/scenarios``), writes
+``DIR/<study>/`` (PNG and SVG figures, the JSON/CSV of every run, ``summary.md``) and
+returns the measured counterpart of each of the paper's claims.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from . import figures
+from .closed_loop import LOCK_TOLERANCE_KG, Result, simulate
+from .codegen import write_atomic
+from .model import Model, load_model
+from .scenario import load_scenario, set_dotted
+from .sweep import Case, load_sweep
+
+STUDIES = ("fig2", "fig3", "fig4", "trajectories", "estimators")
+
+ESTIMATOR_VARIANTS: dict[str, dict] = {
+    "default": {},
+    "eq. 15 mean": {"estimator.estimate": "mean"},
+    "eq. 15 mean, F and G at a_j": {"estimator.estimate": "mean", "estimator.model_payload": "hypothesis"},
+    "eq. 15 mean, F and G at a_j, no forcing": {"estimator.estimate": "mean", "estimator.model_payload": "hypothesis",
+                                                "estimator.forcing": False},
+    "paper-literal (eq. 16, f = joint-2 residual of the 2.5 kg filter)": {
+        "estimator.reading": "incremental", "estimator.direction": "paper", "estimator.forcing": False,
+        "estimator.model_payload": "hypothesis", "estimator.estimate": "mean"},
+    "eq. 16 with forcing, f = score": {
+        "estimator.reading": "incremental", "estimator.direction": "score", "estimator.forcing": True,
+        "estimator.model_payload": "hypothesis", "estimator.estimate": "mean"},
+}
+JOINT = 1  # joint 2, the paper's figures
+
+
+@dataclass(frozen=True)
+class Claim:
+    study: str
+    paper: str  # the paper's words
+    measured: str
+    holds: bool
+
+
+@dataclass
+class StudyOutput:
+    name: str
+    table: str  # Markdown
+    claims: list[Claim]
+    files: list[Path]
+
+
+def scenario_file(name: str) -> Path:
+    return Path(str(resources.files("mmbc_casadi.scenarios").joinpath(name)))
+
+
+def _fmt(v: float | None, unit: str = "", digits: int = 3) -> str:
+    return "never" if v is None else f"{v:.{digits}f}{unit}"
+
+
+def _j2(metrics: dict, controller: str, key: str) -> float:
+    return metrics["controllers"][controller]["joints"][JOINT][key]
+
+
+def _write_run(folder: Path, result: Result) -> list[Path]:
+    return result.write(folder)
+
+
+def _run_cases(cases: list[Case], model: Model, desc: str, progress: bool) -> list[tuple[Case, Result]]:
+    out = []
+    for case in tqdm(cases, desc=desc, unit="run", disable=not progress or len(cases) < 4, leave=False):
+        out.append((case, simulate(case.scenario, model=model)))
+    return out
+
+
+def _seeded(scenario: dict, seeds: int) -> list[dict]:
+    base = scenario["simulation"]["seed"]
+    return [load_scenario(set_dotted(scenario, {"simulation.seed": base + s})) for s in range(seeds)]
+
+
+def _summary(out: Path, title: str, intro: str, table: str, claims: list[Claim]) -> Path:
+    lines = [f"# {title}", "", intro, "", table, "", "| paper's claim | measured | holds |", "|---|---|---|"]
+    lines += [f"| {c.paper} | {c.measured} | {'yes' if c.holds else 'no'} |" for c in claims]
+    path = out / "summary.md"
+    write_atomic(path, ("\n".join(lines) + "\n").encode())
+    return path
+
+
+def _controller_table(results: list[Result]) -> str:
+    """Mean (over runs) RMS, peak and final error of every joint for each controller."""
+    names = list(results[0].runs)
+    lines = ["| controller | joint | RMS error (deg) | peak error (deg) | final error (deg) |", "|---|---|---|---|---|"]
+    for name in names:
+        for j in range(3):
+            vals = np.array([[r.metrics()["controllers"][name]["joints"][j][k] for k in
+                              ("rms_error_deg", "peak_abs_error_deg", "final_error_deg")] for r in results])
+            mean = vals.mean(axis=0)
+            lines.append(f"| {name} | {j + 1} | {mean[0]:.4f} | {mean[1]:.4f} | {mean[2]:+.4f} |")
+    return "\n".join(lines)
+
+
+def fig2(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
+    base = load_scenario(scenario_file("fig2.toml"))
+    scenarios = _seeded(base, 1 if quick else seeds)
+    results = [simulate(s, model=model) for s in tqdm(scenarios, desc="fig2", disable=not progress, leave=False)]
+    files = _write_run(out, results[0])
+    for s, r in zip(scenarios[1:], results[1:]):
+        files += _write_run(out / "seeds" / f"seed-{s['simulation']['seed']}", r)
+    files += figures.tracking_figure(results[0], "Figure 2: trajectory 1, 2.3 kg payload, MMBC starts at â = 0 "
+                                     f"(seed {scenarios[0]['simulation']['seed']})", out / "fig2")
+    ms = [r.metrics() for r in results]
+    rms = np.array([[_j2(m, c, "rms_error_deg") for c in ("mmbc", "smbc-informed", "smbc")] for m in ms])
+    peak = np.array([[_j2(m, c, "peak_abs_error_deg") for c in ("mmbc", "smbc-informed")] for m in ms])
+    final = np.array([[abs(_j2(m, c, "final_error_deg")) for c in ("mmbc", "smbc-informed")] for m in ms])
+    locks = [m["controllers"]["mmbc"]["payload_estimate_kg"]["lock_time_s"] for m in ms]
+    worst_lock = None if any(x is None for x in locks) else max(locks)
+    r_inf, r_smbc = rms[:, 0] / rms[:, 1], rms[:, 0] / rms[:, 2]
+    n = len(ms)
+    claims = [
+        Claim("fig2", "the Δ-MMAE locked onto a payload estimate by 0.4 seconds",
+              f"estimate within {LOCK_TOLERANCE_KG} kg of 2.3 kg from {_fmt(worst_lock, ' s')} on "
+              f"(worst of {n} seeds)", worst_lock is not None and worst_lock <= 0.4),
+        Claim("fig2", "peak tracking and final position errors of the MMBC very close to the informed SMBC",
+              f"joint-2 peak {peak[:, 0].mean():.4f} vs {peak[:, 1].mean():.4f} deg, final abs "
+              f"{final[:, 0].mean():.4f} vs {final[:, 1].mean():.4f} deg (mean of {n} seeds)",
+              bool(np.all(peak[:, 0] <= 1.5 * peak[:, 1]) and np.all(final[:, 0] <= final[:, 1] + 0.01))),
+        Claim("fig2", "a significant improvement over the SMBC without payload information",
+              f"joint-2 RMS: MMBC / SMBC(â = 0) = {r_smbc.mean():.3f} (worst {r_smbc.max():.3f}); "
+              f"MMBC / informed = {r_inf.mean():.2f} (worst {r_inf.max():.2f})",
+              bool(np.all(r_smbc <= 0.3) and np.all(r_inf <= 1.5))),
+    ]
+    table = _controller_table(results)
+    files.append(_summary(out, "Figure 2: trajectory 1 with a 2.3 kg payload",
+                          f"`mmbc reproduce fig2`: {n} seed(s) from {scenarios[0]['simulation']['seed']}; the figure "
+                          "shows the first.  Errors e = q_d − q; means over seeds.", table, claims))
+    return StudyOutput("fig2", table, claims, files)
+
+
+def _ensemble(name: str, sweep_file: str, out: Path, model: Model, seeds: int, quick: bool,
+              progress: bool) -> list[tuple[Case, Result]]:
+    _, cases = load_sweep(scenario_file(sweep_file), seeds=seeds, quick=quick)
+    done = _run_cases(cases, model, name, progress)
+    for case, result in done:
+        result.write(out / "runs" / case.id)
+    index = [{"id": c.id, **{k: v for k, v in c.labels.items() if k != "trajectory"},
+              **({"move": _move_name(c.labels["trajectory"])} if "trajectory" in c.labels else {})} for c, _ in done]
+    write_atomic(out / "runs" / "index.json", (json.dumps(index, indent=2) + "\n").encode())
+    return done
+
+
+def fig3(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
+    done = _ensemble("fig3", "fig3.toml", out, model, seeds, quick, progress)
+    t = done[0][1].runs["mmbc"].t
+    inf = np.array([figures.run_error_deg(r.runs["smbc-informed"], JOINT) for _, r in done])
+    mm = np.array([figures.run_error_deg(r.runs["mmbc"], JOINT) for _, r in done])
+    payloads = sorted({c.labels["payload.mass_kg"] for c, _ in done})
+    n_seeds = len({c.labels["seed"] for c, _ in done})
+    files = figures.ensemble_figure(t, inf, mm, f"Figure 3: trajectory 1 over the payload ensemble "
+                                    f"({', '.join(f'{p:g}' for p in payloads)} kg × {n_seeds} seeds)", out / "fig3")
+    lines = ["| payload (kg) | " + " | ".join(f"{c} RMS / peak (deg)" for c in ("mmbc", "smbc-informed", "smbc"))
+             + " | MMBC final â (kg) |", "|---|---|---|---|---|"]
+    for p in payloads:
+        ms = [r.metrics() for c, r in done if c.labels["payload.mass_kg"] == p]
+        cells = [f"{np.mean([_j2(m, c, 'rms_error_deg') for m in ms]):.4f} / "
+                 f"{np.mean([_j2(m, c, 'peak_abs_error_deg') for m in ms]):.4f}" for c in ("mmbc", "smbc-informed", "smbc")]
+        a_final = np.mean([m["controllers"]["mmbc"]["payload_estimate_kg"]["final"] for m in ms])
+        lines.append(f"| {p:g} | " + " | ".join(cells) + f" | {a_final:.3f} |")
+    table = "\n".join(lines)
+    gap, sigma = np.abs(mm.mean(axis=0) - inf.mean(axis=0)), mm.std(axis=0)
+    within = gap <= sigma + 1e-12
+    rms_m = np.sqrt((mm**2).mean(axis=1))
+    rms_i = np.sqrt((inf**2).mean(axis=1))
+    claims = [
+        Claim("fig3", "MMBC error was always within one standard deviation (σ) of the ideal",
+              f"abs(mean MMBC − mean informed) ≤ σ(MMBC) at {100 * within.mean():.1f} % of the {len(t)} samples; "
+              f"largest gap {gap.max():.4f} deg where σ = {sigma[np.argmax(gap)]:.4f} deg", bool(within.all())),
+        Claim("fig3", "the differences between the two algorithms were minimal (payload invariant tracking)",
+              f"joint-2 RMS over the ensemble: MMBC {rms_m.mean():.4f} ± {rms_m.std():.4f} deg, informed "
+              f"{rms_i.mean():.4f} ± {rms_i.std():.4f} deg", bool(abs(rms_m.mean() - rms_i.mean()) <= rms_m.std()
+                                                                    + rms_i.std())),
+    ]
+    files.append(_summary(out, "Figure 3: payload ensemble", f"`mmbc reproduce fig3`: sweep `fig3.toml`, "
+                          f"{len(done)} runs ({len(payloads)} payloads × {n_seeds} seeds); per-run JSON/CSV in "
+                          "`runs/<case id>/`, listed in `runs/index.json`.  Means over seeds.", table, claims))
+    return StudyOutput("fig3", table, claims, files)
+
+
+def fig4(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
+    base = load_scenario(scenario_file("fig4.toml"))
+    scenarios = _seeded(base, 1 if quick else seeds)
+    results = [simulate(s, model=model) for s in tqdm(scenarios, desc="fig4", disable=not progress, leave=False)]
+    files = _write_run(out, results[0])
+    for s, r in zip(scenarios[1:], results[1:]):
+        files += _write_run(out / "seeds" / f"seed-{s['simulation']['seed']}", r)
+    drop = base["payload"]["events"][0]["time_s"]
+    files += figures.tracking_figure(results[0], f"Figure 4: trajectory 1, 2.3 kg dropped at {drop:g} s "
+                                     f"(seed {scenarios[0]['simulation']['seed']})", out / "fig4")
+    acq, rec, ratio = [], [], []
+    for r in results:
+        run = r.runs["mmbc"]
+        before = run.t < drop
+        miss = np.abs(run.payload_estimate[before] - run.payload_true[before]) > LOCK_TOLERANCE_KG
+        acq.append(None if miss[-1] else float(run.t[before][np.flatnonzero(miss)[-1] + 1]) if miss.any() else 0.0)
+        rec.append(r.metrics()["controllers"]["mmbc"]["events"][0]["recovery_time_s"])
+        m = r.metrics()
+        ratio.append(_j2(m, "mmbc", "rms_error_deg") / _j2(m, "smbc-informed", "rms_error_deg"))
+    worst_acq = None if None in acq else max(acq)  # type: ignore[type-var]
+    worst_rec = None if None in rec else max(rec)  # type: ignore[type-var]
+    claims = [Claim("fig4", "the MMBC rapidly adapted to both payload changes",
+                    f"pick-up: within {LOCK_TOLERANCE_KG} kg from {_fmt(worst_acq, ' s')}; drop: within "
+                    f"{LOCK_TOLERANCE_KG} kg {_fmt(worst_rec, ' s')} after it (worst of {len(results)} seeds)",
+                    worst_acq is not None and worst_acq <= 0.4 and worst_rec is not None and worst_rec <= 0.3),
+              Claim("fig4", "maintaining excellent tracking performance",
+                    f"joint-2 RMS MMBC / informed = {np.mean(ratio):.2f} (worst {np.max(ratio):.2f})",
+                    bool(np.max(ratio) <= 1.5))]
+    table = _controller_table(results)
+    files.append(_summary(out, "Figure 4: payload dropped at 0.6 s", f"`mmbc reproduce fig4`: {len(results)} seed(s); "
+                          "the figure shows the first.  Means over seeds.", table, claims))
+    return StudyOutput("fig4", table, claims, files)
+
+
+def _move_name(tr: dict) -> str:
+    return (f"{tuple(int(v) for v in tr['start_deg'])} → {tuple(int(v) for v in tr['end_deg'])} "
+            f"in {tr['duration_s']:g} s")
+
+
+def trajectories(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
+    done = _ensemble("trajectories", "trajectories.toml", out, model, seeds, quick, progress)
+    moves: dict[str, list[Result]] = {}
+    for case, r in done:
+        moves.setdefault(_move_name(case.labels["trajectory"]), []).append(r)
+    lines = ["| move (deg, paper angles) | MMBC RMS j1 / j2 / j3 (deg) | informed RMS j1 / j2 / j3 (deg) "
+             "| SMBC(â=0) RMS j2 (deg) | MMBC / informed, j2 (worst payload) |", "|---|---|---|---|---|"]
+    worst = []
+    names, mm_series, inf_series = [], [], []
+    for i, (move, rs) in enumerate(moves.items()):
+        ms = [r.metrics() for r in rs]
+
+        def rms(c: str, j: int, ms: list = ms) -> float:
+            return float(np.mean([m["controllers"][c]["joints"][j]["rms_error_deg"] for m in ms]))
+
+        by_pay: dict[float, list[float]] = {}
+        for r, m in zip(rs, ms):
+            by_pay.setdefault(r.scenario["payload"]["mass_kg"], []).append(
+                _j2(m, "mmbc", "rms_error_deg") / _j2(m, "smbc-informed", "rms_error_deg"))
+        w = max(np.mean(v) for v in by_pay.values())
+        worst.append(w)
+        lines.append(f"| {i + 1}: {move} | " + " / ".join(f"{rms('mmbc', j):.4f}" for j in range(3)) + " | "
+                     + " / ".join(f"{rms('smbc-informed', j):.4f}" for j in range(3))
+                     + f" | {rms('smbc', JOINT):.4f} | {np.mean([np.mean(v) for v in by_pay.values()]):.2f} "
+                     f"({w:.2f}) |")
+        names.append(f"move {i + 1}")
+        mm_series.append(rms("mmbc", JOINT))
+        inf_series.append(rms("smbc-informed", JOINT))
+    table = "\n".join(lines)
+    sc0 = done[0][1].scenario
+    files = figures.bar_figure(names, {figures.label("mmbc", sc0): mm_series,
+                                       figures.label("smbc-informed", sc0): inf_series}, "joint-2 RMS error (deg)",
+                               "Trajectory dependence: mean over the payload ensemble", out / "trajectories")
+    claims = [Claim("trajectories", "the dependence on payload was minimal, whatever the trajectory",
+                    f"MMBC joint-2 RMS / informed SMBC's, worst payload of each move: "
+                    f"{', '.join(f'{w:.2f}' for w in worst)}", bool(max(worst) <= 1.5))]
+    files.append(_summary(out, "Trajectory dependence", f"`mmbc reproduce trajectories`: sweep `trajectories.toml`, "
+                          f"{len(done)} runs.  RMS means over payloads and seeds.", table, claims))
+    return StudyOutput("trajectories", table, claims, files)
+
+
+def estimators(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
+    """The estimator's design choices, each measured on the payload ensemble and the drop."""
+    _, ensemble = load_sweep(scenario_file("fig3.toml"), seeds=min(seeds, 2), quick=quick)
+    drop = load_scenario(scenario_file("fig4.toml"))
+    lines = ["| estimator variant | MMBC / informed joint-2 RMS, ensemble mean (worst) | lock time, 2.3 kg (s) "
+             "| drop recovery (s) | final â error, ensemble mean abs (kg) |", "|---|---|---|---|---|"]
+    rows = {}
+    for name, ov in tqdm(ESTIMATOR_VARIANTS.items(), desc="estimators", disable=not progress, leave=False):
+        ratios, a_err = [], []
+        for case in ensemble:
+            m = simulate(load_scenario(set_dotted(case.scenario, ov)), model=model).metrics()
+            ratios.append(_j2(m, "mmbc", "rms_error_deg") / _j2(m, "smbc-informed", "rms_error_deg"))
+            a_err.append(abs(m["controllers"]["mmbc"]["payload_estimate_kg"]["final"]
+                             - case.scenario["payload"]["mass_kg"]))
+        f2 = simulate(load_scenario(set_dotted(load_scenario(scenario_file("fig2.toml")), ov)), model=model).metrics()
+        f4 = simulate(load_scenario(set_dotted(drop, ov)), model=model).metrics()
+        lock = f2["controllers"]["mmbc"]["payload_estimate_kg"]["lock_time_s"]
+        rec = f4["controllers"]["mmbc"]["events"][0]["recovery_time_s"]
+        rows[name] = (float(np.mean(ratios)), float(np.max(ratios)), lock, rec, float(np.mean(a_err)))
+        lines.append(f"| {name} | {np.mean(ratios):.2f} ({np.max(ratios):.2f}) | {_fmt(lock)} | {_fmt(rec)} "
+                     f"| {np.mean(a_err):.3f} |")
+    table = "\n".join(lines)
+    best = min(rows, key=lambda k: rows[k][0])
+    claims = [Claim("estimators", "(not a claim of the paper) the default estimator is the best variant measured",
+                    f"lowest ensemble-mean RMS ratio: {best} ({rows[best][0]:.2f})", best == "default")]
+    intro = (f"`mmbc reproduce estimators`: each variant overrides the default `[estimator]` table; ensemble = "
+             f"`fig3.toml` with {len({c.labels['seed'] for c in ensemble})} seed(s) ({len(ensemble)} runs), lock time "
+             "on `fig2.toml`, recovery on `fig4.toml`, seed 0.")
+    return StudyOutput("estimators", table, claims, [_summary(out, "Estimator variants", intro, table, claims)])
+
+
+RUNNERS: dict[str, Callable[..., StudyOutput]] = {"fig2": fig2, "fig3": fig3, "fig4": fig4,
+                                                  "trajectories": trajectories, "estimators": estimators}
+
+
+def reproduce(which: str, out: Path, seeds: int = 5, quick: bool = False, progress: bool = True) -> list[StudyOutput]:
+    """Run the studies named by ``which`` (one of STUDIES or ``all``) into ``out/<study>/``."""
+    model = load_model("puma560")
+    names = STUDIES if which == "all" else (which,)
+    outputs = []
+    for name in tqdm(names, desc="studies", disable=not progress or len(names) == 1):
+        outputs.append(RUNNERS[name](Path(out) / name, model, seeds, quick, progress))
+    return outputs
+
+
+def claims_table(outputs: list[StudyOutput]) -> str:
+    lines = ["| study | paper's claim | measured | holds |", "|---|---|---|---|"]
+    for o in outputs:
+        lines += [f"| {c.study} | {c.paper} | {c.measured} | {'yes' if c.holds else 'no'} |" for c in o.claims]
+    return "\n".join(lines)
