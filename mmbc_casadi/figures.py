@@ -11,11 +11,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from .closed_loop import Result, Run  # noqa: E402
-from .codegen import write_atomic  # noqa: E402
+from .closed_loop import Result, Run
+from .codegen import write_atomic
 
 STYLE = {
     "smbc-informed": {"color": "black", "linestyle": "-", "linewidth": 1.6},

@@ -169,7 +169,8 @@ def fig3(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> St
     for p in payloads:
         ms = [r.metrics() for c, r in done if c.labels["payload.mass_kg"] == p]
         cells = [f"{np.mean([_j2(m, c, 'rms_error_deg') for m in ms]):.4f} / "
-                 f"{np.mean([_j2(m, c, 'peak_abs_error_deg') for m in ms]):.4f}" for c in ("mmbc", "smbc-informed", "smbc")]
+                 f"{np.mean([_j2(m, c, 'peak_abs_error_deg') for m in ms]):.4f}"
+                 for c in ("mmbc", "smbc-informed", "smbc")]
         a_final = np.mean([m["controllers"]["mmbc"]["payload_estimate_kg"]["final"] for m in ms])
         lines.append(f"| {p:g} | " + " | ".join(cells) + f" | {a_final:.3f} |")
     table = "\n".join(lines)
