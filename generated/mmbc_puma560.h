@@ -322,7 +322,7 @@ int plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz
 #define plant_step_SZ_ARG 10
 #define plant_step_SZ_RES 2
 #define plant_step_SZ_IW 0
-#define plant_step_SZ_W 323
+#define plant_step_SZ_W 135
 int payload_position(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int payload_position_checkout(void);
 void payload_position_release(int mem);

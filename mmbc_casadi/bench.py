@@ -14,7 +14,6 @@ import subprocess
 import tempfile
 import time
 from collections.abc import Callable
-from importlib import resources
 from pathlib import Path
 
 import casadi as ca
@@ -54,14 +53,14 @@ def c_kernel_times(min_seconds: float = 0.2) -> dict[str, float]:
     cc = compiler.find_compiler()
     if cc is None:
         return {}
-    gen = resources.files("mmbc_casadi._generated")
+    gen = codegen.shipped("_generated", "generated")
     base = codegen.c_basename(params)
     with tempfile.TemporaryDirectory() as tmp:
         t = Path(tmp)
         (t / "kernel.c").write_bytes(gen.joinpath(f"{base}.c").read_bytes())
         (t / "kernel_header.h").write_bytes(gen.joinpath(f"{base}.h").read_bytes())
         (t / "kernel_list.h").write_text("".join(f"X({k.name})\n" for k in KERNELS))
-        (t / "bench.c").write_bytes(resources.files("mmbc_casadi._csrc").joinpath("bench_kernels.c").read_bytes())
+        (t / "bench.c").write_bytes(codegen.shipped("_csrc", "codegen").joinpath("bench_kernels.c").read_bytes())
         flags = [f for f in compiler.compiler_flags() if f not in ("-shared", "-fPIC")]
         cmd = [*shlex.split(cc), *flags, "-I", tmp, str(t / "bench.c"), str(t / "kernel.c"),
                "-o", str(t / "bench"), "-lm"]

@@ -114,7 +114,7 @@ def _generated_files(params: ArmParams) -> tuple[bytes, dict]:
     base = codegen.c_basename(params)
     want = codegen.inputs_hash(params)
     if params.name in BUILTIN_MODELS and params.source_text == _builtin_text(params.name):
-        pkg = resources.files("mmbc_casadi._generated")
+        pkg = codegen.shipped("_generated", "generated")
         try:
             manifest = json.loads(pkg.joinpath("manifest.json").read_text("utf-8"))
             source = pkg.joinpath(f"{base}.c").read_bytes()

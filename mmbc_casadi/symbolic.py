@@ -1,16 +1,18 @@
 """The arm's equations of motion written symbolically in CasADi SX.
 
-Everything the estimator and the simulator need is derived from this one model.
-Conventions: ``q`` are the paper's joint angles (rad); the DH angles are
-``q_dh = paper_sign * q + paper_offset`` and generalised forces map back with
-``paper_sign`` (the map is its own inverse for signs of +-1).  The payload is a
-point mass ``a`` (kg) fixed at ``ArmParams.payload_offset_m`` in the payload link's
-DH frame.  Equation (1) of the paper in these names::
+Everything the estimator and the simulator need is derived from this one model, built by
+the recursive Newton-Euler algorithm on a serial standard-DH arm (Luh, Walker & Paul),
+evaluated on symbols: its expressions are several times smaller than the Lagrangian
+form's (the tests check both agree).  Conventions: ``q`` are the paper's joint angles
+(rad); the DH angles are ``q_dh = paper_sign * q + paper_offset`` and joint torques map back
+with ``paper_sign``.  The payload is a point mass ``a`` (kg) fixed at
+``ArmParams.payload_offset_m`` in the payload link's DH frame.  Eq. (1) of the paper::
 
     tau = M(q; a) qdd + c(q, qdot; a) + g(q; a) + friction(qdot)
 
 with ``M`` including the reflected motor inertia N^2 M = Jm G^2 and ``c`` the
 Coriolis/centripetal vector C(q, qdot) qdot.  ``M`` and ``c + g`` are affine in ``a``.
+Gravity acts along -z of the base frame.
 """
 
 from __future__ import annotations
@@ -26,8 +28,7 @@ def _dh(theta: ca.SX, d: float, a: float, alpha: float) -> ca.SX:
     """Standard DH transform Rz(theta) Tz(d) Tx(a) Rx(alpha)."""
     ct, st = ca.cos(theta), ca.sin(theta)
     ca_, sa = float(ca.cos(alpha)), float(ca.sin(alpha))
-    # Round exact zeros so that alpha = +-90 deg gives a sparse, exact transform.
-    ca_ = 0.0 if abs(ca_) < 1e-15 else ca_
+    ca_ = 0.0 if abs(ca_) < 1e-15 else ca_  # exact zeros for alpha = +-90 deg: sparser expressions
     sa = 0.0 if abs(sa) < 1e-15 else sa
     return ca.vertcat(
         ca.horzcat(ct, -st * ca_, st * sa, a * ct),
@@ -55,41 +56,86 @@ class SymbolicArm:
     friction_scale: ca.SX
     frames: list[ca.SX]  # base -> DH frame i, i = 1..n (4x4)
     payload_position: ca.SX  # base frame (m)
-    mass_matrix0: ca.SX  # without payload, with motor inertia
-    mass_matrix_p: ca.SX  # per kg of payload
-    coriolis0: ca.SX
-    coriolis_p: ca.SX
-    gravity0: ca.SX
-    gravity_p: ca.SX
+    _rot: list[ca.SX]  # rotation of DH frame i in frame i-1
+    _pstar: list[ca.SX]  # origin of frame i from frame i-1, in frame i
     friction: ca.SX  # of qd, scaled by friction_scale
 
     @property
     def n(self) -> int:
         return self.params.dof
 
+    def rne(self, qd: ca.SX, qdd: ca.SX, gravity: bool) -> ca.SX:
+        """Link torques (paper convention) of the rigid bodies and payload, no motors, no friction."""
+        p, n = self.params, self.n
+        sign = ca.DM(p.paper_sign)
+        thd, thdd = sign * qd, sign * qdd
+        z0 = ca.DM([0.0, 0.0, 1.0])
+        bodies = [[(j.mass_kg, ca.DM(j.com_m), _inertia(j.inertia_kg_m2))] for j in p.joints]
+        bodies[p.payload_link - 1].append((self.payload, ca.DM(p.payload_offset_m), None))
+        w, wd = ca.SX.zeros(3), ca.SX.zeros(3)
+        vd = ca.DM([0.0, 0.0, p.gravity_m_s2 if gravity else 0.0])  # base acceleration standing in for gravity
+        forces, moments = [], []
+        for i in range(n):
+            rt = self._rot[i].T
+            wd = ca.mtimes(rt, wd + z0 * thdd[i] + ca.cross(w, z0 * thd[i]))
+            w = ca.mtimes(rt, w + z0 * thd[i])
+            vd = ca.mtimes(rt, vd) + ca.cross(wd, self._pstar[i]) + ca.cross(w, ca.cross(w, self._pstar[i]))
+            f_tot, n_tot = 0, 0
+            for mass, r, inertia in bodies[i]:
+                f = mass * (vd + ca.cross(wd, r) + ca.cross(w, ca.cross(w, r)))
+                f_tot = f_tot + f
+                n_tot = n_tot + ca.cross(self._pstar[i] + r, f)
+                if inertia is not None:
+                    n_tot = n_tot + ca.mtimes(inertia, wd) + ca.cross(w, ca.mtimes(inertia, w))
+            forces.append(f_tot)
+            moments.append(n_tot)  # about the origin of frame i-1, in frame i
+        tau = []
+        f_next, n_next = ca.SX.zeros(3), ca.SX.zeros(3)
+        for i in reversed(range(n)):
+            r_next = self._rot[i + 1] if i + 1 < n else ca.SX.eye(3)
+            fi = forces[i] + ca.mtimes(r_next, f_next)
+            ni = moments[i] + ca.mtimes(r_next, n_next) + ca.cross(self._pstar[i], ca.mtimes(r_next, f_next))
+            tau.insert(0, ca.dot(ni, ca.mtimes(self._rot[i].T, z0)))
+            f_next, n_next = fi, ni
+        return sign * ca.vertcat(*tau)
+
+    @property
+    def reflected_inertia(self) -> ca.DM:
+        return ca.DM(self.params.array("reflected_inertia"))
+
     @property
     def mass_matrix(self) -> ca.SX:
-        return self.mass_matrix0 + self.payload * self.mass_matrix_p
+        zero = ca.SX.zeros(self.n)
+        cols = [self.rne(zero, ca.DM(e), gravity=False) for e in ca.DM.eye(self.n).full()]
+        return ca.horzcat(*cols) + ca.diag(self.reflected_inertia)
 
     @property
     def coriolis(self) -> ca.SX:
-        return self.coriolis0 + self.payload * self.coriolis_p
+        return self.rne(self.qd, ca.SX.zeros(self.n), gravity=False)
 
     @property
     def gravity(self) -> ca.SX:
-        return self.gravity0 + self.payload * self.gravity_p
+        zero = ca.SX.zeros(self.n)
+        return self.rne(zero, zero, gravity=True)
+
+    def at_payload(self, expr: ca.SX, value: float) -> ca.SX:
+        return ca.substitute(expr, self.payload, ca.SX(value))
+
+    def split(self, expr: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """(expr at a = 0, d expr / d a): exact, since everything is affine in the payload."""
+        return self.at_payload(expr, 0.0), self.at_payload(expr, 1.0) - self.at_payload(expr, 0.0)
 
     def inverse_dynamics(self, qdd: ca.SX | None = None) -> ca.SX:
         qdd = self.qdd if qdd is None else qdd
-        return ca.mtimes(self.mass_matrix, qdd) + self.coriolis + self.gravity + self.friction
+        return self.rne(self.qd, qdd, gravity=True) + self.reflected_inertia * qdd + self.friction
 
     def forward_dynamics(self) -> ca.SX:
-        rhs = self.tau - self.coriolis - self.gravity - self.friction
-        return ca.solve(self.mass_matrix, rhs)
+        bias = self.rne(self.qd, ca.SX.zeros(self.n), gravity=True) + self.friction
+        return ca.solve(self.mass_matrix, self.tau - bias)
 
     def payload_regressor(self) -> ca.SX:
         """Y_p(q, qdot, qdd) = d tau / d a: torque per kg of payload (N m / kg)."""
-        return ca.mtimes(self.mass_matrix_p, self.qdd) + self.coriolis_p + self.gravity_p
+        return ca.jacobian(self.inverse_dynamics(), self.payload)
 
     def coriolis_matrix(self) -> ca.SX:
         """C(q, qdot) from the Christoffel symbols of M, so that Mdot - 2C is skew."""
@@ -98,55 +144,28 @@ class SymbolicArm:
         c = ca.SX.zeros(n, n)
         for k in range(n):
             for j in range(n):
-                expr = 0
-                for i in range(n):
-                    gamma = 0.5 * (dm[j][k, i] + dm[i][k, j] - dm[j][i, k])
-                    expr += gamma * qd[i]
-                c[k, j] = expr
+                c[k, j] = sum(0.5 * (dm[j][k, i] + dm[i][k, j] - dm[j][i, k]) * qd[i] for i in range(n))
         return c
 
 
-def _velocity_terms(m: ca.SX, q: ca.SX, qd: ca.SX) -> ca.SX:
-    """Coriolis/centripetal vector Mdot qdot - 1/2 d(qdot' M qdot)/dq."""
-    return ca.jtimes(ca.mtimes(m, qd), q, qd) - 0.5 * ca.gradient(ca.bilin(m, qd, qd), q)
-
-
 def build(params: ArmParams) -> SymbolicArm:
-    """Write the Lagrangian equations of motion of ``params`` in CasADi SX."""
+    """The symbolic model of ``params``."""
     n = params.dof
     q, qd, qdd, tau = (ca.SX.sym(s, n) for s in ("q", "qd", "qdd", "tau"))
     payload = ca.SX.sym("payload")
     friction_scale = ca.SX.sym("friction_scale")
-    sign = ca.DM(params.paper_sign)
-    q_dh = sign * q + ca.DM(params.paper_offset)
-    grav = ca.DM([0.0, 0.0, -params.gravity_m_s2])
+    q_dh = ca.DM(params.paper_sign) * q + ca.DM(params.paper_offset)
 
-    frames: list[ca.SX] = []
+    frames, rot, pstar = [], [], []
     t = ca.SX.eye(4)
     for i, joint in enumerate(params.joints):
-        t = ca.mtimes(t, _dh(q_dh[i], joint.d_m, joint.a_m, joint.alpha_rad))
+        a_i = _dh(q_dh[i], joint.d_m, joint.a_m, joint.alpha_rad)
+        rot.append(a_i[:3, :3])
+        pstar.append(ca.mtimes(a_i[:3, :3].T, a_i[:3, 3]))
+        t = ca.mtimes(t, a_i)
         frames.append(t)
-
-    def z_axis(i: int) -> ca.SX:  # joint i+1 rotates about z of frame i (base = frame 0)
-        return ca.DM([0, 0, 1]) if i == 0 else frames[i - 1][:3, 2]
-
-    m0 = ca.SX.zeros(n, n)
-    g0 = ca.SX.zeros(n, 1)
-    for i, joint in enumerate(params.joints):
-        rot, org = frames[i][:3, :3], frames[i][:3, 3]
-        p_com = org + ca.mtimes(rot, ca.DM(joint.com_m))
-        jv = ca.jacobian(p_com, q)
-        jw = ca.horzcat(*[z_axis(k) * params.paper_sign[k] if k <= i else ca.SX.zeros(3, 1) for k in range(n)])
-        inertia_base = ca.mtimes([rot, _inertia(joint.inertia_kg_m2), rot.T])
-        m0 += joint.mass_kg * ca.mtimes(jv.T, jv) + ca.mtimes([jw.T, inertia_base, jw])
-        g0 -= joint.mass_kg * ca.mtimes(jv.T, grav)  # torque that holds the arm against gravity
-    m0 += ca.diag(ca.DM(params.array("reflected_inertia")))
-
     link = params.payload_link - 1
     p_pay = frames[link][:3, 3] + ca.mtimes(frames[link][:3, :3], ca.DM(params.payload_offset_m))
-    jp = ca.jacobian(p_pay, q)
-    mp = ca.mtimes(jp.T, jp)
-    gp = -ca.mtimes(jp.T, grav)
 
     # Friction in the DH direction, mapped to the paper's joints: f = s * f_dh(s * qd).
     fr = []
@@ -158,12 +177,9 @@ def build(params: ArmParams) -> SymbolicArm:
         sig = ca.tanh(v / eps) if eps > 0 else ca.sign(v)
         coulomb = ca.if_else(v > 0, pos * sig, -neg * sig)  # pos for qdot > 0, neg (< 0) for qdot < 0
         fr.append(s * (joint.viscous_link * v + coulomb))
-    friction = friction_scale * ca.vertcat(*fr)
 
     return SymbolicArm(
-        params=params, q=q, qd=qd, qdd=qdd, tau=tau, payload=payload,
-        friction_scale=friction_scale, frames=frames, payload_position=p_pay,
-        mass_matrix0=m0, mass_matrix_p=mp,
-        coriolis0=_velocity_terms(m0, q, qd), coriolis_p=_velocity_terms(mp, q, qd),
-        gravity0=g0, gravity_p=gp, friction=friction,
+        params=params, q=q, qd=qd, qdd=qdd, tau=tau, payload=payload, friction_scale=friction_scale,
+        frames=frames, payload_position=p_pay, _rot=rot, _pstar=pstar,
+        friction=friction_scale * ca.vertcat(*fr),
     )

@@ -6,11 +6,13 @@ import csv
 import json
 import subprocess
 import sys
+import tempfile
 
 
-def mmbc(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "mmbc_casadi", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=600)
+def mmbc(*args):
+    """Run the CLI from outside the checkout, so the installed package is what runs."""
+    return subprocess.run([sys.executable, "-m", "mmbc_casadi", *args], capture_output=True, text=True,
+                          cwd=tempfile.gettempdir(), timeout=600)
 
 
 def test_simulate_writes_metrics_and_timeseries(tmp_path):

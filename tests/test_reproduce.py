@@ -23,7 +23,7 @@ def _finite(obj) -> bool:
 def test_reproduce_quick_writes_every_study(tmp_path):
     out = tmp_path / "results"
     res = subprocess.run([sys.executable, "-m", "mmbc_casadi", "reproduce", "--quick", "--no-progress",
-                          "--out", str(out)], capture_output=True, text=True, timeout=900)
+                          "--out", str(out)], capture_output=True, text=True, timeout=900, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert "| study | paper's claim | measured | holds |" in res.stdout
     for study in STUDIES:

@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import textwrap
 
 import numpy as np
@@ -32,7 +33,8 @@ def run_probe(env_extra: dict[str, str]) -> dict:
     import json
 
     env = {**os.environ, **env_extra}
-    proc = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True, env=env, timeout=300)
+    proc = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True, env=env, timeout=300,
+                          cwd=tempfile.gettempdir())  # not the checkout: test the installed package
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -103,7 +105,7 @@ def test_cache_path_that_cannot_be_created_is_bypassed(reference, tmp_path):
 def test_two_cold_processes_share_one_library(reference, tmp_path):
     env = {**os.environ, "MMBC_CACHE_DIR": str(tmp_path)}
     procs = [subprocess.Popen([sys.executable, "-c", PROBE], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                              text=True, env=env) for _ in range(2)]
+                              text=True, env=env, cwd=tempfile.gettempdir()) for _ in range(2)]
     outs = [p.communicate(timeout=600) for p in procs]
     import json
 

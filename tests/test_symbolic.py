@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import random_state
+from lagrangian import lagrangian_functions
 from oracle import mass_matrix as rne_mass_matrix
 from oracle import payload_position as fk_payload_position
 from oracle import potential, rne
@@ -38,6 +39,17 @@ def test_coriolis_gravity_and_inverse_dynamics_match_rne(model, params, states):
         tau = model.inverse_dynamics(q, qd, qdd, a, friction=False)
         _close(tau, rne(params, q, qd, qdd, a), 1e-10)
         _close(model.inverse_dynamics(q, qd, qdd, a) - tau, model.friction(qd), 1e-12)
+
+
+def test_newton_euler_model_matches_the_lagrangian(model, params, states):
+    """The product's recursive Newton-Euler model against the energy-based Lagrangian form."""
+    lag = lagrangian_functions(params)
+    for s in states:
+        q, qd, a = s["q"], s["qdot"], s["payload"]
+        m, c, g = (np.array(v).squeeze() for v in lag(q, qd, a))
+        _close(model.mass_matrix(q, a), m, 1e-10)
+        _close(model.coriolis(q, qd, a), c, 1e-10)
+        _close(model.gravity(q, a), g, 1e-10)
 
 
 def test_mass_matrix_symmetric_positive_definite(model, states):
