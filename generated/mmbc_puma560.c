@@ -11422,7 +11422,7 @@ CASADI_SYMBOL_EXPORT int transition_work_bytes(casadi_int *sz_arg, casadi_int* s
   return 0;
 }
 
-/* filter_step:(xhat[6],P[6x6],z[3],q[3],qd[3],tau[3],payload,friction_scale,kp[3],kv[3],qw[3],dt,r_var[3],yp[3],mismatch)->(xhat_new[6],P_new[6x6],residual[3],loglik,whitened[3],dz_da[3]) */
+/* filter_step:(xhat[6],P[6x6],z[3],q[3],qd[3],tau[3],payload,friction_scale,kp[3],kv[3],qw[3],dt,r_var[3],yp[3],mismatch)->(xhat_new[6],P_new[6x6],residual[3],loglik,whitened[3],dz_da[3],mahalanobis,score) */
 static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -15700,10 +15700,10 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a150=(a150*a127);
   a166=(a166+a150);
   a175=log(a175);
-  a166=(a166+a175);
-  a175=5.5136311992280360e+00;
-  a166=(a166+a175);
-  a132=(a132*a166);
+  a175=(a166+a175);
+  a150=5.5136311992280360e+00;
+  a175=(a175+a150);
+  a132=(a132*a175);
   if (res[3]!=0) res[3][0]=a132;
   if (res[4]!=0) res[4][0]=a086;
   if (res[4]!=0) res[4][1]=a107;
@@ -15713,22 +15713,30 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a044=(a044-a164);
   a143=(a143*a016);
   a044=(a044-a143);
-  a044=(-a044);
-  if (res[5]!=0) res[5][0]=a044;
+  a143=(-a044);
+  if (res[5]!=0) res[5][0]=a143;
   a081=(a081*a038);
   a106=(a106*a161);
   a081=(a081+a106);
   a087=(a087*a016);
   a081=(a081-a087);
-  a081=(-a081);
-  if (res[5]!=0) res[5][1]=a081;
+  a087=(-a081);
+  if (res[5]!=0) res[5][1]=a087;
   a003=(a003*a038);
   a027=(a027*a161);
   a003=(a003-a027);
   a152=(a152*a016);
   a003=(a003+a152);
-  a003=(-a003);
-  if (res[5]!=0) res[5][2]=a003;
+  a152=(-a003);
+  if (res[5]!=0) res[5][2]=a152;
+  if (res[6]!=0) res[6][0]=a166;
+  a044=(a044*a086);
+  a081=(a081*a107);
+  a044=(a044+a081);
+  a003=(a003*a127);
+  a044=(a044+a003);
+  a044=(-a044);
+  if (res[7]!=0) res[7][0]=a044;
   return 0;
 }
 
@@ -15751,7 +15759,7 @@ CASADI_SYMBOL_EXPORT void filter_step_decref(void) {
 
 CASADI_SYMBOL_EXPORT casadi_int filter_step_n_in(void) { return 15;}
 
-CASADI_SYMBOL_EXPORT casadi_int filter_step_n_out(void) { return 6;}
+CASADI_SYMBOL_EXPORT casadi_int filter_step_n_out(void) { return 8;}
 
 CASADI_SYMBOL_EXPORT casadi_real filter_step_default_in(casadi_int i) {
   switch (i) {
@@ -15788,6 +15796,8 @@ CASADI_SYMBOL_EXPORT const char* filter_step_name_out(casadi_int i) {
     case 3: return "loglik";
     case 4: return "whitened";
     case 5: return "dz_da";
+    case 6: return "mahalanobis";
+    case 7: return "score";
     default: return 0;
   }
 }
@@ -15821,13 +15831,15 @@ CASADI_SYMBOL_EXPORT const casadi_int* filter_step_sparsity_out(casadi_int i) {
     case 3: return casadi_s1;
     case 4: return casadi_s0;
     case 5: return casadi_s0;
+    case 6: return casadi_s1;
+    case 7: return casadi_s1;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT int filter_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 15;
-  if (sz_res) *sz_res = 6;
+  if (sz_res) *sz_res = 8;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
   return 0;
@@ -15835,7 +15847,7 @@ CASADI_SYMBOL_EXPORT int filter_step_work(casadi_int *sz_arg, casadi_int* sz_res
 
 CASADI_SYMBOL_EXPORT int filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 15*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 6*sizeof(casadi_real*);
+  if (sz_res) *sz_res = 8*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;

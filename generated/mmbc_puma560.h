@@ -266,7 +266,7 @@ const casadi_int* filter_step_sparsity_out(casadi_int i);
 int filter_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define filter_step_SZ_ARG 15
-#define filter_step_SZ_RES 6
+#define filter_step_SZ_RES 8
 #define filter_step_SZ_IW 0
 #define filter_step_SZ_W 0
 int control_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);

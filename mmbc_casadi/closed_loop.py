@@ -135,20 +135,18 @@ def payload_schedule(scenario: Mapping[str, Any], t: np.ndarray) -> np.ndarray:
     return mass
 
 
-def check_torque_feasible(model: Model, scenario: Mapping[str, Any], traj: Trajectory, t: np.ndarray) -> None:
+def check_torque_feasible(model: Model, scenario: Mapping[str, Any], t: np.ndarray, q: np.ndarray, qd: np.ndarray,
+                          qdd: np.ndarray) -> None:
     """Reject a trajectory whose inverse dynamics exceed a joint's torque limit (heaviest payload)."""
     a = max([scenario["payload"]["mass_kg"]] + [e["mass_kg"] for e in scenario["payload"]["events"]])
     limit = model.params.array("torque_limit_nm")
-    fric = scenario["simulation"]["friction"]
-    for ti in t:
-        q, qd, qdd = traj.sample(float(ti))
-        tau = model.inverse_dynamics(q, qd, qdd, a, friction=fric)
-        over = np.flatnonzero(np.abs(tau) > limit)
-        if len(over):
-            i = int(over[0])
-            raise ValidationError("trajectory", f"joint {i + 1} needs {abs(tau[i]):.1f} N m at t = {ti:.3f} s with "
-                                  f"{a:g} kg, above its limit of {limit[i]:g} N m; "
-                                  "slow the move or lighten the payload")
+    (tau,) = model.along("inverse_dynamics", q=q, qdot=qd, qddot=qdd, payload=a,
+                         friction=scenario["simulation"]["friction"])
+    over = np.argwhere(np.abs(tau) > limit)
+    if len(over):
+        k, i = (int(v) for v in over[0])
+        raise ValidationError("trajectory", f"joint {i + 1} needs {abs(tau[k, i]):.1f} N m at t = {t[k]:.3f} s with "
+                              f"{a:g} kg, above its limit of {limit[i]:g} N m; slow the move or lighten the payload")
 
 
 def simulate(scenario: Mapping[str, Any] | str | Path | None = None, model: Model | None = None,
@@ -169,7 +167,7 @@ def simulate(scenario: Mapping[str, Any] | str | Path | None = None, model: Mode
     traj = Trajectory(np.radians(sc["trajectory"]["start_deg"]), np.radians(sc["trajectory"]["end_deg"]),
                       sc["trajectory"]["duration_s"], sc["trajectory"]["profile"])
     q_des, qd_des, qdd_des = traj.table(t)
-    check_torque_feasible(model, sc, traj, t)
+    check_torque_feasible(model, sc, t, q_des, qd_des, qdd_des)
     gains = design_gains(model, q_des, ctl["natural_frequency_rad_s"], ctl["damping_ratio"])
     truth = payload_schedule(sc, t)
     result = Result(sc, gains)
@@ -180,6 +178,9 @@ def simulate(scenario: Mapping[str, Any] | str | Path | None = None, model: Mode
 
 def _check_diverged(name: str, t: float, x: np.ndarray, q_des: np.ndarray, n: int) -> None:
     """Stop with a SimulationError naming the time and the cause when the loop runs away."""
+    xs, qs = x.tolist(), q_des.tolist()
+    if max(abs(v) for v in xs[n:]) < MAX_JOINT_SPEED and max(abs(a - b) for a, b in zip(qs, xs)) < MAX_TRACKING_ERROR:
+        return  # the usual case; NaN fails both comparisons and falls through
     err = np.abs(q_des - x[:n])
     cause = None
     if not np.all(np.isfinite(x)):
@@ -199,10 +200,12 @@ def _is_resolved(s: Mapping[str, Any]) -> bool:
 
 def _run_one(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t: np.ndarray, q_des: np.ndarray,
              qd_des: np.ndarray, qdd_des: np.ndarray, truth: np.ndarray, dt: float) -> Run:
+    """One controller over the whole run.  The loop allocates almost nothing: buffers are swapped."""
     sim, ctl, est = sc["simulation"], sc["controller"], sc["estimator"]
     n, steps = model.n, len(t) - 1
     rng = np.random.default_rng(sim["seed"])
-    plant = Plant(model, q_des[0], dt, sim["substeps"], sim["friction"], sim["torque_noise"], sim["quantization"], rng)
+    plant = Plant(model, q_des[0], dt, sim["substeps"], sim["friction"], sim["torque_noise"], sim["quantization"],
+                  rng, steps)
     law = ControlLaw(model, gains, sim["friction"])
     bank = None
     if name == "mmbc":
@@ -211,32 +214,40 @@ def _run_one(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t: np
                          est["model_payload"], est["estimate"], est["likelihood_memory_s"])
     q_log, tau_log, a_log = np.zeros((steps + 1, n)), np.zeros((steps + 1, n)), np.zeros(steps + 1)
     p_log = np.zeros((steps + 1, len(est["bank_kg"]))) if bank else None
-    limit = model.params.array("torque_limit_nm")
-    q_prev = plant.measure()
-    qd_est = np.zeros(n)
+    limit_arr = model.params.array("torque_limit_nm")
+    limit = limit_arr.tolist()
+    q_meas, q_prev = np.zeros(n), plant.measure()
+    qd_est, qd_new = np.zeros(n), np.zeros(n)
+    z = np.zeros(n)
     tau_prev = np.zeros(n)
     a_hat = ctl["initial_estimate_kg"] if bank else ctl["fixed_estimate_kg"]
+    informed = name == "smbc-informed"
     saturated = 0
     for k in range(steps + 1):
-        q_meas = plant.measure()
+        plant.measure(q_meas)
         if k > 0:
-            qd_new = (q_meas - q_prev) / dt
+            np.subtract(q_meas, q_prev, out=qd_new)
+            qd_new /= dt
             if bank is not None:
-                a_hat = bank.update(t[k], q_meas - q_des[k], q_prev, qd_est, tau_prev, qdd_des[k - 1])
-            qd_est = qd_new
-        if name == "smbc-informed":
+                np.subtract(q_meas, q_des[k], out=z)
+                a_hat = bank.update(t[k], z, q_prev, qd_est, tau_prev, qdd_des[k - 1])
+                p_log[k] = bank.probabilities  # type: ignore[index]
+            qd_est, qd_new = qd_new, qd_est
+        if informed:
             a_hat = truth[k]
         q_log[k] = plant.q
         a_log[k] = a_hat
-        if p_log is not None and bank is not None:
-            p_log[k] = bank.probabilities
         tau = law(q_meas, qd_est, q_des[k], qd_des[k], qdd_des[k], a_hat)
-        tau_log[k] = np.clip(tau, -limit, limit)
-        saturated += bool(np.any(np.abs(tau) > limit))
+        if any(abs(v) > lim for v, lim in zip(tau.tolist(), limit)):
+            saturated += 1
         if k == steps:
+            np.clip(tau, -limit_arr, limit_arr, out=tau_log[k])
             break
         plant.step(tau, truth[k])
+        tau_log[k] = plant.applied
         _check_diverged(name, t[k + 1], plant.x, q_des[k + 1], n)
-        q_prev = q_meas
-        tau_prev = plant.applied.copy()
+        q_prev, q_meas = q_meas, q_prev
+        tau_prev[:] = plant.applied
+    if p_log is not None:
+        p_log[0] = 1.0 / p_log.shape[1]
     return Run(name, t, q_log, q_des, tau_log, truth, a_log, p_log, saturated)

@@ -27,8 +27,8 @@ class Gains:
 
 def design_gains(model: Model, q_path: np.ndarray, natural_frequency: float, damping_ratio: float) -> Gains:
     """PD gains for ``natural_frequency`` (rad/s) and ``damping_ratio`` at the minimal inertia on ``q_path``."""
-    diag = np.array([np.diag(model.mass_matrix(q, 0.0)) for q in q_path])
-    j_min = diag.min(axis=0)
+    (m,) = model.along("mass_matrix", q=np.asarray(q_path), payload=0.0)
+    j_min = np.diagonal(m, axis1=1, axis2=2).min(axis=0)
     return Gains(kp=natural_frequency**2 * j_min, kv=2 * damping_ratio * natural_frequency * j_min, j_min=j_min)
 
 

@@ -33,6 +33,8 @@ Readings of the hypotheses:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .controller import Gains
@@ -53,35 +55,68 @@ class DeltaMMAE:
         self.reading, self.direction, self.forcing = reading, direction, forcing
         self.model_payload, self.estimate_rule = model_payload, estimate
         self.memory = float(np.exp(-dt / likelihood_memory_s))
-        self.support = np.zeros(self.K)  # S_j of the interpolated estimate
-        self._map = -1
-        # least-squares quadratic through K points: coefficients = _fit @ S
-        self._fit = np.linalg.pinv(np.vander(self.bank, 3)) if self.K >= 3 else None
         self.max_kg = model.params.payload_max_kg
         self.estimate = float(initial_estimate)
         self.sign = 1.0
-        self.xhat = np.zeros((self.K, 2 * n))
-        self.P = np.zeros((self.K, 2 * n, 2 * n))
-        self.log_p = np.full(self.K, -np.log(self.K))
-        self.probabilities = np.full(self.K, 1.0 / self.K)
-        self.loglik = np.zeros(self.K)
-        self.residuals = np.zeros((self.K, n))
-        self._score = np.zeros(self.K)
-        self.mahalanobis = np.zeros(self.K)
-        self.mahalanobis = np.zeros(self.K)
+        # K is small: the per-step bookkeeping uses plain floats, several times faster than numpy here.
+        self._bank = self.bank.tolist()
+        self._bank_min, self._bank_max = min(self._bank), max(self._bank)
+        self._log_p = [-math.log(self.K)] * self.K
+        self._support = [0.0] * self.K  # S_j of the interpolated estimate
+        self._map = -1
+        # least-squares quadratic through the K points: coefficients = _fit @ S
+        self._fit = np.linalg.pinv(np.vander(self.bank, 3)).tolist() if self.K >= 3 else []
         self._middle = self.K // 2
         self._nearest_zero = int(np.argmin(np.abs(self.bank)))
+        # Per-filter outputs, written in place by the kernels.
+        self.probabilities = np.full(self.K, 1.0 / self.K)
+        self.loglik = np.zeros(self.K)
+        self.mahalanobis = np.zeros(self.K)
+        self.residuals = np.zeros((self.K, n))
+        self._score = np.zeros(self.K)
 
-        self._yp = model.kernels.fresh("payload_regressor")
-        k = model.kernels.fresh("filter_step")
-        inp = k.inp
-        inp["kp"][:] = gains.kp
-        inp["kv"][:] = gains.kv
-        inp["qw"][:] = process_noise
-        inp["dt"][:] = dt
-        inp["r_var"][:] = model.params.quantum**2 / 12.0
-        inp["friction_scale"][:] = 1.0 if friction else 0.0
-        self._k = k
+        # Inputs shared by every filter, written once per step.
+        ks = model.kernels
+        self._yp = ks.fresh("payload_regressor")
+        shared = {"z": np.zeros(n), "q": self._yp.inp["q"], "qd": self._yp.inp["qd"], "tau": np.zeros(n),
+                  "yp": self._yp.out["yp"], "kp": np.array(gains.kp, dtype=float),
+                  "kv": np.array(gains.kv, dtype=float),
+                  "qw": np.broadcast_to(np.asarray(process_noise, dtype=float), (n,)).copy(),
+                  "dt": np.array([dt]), "r_var": model.params.quantum**2 / 12.0,
+                  "friction_scale": np.array([1.0 if friction else 0.0])}
+        self._z, self._tau = shared["z"], shared["tau"]
+        self._hyp_payload = np.zeros(self.K)
+        self._mismatch = np.zeros(self.K)
+        # Two bindings per filter, one reading state 0 and writing state 1, one the reverse
+        # (ping-pong): a step moves no filter state through Python.
+        self._xs = np.zeros((2, self.K, 2 * n))
+        self._ps = [[np.zeros((2 * n, 2 * n), order="F") for _ in range(self.K)] for _ in range(2)]
+        self._bindings: list[list] = [[], []]
+        for side in (0, 1):
+            for j in range(self.K):
+                self._bindings[side].append(ks.fresh(
+                    "filter_step", **shared,
+                    xhat=self._xs[side, j], P=self._ps[side][j],
+                    xhat_new=self._xs[1 - side, j], P_new=self._ps[1 - side][j],
+                    payload=self._hyp_payload[j:j + 1], mismatch=self._mismatch[j:j + 1],
+                    loglik=self.loglik[j:j + 1], mahalanobis=self.mahalanobis[j:j + 1], score=self._score[j:j + 1],
+                    residual=self.residuals[j]))
+        self._side = 0
+
+    @property
+    def xhat(self) -> np.ndarray:
+        """(K, 2n) filter states after the last update."""
+        return self._xs[self._side]
+
+    @property
+    def P(self) -> np.ndarray:  # noqa: N802 - the covariance's usual name
+        """(K, 2n, 2n) filter covariances after the last update."""
+        return np.array(self._ps[self._side])
+
+    @property
+    def log_p(self) -> np.ndarray:
+        """Log hypothesis probabilities after the last update."""
+        return np.array(self._log_p)
 
     def hypotheses(self) -> tuple[np.ndarray, np.ndarray]:
         """(payload each filter assumes, its mismatch against a_hat used for the forcing) in kg."""
@@ -105,57 +140,53 @@ class DeltaMMAE:
         yk.inp["qd"][:] = qd
         yk.inp["qdd"][:] = qdd_des
         yk()
-        k, inp, out = self._k, self._k.inp, self._k.out
-        inp["z"][:] = z
-        inp["q"][:] = q
-        inp["qd"][:] = qd
-        inp["tau"][:] = tau
-        inp["yp"][:] = yk.out["yp"]
-        pay, mismatch = self.hypotheses()
-        for j in range(self.K):
-            inp["xhat"][:] = self.xhat[j]
-            inp["P"][:] = self.P[j]
-            inp["payload"][0] = self.estimate if self.model_payload == "estimate" else pay[j]
-            inp["mismatch"][0] = mismatch[j]
-            k()
-            self.xhat[j] = out["xhat_new"]
-            self.P[j] = out["P_new"]
-            self.loglik[j] = out["loglik"][0]
-            self.residuals[j] = out["residual"]
-            self._score[j] = out["dz_da"] @ out["whitened"]
-            self.mahalanobis[j] = out["residual"] @ out["whitened"]
-            self.mahalanobis[j] = out["residual"] @ out["whitened"]
-        if not np.all(np.isfinite(self.loglik)):
-            bad = int(np.flatnonzero(~np.isfinite(self.loglik))[0])
+        self._z[:] = z
+        self._tau[:] = tau
+        pay, mismatch = self.hypotheses() if self.reading != "absolute" else (self.bank, None)
+        self._hyp_payload[:] = self.estimate if self.model_payload == "estimate" else pay
+        if mismatch is not None:
+            self._mismatch[:] = mismatch
+        elif self.forcing:
+            self._mismatch[:] = [a - self.estimate for a in self._bank]
+        for binding in self._bindings[self._side]:
+            binding()
+        self._side = 1 - self._side
+
+        loglik = self.loglik.tolist()
+        if not math.isfinite(sum(loglik)):
+            bad = next(j for j, v in enumerate(loglik) if not math.isfinite(v))
             raise SimulationError(f"t = {t:.4f} s: filter {bad} ({self.bank[bad]:g} kg) gave a non-finite likelihood "
                                   "(its covariance lost positive definiteness)")
-        lp = self.log_p + self.loglik
-        lp -= lp.max()
-        p = np.exp(lp)
-        p /= p.sum()
-        np.maximum(p, self.floor, out=p)
-        p /= p.sum()
-        self.probabilities = p
-        self.log_p = np.log(p)
+        lp = [a + b for a, b in zip(self._log_p, loglik)]  # eq. 14 in logarithms
+        top = max(lp)
+        e = [math.exp(v - top) for v in lp]
+        total = sum(e)
+        p = [max(v / total, self.floor) for v in e]
+        total = sum(p)
+        p = [v / total for v in p]
+        self._log_p = [math.log(v) for v in p]
+        self.probabilities[:] = p
+        mean = sum(a * v for a, v in zip(self._bank, p))  # eq. 15
         if self.reading == "absolute":
-            self.estimate = self._interpolated(p) if self.estimate_rule == "interpolated" else float(self.bank @ p)
+            self.estimate = self._interpolated(p, mean) if self.estimate_rule == "interpolated" else mean
         else:
-            delta = float(self.bank @ p)  # eq. 15
             f = {"paper": -self.residuals[self._middle, 1 if self.n > 1 else 0],
                  "score": self._score[self._nearest_zero], "none": 1.0}[self.direction]
             if f != 0.0:
                 self.sign = 1.0 if f > 0 else -1.0
-            self.estimate = float(np.clip(self.estimate + self.sign * delta, 0.0, self.max_kg))  # eq. 16
+            self.estimate = min(max(self.estimate + self.sign * mean, 0.0), self.max_kg)  # eq. 16
         return self.estimate
 
-    def _interpolated(self, p: np.ndarray) -> float:
-        best = int(np.argmax(p))
+    def _interpolated(self, p: list[float], mean: float) -> float:
+        best = p.index(max(p))
+        support = self._support
         if best != self._map:  # the most probable hypothesis changed: forget the old evidence
-            self.support[:] = 0.0
+            support[:] = [0.0] * self.K
             self._map = best
-        self.support *= self.memory
-        self.support -= 0.5 * self.mahalanobis
-        c2, c1, _ = self._fit @ self.support  # type: ignore[operator]
+        for j, m in enumerate(self.mahalanobis.tolist()):
+            support[j] = self.memory * support[j] - 0.5 * m
+        c2 = sum(f * v for f, v in zip(self._fit[0], support))
+        c1 = sum(f * v for f, v in zip(self._fit[1], support))
         if c2 < 0.0:
-            return float(np.clip(-c1 / (2.0 * c2), self.bank.min(), self.bank.max()))
-        return float(self.bank @ p)
+            return min(max(-c1 / (2.0 * c2), self._bank_min), self._bank_max)
+        return mean

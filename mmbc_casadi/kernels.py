@@ -50,6 +50,7 @@ class Kernel:
     doc: str
     inputs: tuple[str, ...]
     outputs: tuple[tuple[str, str, str], ...]
+    bank_size: int | None = None  # K, for the ports whose shapes say "K"
 
 
 KERNELS: tuple[Kernel, ...] = (
@@ -90,11 +91,11 @@ KERNELS: tuple[Kernel, ...] = (
         "one Kalman filter of the bank: predict (eqs. 8-9 with the payload forcing Gamma u,"
         " u = -mismatch yp) and update (eqs. 10-12, Joseph form); Gaussian log-likelihood of"
         " the residual and its whitened form A^-1 r; dz_da = -H Gamma yp, the measurement's sensitivity"
-        " to the payload (rad/kg)",
+        " to the payload (rad/kg); r' A^-1 r; the score dz_da' A^-1 r",
         ("xhat", "P", "z", "q", "qd", "tau", "payload", "friction_scale", "kp", "kv", "qw", "dt",
          "r_var", "yp", "mismatch"),
         (("xhat_new", "2n", "1"), ("P_new", "2n", "2n"), ("residual", "n", "1"), ("loglik", "1", "1"),
-         ("whitened", "n", "1"), ("dz_da", "n", "1")),
+         ("whitened", "n", "1"), ("dz_da", "n", "1"), ("mahalanobis", "1", "1"), ("score", "1", "1")),
     ),
     Kernel(
         "control_law", "eq. 18: M(q; a) qdd_des + c(q, qd; a) + g(q; a) + friction(qd_des) + kv e' + kp e",
@@ -113,14 +114,18 @@ KERNELS: tuple[Kernel, ...] = (
 KERNELS_BY_NAME: dict[str, Kernel] = {k.name: k for k in KERNELS}
 
 
-def dim(expr: str, n: int) -> int:
-    """Evaluate a shape string of the declaration ("n", "2n", "1", "3")."""
+def dim(expr: str, n: int, bank_size: int | None = None) -> int:
+    """Evaluate a shape string of the declaration ("n", "2n", "K", "1", "3")."""
+    if expr == "K":
+        if bank_size is None:
+            raise ValueError("shape 'K' outside a bank kernel")
+        return bank_size
     return 2 * n if expr == "2n" else n if expr == "n" else int(expr)
 
 
-def input_shape(port: str, n: int) -> tuple[int, int]:
+def input_shape(port: str, n: int, bank_size: int | None = None) -> tuple[int, int]:
     rows, cols, _ = INPUTS[port]
-    return dim(rows, n), dim(cols, n)
+    return dim(rows, n, bank_size), dim(cols, n, bank_size)
 
 
 def _rk4(arm: SymbolicArm, fd: ca.Function, x: ca.SX, tau: ca.SX, h: ca.SX) -> ca.SX:
@@ -201,7 +206,8 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list[ca.SX], list[ca.
         "noise_input": [g_noise],
         "closed_loop_matrix": [f_closed],
         "transition": [phi, q_d, gamma],
-        "filter_step": [x_pri + ca.mtimes(k_gain, resid), p_post, resid, loglik, whitened, dz_da],
+        "filter_step": [x_pri + ca.mtimes(k_gain, resid), p_post, resid, loglik, whitened, dz_da,
+                        ca.dot(resid, whitened), ca.dot(dz_da, whitened)],
         "control_law": [control],
         "rk4_substep": [_rk4(arm, fd, x, arm.tau, sym["h"])],
         "payload_position": [arm.payload_position],

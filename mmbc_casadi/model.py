@@ -80,6 +80,39 @@ class Model:
         k()
         return [np.array(v) for v in k.out.values()]
 
+    def along(self, kernel: str, **args: object) -> list[np.ndarray]:
+        """Evaluate ``kernel`` at N points: each argument a constant or an array with N rows.
+
+        Arguments are checked once, as whole arrays; returns one (N, ...) array per output.
+        Names as in the methods below (``q``, ``qdot``, ``payload``, ``friction``, ...).
+        """
+        k = self.kernels.fresh(kernel)
+        rows: dict[str, np.ndarray] = {}
+        count = None
+        for port, buf in k.inp.items():
+            name = _API_NAME.get(port, port)
+            raw = args[name]
+            value = np.array(float(bool(raw))) if port == "friction_scale" else np.asarray(raw, dtype=float)
+            if not np.all(np.isfinite(value)):
+                raise ValidationError(name, "must be finite")
+            if port == "payload" and not (np.all(value >= 0) and np.all(value <= self.params.payload_max_kg)):
+                raise ValidationError("payload", f"must be in [0, {self.params.payload_max_kg:g}] kg")
+            if value.shape == buf.shape or value.size == buf.size == 1:
+                buf[...] = value.reshape(buf.shape)
+            elif value.shape[1:] == buf.shape and (count is None or value.shape[0] == count):
+                rows[port], count = value, value.shape[0]
+            else:
+                raise ValidationError(name, f"expected shape {buf.shape} or (N, *{buf.shape}), got {value.shape}")
+        count = 1 if count is None else count
+        outs = {o: np.empty((count, *buf.shape)) for o, buf in k.out.items()}
+        for i in range(count):
+            for port, value in rows.items():
+                k.inp[port][...] = value[i]
+            k()
+            for o, buf in k.out.items():
+                outs[o][i] = buf
+        return list(outs.values())
+
     def mass_matrix(self, q: np.ndarray, payload: float = 0.0) -> np.ndarray:
         """M(q; a) = D + N^2 M (kg m^2), symmetric positive definite."""
         return self._call("mass_matrix", q=q, payload=payload)[0]

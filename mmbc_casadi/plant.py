@@ -15,14 +15,16 @@ from .model import Model
 
 class Plant:
     def __init__(self, model: Model, q0: np.ndarray, dt: float, substeps: int, friction: bool,
-                 torque_noise: float, quantization: bool, rng: np.random.Generator) -> None:
+                 torque_noise: float, quantization: bool, rng: np.random.Generator, steps: int) -> None:
         n = model.n
         self.n = n
         self.limit = model.params.array("torque_limit_nm")
         self.quantum = model.params.quantum
         self.quantization = quantization
-        self.noise_std = float(np.sqrt(torque_noise / dt)) if torque_noise > 0 else 0.0
-        self.rng = rng
+        # The whole run's torque noise, drawn at once: the same numbers as one draw per period.
+        std = float(np.sqrt(torque_noise / dt)) if torque_noise > 0 else 0.0
+        self.noise = std * rng.standard_normal((steps, n)) if std else None
+        self._k_step = 0
         name = "plant_step" if substeps == PLANT_SUBSTEPS else "rk4_substep"
         self._k = model.kernels.fresh(name)
         self._repeat = 1 if substeps == PLANT_SUBSTEPS else substeps
@@ -42,18 +44,24 @@ class Plant:
     def qd(self) -> np.ndarray:
         return self.x[self.n:]
 
-    def measure(self) -> np.ndarray:
-        """Encoder reading of the joint positions (rad)."""
+    def measure(self, out: np.ndarray | None = None) -> np.ndarray:
+        """Encoder reading of the joint positions (rad), into ``out`` if given."""
+        out = np.empty(self.n) if out is None else out
         if not self.quantization:
-            return self.q.copy()
-        return np.round(self.q / self.quantum) * self.quantum
+            out[:] = self.q
+            return out
+        np.divide(self.q, self.quantum, out=out)
+        np.round(out, out=out)
+        out *= self.quantum
+        return out
 
     def step(self, tau_command: np.ndarray, payload: float) -> None:
-        """Apply ``tau_command`` (saturated, plus noise) for one control period."""
+        """Apply ``tau_command`` (saturated, plus this period's noise) for one control period."""
         np.clip(tau_command, -self.limit, self.limit, out=self.applied)
         self._tau[:] = self.applied
-        if self.noise_std:
-            self._tau += self.noise_std * self.rng.standard_normal(self.n)
+        if self.noise is not None:
+            self._tau += self.noise[self._k_step]
+        self._k_step += 1
         self._a[0] = payload
         self._x[:] = self.x
         for _ in range(self._repeat):

@@ -21,7 +21,7 @@ import numpy as np
 
 from . import codegen, compiler
 from .errors import KernelError
-from .kernels import KERNELS, Kernel, dim, input_shape
+from .kernels import KERNELS, KERNELS_BY_NAME, Kernel, dim, input_shape
 from .params import BUILTIN_MODELS, ArmParams
 
 BACKENDS = ("auto", "compiled", "vm")
@@ -31,24 +31,42 @@ class KernelBackendWarning(UserWarning):
     """The kernels run slower than they could (no compiler, a bad cache, ...)."""
 
 
-def _buffers(kernel: Kernel, n: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-    inp = {p: np.zeros(input_shape(p, n), order="F") for p in kernel.inputs}
-    out = {o: np.zeros((dim(r, n), dim(c, n)), order="F") for o, r, c in kernel.outputs}
-    for arrays in (inp, out):
-        for k, a in arrays.items():
-            if a.shape[1] == 1:
-                arrays[k] = a[:, 0]  # vectors as 1-D views of the same memory
-            if a.shape == (1, 1):
-                arrays[k] = a.reshape(1)
+Buffers = dict[str, np.ndarray]
+
+
+def _buffers(kernel: Kernel, n: int, given: Buffers | None = None) -> tuple[Buffers, Buffers]:
+    """Input and output arrays of ``kernel``: new zeros, or the caller's arrays in ``given``.
+
+    Vectors are 1-D, scalars shape (1,), matrices Fortran-ordered.  A given array must
+    have that shape, dtype float64 and contiguous memory; it may be a view into a larger
+    array (e.g. one element of a per-filter vector), which the kernel then reads or writes
+    in place.
+    """
+    given = given or {}
+    unknown = set(given) - set(kernel.inputs) - {o[0] for o in kernel.outputs}
+    if unknown:
+        raise KernelError(f"{kernel.name}: no port named {', '.join(sorted(unknown))}")
+
+    def make(port: str, rows: int, cols: int) -> np.ndarray:
+        shape = (rows,) if cols == 1 else (rows, cols)
+        if port in given:
+            a = given[port]
+            if a.shape != shape or a.dtype != np.float64 or not a.flags.f_contiguous:
+                raise KernelError(f"{kernel.name}.{port}: need a contiguous float64 array of shape {shape}")
+            return a
+        return np.zeros(shape, order="F")
+
+    inp = {p: make(p, *input_shape(p, n, kernel.bank_size)) for p in kernel.inputs}
+    out = {o: make(o, dim(r, n, kernel.bank_size), dim(c, n, kernel.bank_size)) for o, r, c in kernel.outputs}
     return inp, out
 
 
 class CompiledKernel:
     """A generated C function bound with preallocated buffers."""
 
-    def __init__(self, lib: ctypes.CDLL, kernel: Kernel, n: int) -> None:
+    def __init__(self, lib: ctypes.CDLL, kernel: Kernel, n: int, given: Buffers | None = None) -> None:
         self.name = kernel.name
-        self.inp, self.out = _buffers(kernel, n)
+        self.inp, self.out = _buffers(kernel, n, given)
         fn = getattr(lib, kernel.name)
         fn.restype = ctypes.c_int
         fn.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
@@ -72,9 +90,9 @@ class CompiledKernel:
 class VMKernel:
     """The same kernel evaluated by CasADi's virtual machine (slow; no compiler needed)."""
 
-    def __init__(self, function, kernel: Kernel, n: int) -> None:
+    def __init__(self, function, kernel: Kernel, n: int, given: Buffers | None = None) -> None:
         self.name = kernel.name
-        self.inp, self.out = _buffers(kernel, n)
+        self.inp, self.out = _buffers(kernel, n, given)
         self._f = function
         self._in_order = kernel.inputs
         self._out_order = [o[0] for o in kernel.outputs]
@@ -98,15 +116,11 @@ class KernelSet:
     def __getitem__(self, name: str) -> CompiledKernel | VMKernel:
         return self.kernels[name]
 
-    def fresh(self, name: str) -> CompiledKernel | VMKernel:
-        """A second, independent binding of one kernel (its own buffers)."""
+    def fresh(self, name: str, **given: np.ndarray) -> CompiledKernel | VMKernel:
+        """Another binding of one kernel: its own buffers, except the ports given as arrays."""
         if self.backend == "compiled":
-            return CompiledKernel(ctypes.CDLL(str(self.library)), _declared(name), self.params.dof)
-        return VMKernel(self[name]._f, _declared(name), self.params.dof)  # type: ignore[union-attr]
-
-
-def _declared(name: str) -> Kernel:
-    return next(k for k in KERNELS if k.name == name)
+            return CompiledKernel(ctypes.CDLL(str(self.library)), KERNELS_BY_NAME[name], self.params.dof, given)
+        return VMKernel(self[name]._f, KERNELS_BY_NAME[name], self.params.dof, given)  # type: ignore[union-attr]
 
 
 def _generated_files(params: ArmParams) -> tuple[bytes, dict]:
