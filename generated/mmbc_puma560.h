@@ -322,7 +322,7 @@ int plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz
 #define plant_step_SZ_ARG 10
 #define plant_step_SZ_RES 2
 #define plant_step_SZ_IW 0
-#define plant_step_SZ_W 135
+#define plant_step_SZ_W 131
 int payload_position(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int payload_position_checkout(void);
 void payload_position_release(int mem);
@@ -341,6 +341,96 @@ int payload_position_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_i
 #define payload_position_SZ_RES 1
 #define payload_position_SZ_IW 0
 #define payload_position_SZ_W 0
+int mmbc_step_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_step_k1_checkout(void);
+void mmbc_step_k1_release(int mem);
+void mmbc_step_k1_incref(void);
+void mmbc_step_k1_decref(void);
+casadi_int mmbc_step_k1_n_in(void);
+casadi_int mmbc_step_k1_n_out(void);
+casadi_real mmbc_step_k1_default_in(casadi_int i);
+const char* mmbc_step_k1_name_in(casadi_int i);
+const char* mmbc_step_k1_name_out(casadi_int i);
+const casadi_int* mmbc_step_k1_sparsity_in(casadi_int i);
+const casadi_int* mmbc_step_k1_sparsity_out(casadi_int i);
+int mmbc_step_k1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_step_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define mmbc_step_k1_SZ_ARG 26
+#define mmbc_step_k1_SZ_RES 9
+#define mmbc_step_k1_SZ_IW 0
+#define mmbc_step_k1_SZ_W 0
+int mmbc_step_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_step_k3_checkout(void);
+void mmbc_step_k3_release(int mem);
+void mmbc_step_k3_incref(void);
+void mmbc_step_k3_decref(void);
+casadi_int mmbc_step_k3_n_in(void);
+casadi_int mmbc_step_k3_n_out(void);
+casadi_real mmbc_step_k3_default_in(casadi_int i);
+const char* mmbc_step_k3_name_in(casadi_int i);
+const char* mmbc_step_k3_name_out(casadi_int i);
+const casadi_int* mmbc_step_k3_sparsity_in(casadi_int i);
+const casadi_int* mmbc_step_k3_sparsity_out(casadi_int i);
+int mmbc_step_k3_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_step_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define mmbc_step_k3_SZ_ARG 26
+#define mmbc_step_k3_SZ_RES 9
+#define mmbc_step_k3_SZ_IW 0
+#define mmbc_step_k3_SZ_W 0
+int mmbc_step_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_step_k5_checkout(void);
+void mmbc_step_k5_release(int mem);
+void mmbc_step_k5_incref(void);
+void mmbc_step_k5_decref(void);
+casadi_int mmbc_step_k5_n_in(void);
+casadi_int mmbc_step_k5_n_out(void);
+casadi_real mmbc_step_k5_default_in(casadi_int i);
+const char* mmbc_step_k5_name_in(casadi_int i);
+const char* mmbc_step_k5_name_out(casadi_int i);
+const casadi_int* mmbc_step_k5_sparsity_in(casadi_int i);
+const casadi_int* mmbc_step_k5_sparsity_out(casadi_int i);
+int mmbc_step_k5_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_step_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define mmbc_step_k5_SZ_ARG 26
+#define mmbc_step_k5_SZ_RES 9
+#define mmbc_step_k5_SZ_IW 0
+#define mmbc_step_k5_SZ_W 0
+int mmbc_step_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_step_k9_checkout(void);
+void mmbc_step_k9_release(int mem);
+void mmbc_step_k9_incref(void);
+void mmbc_step_k9_decref(void);
+casadi_int mmbc_step_k9_n_in(void);
+casadi_int mmbc_step_k9_n_out(void);
+casadi_real mmbc_step_k9_default_in(casadi_int i);
+const char* mmbc_step_k9_name_in(casadi_int i);
+const char* mmbc_step_k9_name_out(casadi_int i);
+const casadi_int* mmbc_step_k9_sparsity_in(casadi_int i);
+const casadi_int* mmbc_step_k9_sparsity_out(casadi_int i);
+int mmbc_step_k9_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_step_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define mmbc_step_k9_SZ_ARG 26
+#define mmbc_step_k9_SZ_RES 9
+#define mmbc_step_k9_SZ_IW 0
+#define mmbc_step_k9_SZ_W 0
+int mmbc_step_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_step_k17_checkout(void);
+void mmbc_step_k17_release(int mem);
+void mmbc_step_k17_incref(void);
+void mmbc_step_k17_decref(void);
+casadi_int mmbc_step_k17_n_in(void);
+casadi_int mmbc_step_k17_n_out(void);
+casadi_real mmbc_step_k17_default_in(casadi_int i);
+const char* mmbc_step_k17_name_in(casadi_int i);
+const char* mmbc_step_k17_name_out(casadi_int i);
+const casadi_int* mmbc_step_k17_sparsity_in(casadi_int i);
+const casadi_int* mmbc_step_k17_sparsity_out(casadi_int i);
+int mmbc_step_k17_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_step_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define mmbc_step_k17_SZ_ARG 26
+#define mmbc_step_k17_SZ_RES 9
+#define mmbc_step_k17_SZ_IW 0
+#define mmbc_step_k17_SZ_W 0
 void mmbc_puma560_casadi_version(int* major, int* minor, int* patch);
 int mmbc_puma560_casadi_int_size(void);
 int mmbc_puma560_casadi_real_size(void);

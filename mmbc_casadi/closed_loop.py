@@ -22,6 +22,7 @@ from .codegen import write_atomic
 from .controller import ControlLaw, Gains, design_gains
 from .errors import SimulationError, ValidationError
 from .estimator import DeltaMMAE
+from .fused import FusedMMBC
 from .model import Model, load_model
 from .plant import Plant
 from .scenario import load_scenario
@@ -149,13 +150,20 @@ def check_torque_feasible(model: Model, scenario: Mapping[str, Any], t: np.ndarr
                               f"{a:g} kg, above its limit of {limit[i]:g} N m; slow the move or lighten the payload")
 
 
+ENGINES = ("python", "fused")
+
+
 def simulate(scenario: Mapping[str, Any] | str | Path | None = None, model: Model | None = None,
-             **overrides: Any) -> Result:
+             engine: str = "python", **overrides: Any) -> Result:
     """Run every controller of ``scenario`` (path, dict or None for the defaults).
 
-    Keyword arguments are dotted-name overrides with ``__`` for the dot, e.g.
-    ``simulate(payload__mass_kg=3.0)``.
+    ``engine``: ``"python"`` (the bank's filters called one by one, any estimator
+    configuration) or ``"fused"`` (MMBC's whole sample in one compiled call; the default
+    estimator configuration only; the same numbers to rounding).  Keyword arguments are
+    dotted-name overrides with ``__`` for the dot, e.g. ``simulate(payload__mass_kg=3.0)``.
     """
+    if engine not in ENGINES:
+        raise ValidationError("engine", f"got {engine!r}; allowed: {', '.join(ENGINES)}")
     dotted = {k.replace("__", "."): v for k, v in overrides.items()}
     sc = load_scenario(scenario, overrides=dotted) if not (isinstance(scenario, dict) and _is_resolved(scenario)
                                                            and not dotted) else scenario
@@ -172,7 +180,7 @@ def simulate(scenario: Mapping[str, Any] | str | Path | None = None, model: Mode
     truth = payload_schedule(sc, t)
     result = Result(sc, gains)
     for name in ctl["controllers"]:
-        result.runs[name] = _run_one(name, model, sc, gains, t, q_des, qd_des, qdd_des, truth, dt)
+        result.runs[name] = _run_one(name, model, sc, gains, t, q_des, qd_des, qdd_des, truth, dt, engine)
     return result
 
 
@@ -199,7 +207,7 @@ def _is_resolved(s: Mapping[str, Any]) -> bool:
 
 
 def _run_one(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t: np.ndarray, q_des: np.ndarray,
-             qd_des: np.ndarray, qdd_des: np.ndarray, truth: np.ndarray, dt: float) -> Run:
+             qd_des: np.ndarray, qdd_des: np.ndarray, truth: np.ndarray, dt: float, engine: str = "python") -> Run:
     """One controller over the whole run.  The loop allocates almost nothing: buffers are swapped."""
     sim, ctl, est = sc["simulation"], sc["controller"], sc["estimator"]
     n, steps = model.n, len(t) - 1
@@ -207,25 +215,41 @@ def _run_one(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t: np
     plant = Plant(model, q_des[0], dt, sim["substeps"], sim["friction"], sim["torque_noise"], sim["quantization"],
                   rng, steps)
     law = ControlLaw(model, gains, sim["friction"])
-    bank = None
-    if name == "mmbc":
+    bank = fused = None
+    if name == "mmbc" and engine == "fused":
+        fused = FusedMMBC(model, gains, est, dt, sim["friction"], ctl["initial_estimate_kg"])
+    elif name == "mmbc":
         bank = DeltaMMAE(model, gains, est["bank_kg"], est["probability_floor"], est["reading"], est["direction"],
                          est["forcing"], est["process_noise"], dt, sim["friction"], ctl["initial_estimate_kg"],
                          est["model_payload"], est["estimate"], est["likelihood_memory_s"])
     q_log, tau_log, a_log = np.zeros((steps + 1, n)), np.zeros((steps + 1, n)), np.zeros(steps + 1)
-    p_log = np.zeros((steps + 1, len(est["bank_kg"]))) if bank else None
+    p_log = np.zeros((steps + 1, len(est["bank_kg"]))) if name == "mmbc" else None
     limit_arr = model.params.array("torque_limit_nm")
     limit = limit_arr.tolist()
     q_meas, q_prev = np.zeros(n), plant.measure()
     qd_est, qd_new = np.zeros(n), np.zeros(n)
     z = np.zeros(n)
     tau_prev = np.zeros(n)
-    a_hat = ctl["initial_estimate_kg"] if bank else ctl["fixed_estimate_kg"]
+    a_hat = ctl["initial_estimate_kg"] if name == "mmbc" else ctl["fixed_estimate_kg"]
     informed = name == "smbc-informed"
     saturated = 0
     for k in range(steps + 1):
         plant.measure(q_meas)
-        if k > 0:
+        if k > 0 and fused is not None:
+            f = fused.inputs
+            f["q_meas"][:] = q_meas
+            f["q_prev"][:] = q_prev
+            f["qd_prev"][:] = qd_est
+            f["tau_prev"][:] = tau_prev
+            f["qdd_des_prev"][:] = qdd_des[k - 1]
+            f["q_des"][:] = q_des[k]
+            f["qd_des"][:] = qd_des[k]
+            f["qdd_des"][:] = qdd_des[k]
+            tau = fused()
+            a_hat = fused.estimate
+            qd_est[:] = fused.qd_est
+            p_log[k] = fused.probabilities  # type: ignore[index]
+        elif k > 0:
             np.subtract(q_meas, q_prev, out=qd_new)
             qd_new /= dt
             if bank is not None:
@@ -237,7 +261,8 @@ def _run_one(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t: np
             a_hat = truth[k]
         q_log[k] = plant.q
         a_log[k] = a_hat
-        tau = law(q_meas, qd_est, q_des[k], qd_des[k], qdd_des[k], a_hat)
+        if fused is None or k == 0:
+            tau = law(q_meas, qd_est, q_des[k], qd_des[k], qdd_des[k], a_hat)
         if any(abs(v) > lim for v, lim in zip(tau.tolist(), limit)):
             saturated += 1
         if k == steps:

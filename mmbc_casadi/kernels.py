@@ -13,6 +13,9 @@ import casadi as ca
 
 from .symbolic import SymbolicArm
 
+FUSED_BANK_SIZES = (1, 3, 5, 9, 17)
+"""Bank sizes K for which the fused MMBC step ``mmbc_step_k<K>`` is generated."""
+
 PLANT_SUBSTEPS = 10
 """RK4 sub-steps per control period fused into the ``plant_step`` kernel."""
 
@@ -39,6 +42,22 @@ INPUTS: dict[str, tuple[str, str, str]] = {
     "r_var": ("n", "1", "measurement noise variance, diagonal of R (rad^2)"),
     "yp": ("n", "1", "payload regressor Y_p (N m/kg)"),
     "mismatch": ("1", "1", "hypothesis payload minus the controller's estimate (kg)"),
+    # the fused MMBC step (one control sample of the default estimator and eq. 18)
+    "q_meas": ("n", "1", "measured (quantized) joint angles now (rad)"),
+    "q_prev": ("n", "1", "measured joint angles at the previous sample (rad)"),
+    "qd_prev": ("n", "1", "velocity estimate at the previous sample (rad/s)"),
+    "tau_prev": ("n", "1", "torque applied over the last period (N m)"),
+    "qdd_des_prev": ("n", "1", "desired acceleration at the previous sample (rad/s^2)"),
+    "bank_xhat": ("2n", "K", "the K filter states, one per column"),
+    "log_p": ("K", "1", "log hypothesis probabilities"),
+    "support": ("K", "1", "the interpolated estimate's log-likelihood sums"),
+    "best": ("1", "1", "index of the most probable hypothesis at the previous sample (-1: none yet)"),
+    "bank_kg": ("K", "1", "the hypotheses (kg)"),
+    "fit": ("3", "K", "least-squares quadratic fit through the hypotheses: coefficients = fit @ support"),
+    "floor": ("1", "1", "probability floor"),
+    "memory": ("1", "1", "exp(-dt / likelihood memory)"),
+    "forcing": ("1", "1", "1 = the filters include their payload forcing, 0 = not"),
+    "interpolate": ("1", "1", "1 = interpolated estimate, 0 = eq. 15 mean"),
 }
 
 
@@ -109,6 +128,18 @@ KERNELS: tuple[Kernel, ...] = (
         ("x", "tau", "payload", "friction_scale", "dt"), (("x_next", "2n", "1"),),
     ),
     Kernel("payload_position", "payload (wrist centre) position in the base frame, m", ("q",), (("p", "3", "1"),)),
+    *(Kernel(
+        f"mmbc_step_k{k}",
+        f"one whole MMBC control sample, K = {k}: velocity estimate, the bank (absolute reading, F and G at"
+        " a_hat, shared covariance), probabilities with floor, the estimate, and the eq.-18 torque",
+        ("q_meas", "q_prev", "qd_prev", "tau_prev", "qdd_des_prev", "q_des", "qd_des", "qdd_des", "bank_xhat", "P",
+         "log_p", "support", "best", "payload", "bank_kg", "fit", "kp", "kv", "qw", "dt", "r_var", "friction_scale",
+         "floor", "memory", "forcing", "interpolate"),
+        (("bank_xhat_new", "2n", "K"), ("P_new", "2n", "2n"), ("log_p_new", "K", "1"), ("support_new", "K", "1"),
+         ("best_new", "1", "1"), ("payload_new", "1", "1"), ("probabilities", "K", "1"), ("qd_est", "n", "1"),
+         ("tau", "n", "1")),
+        bank_size=k,
+    ) for k in FUSED_BANK_SIZES),
 )
 
 KERNELS_BY_NAME: dict[str, Kernel] = {k.name: k for k in KERNELS}
@@ -128,115 +159,20 @@ def input_shape(port: str, n: int, bank_size: int | None = None) -> tuple[int, i
     return dim(rows, n, bank_size), dim(cols, n, bank_size)
 
 
-def _rk4(arm: SymbolicArm, fd: ca.Function, x: ca.SX, tau: ca.SX, h: ca.SX) -> ca.SX:
-    n = arm.n
-
-    def rhs(s: ca.SX) -> ca.SX:
-        return ca.vertcat(s[n:], fd(s[:n], s[n:], tau, arm.payload, arm.friction_scale))
-
-    k1 = rhs(x)
-    k2 = rhs(x + h / 2 * k1)
-    k3 = rhs(x + h / 2 * k2)
-    k4 = rhs(x + h * k3)
-    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-
-def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list[ca.SX], list[ca.SX]]]:
-    """Return ``{kernel name: (input symbols, output expressions)}`` for every kernel."""
-    n = arm.n
-    sym: dict[str, ca.SX] = {
-        "q": arm.q, "qd": arm.qd, "qdd": arm.qdd, "tau": arm.tau, "payload": arm.payload,
-        "friction_scale": arm.friction_scale,
-    }
-    for port in INPUTS:
-        if port not in sym:
-            sym[port] = ca.SX.sym(port, *input_shape(port, n))
-    kp, kv, dt = sym["kp"], sym["kv"], sym["dt"]
-
-    m = arm.mass_matrix
-    fd_expr = arm.forward_dynamics()
-    fd = ca.Function("fd", [arm.q, arm.qd, arm.tau, arm.payload, arm.friction_scale], [fd_expr])
-    minv = ca.solve(m, ca.SX.eye(n))
-    g_noise = ca.vertcat(ca.SX.zeros(n, n), minv)
-    # F' through the inverse dynamics: df/dx = -M^-1 dID/dx at qdd = f.
-    d_id = ca.jacobian(arm.inverse_dynamics(), ca.vertcat(arm.q, arm.qd))
-    d_id = ca.substitute(d_id, arm.qdd, fd_expr)
-    f_prime = ca.vertcat(ca.horzcat(ca.SX.zeros(n, n), ca.SX.eye(n)), -ca.mtimes(minv, d_id))
-    gain = ca.horzcat(ca.diag(kp), ca.diag(kv))
-    f_closed = f_prime - ca.mtimes(g_noise, gain)
-    eye2 = ca.SX.eye(2 * n)
-    phi = eye2 + f_closed * dt + 0.5 * ca.mtimes(f_closed, f_closed) * dt**2
-    q_d = ca.mtimes([g_noise, ca.diag(sym["qw"]), g_noise.T]) * dt
-    gamma = ca.mtimes(eye2 * dt + 0.5 * f_closed * dt**2, g_noise)
-
-    # One Kalman filter of the bank.
-    xhat, cov, z, r_var = sym["xhat"], sym["P"], sym["z"], sym["r_var"]
-    hmat = ca.horzcat(ca.SX.eye(n), ca.SX.zeros(n, n))
-    u = -sym["mismatch"] * sym["yp"]
-    x_pri = ca.mtimes(phi, xhat) + ca.mtimes(gamma, u)
-    p_pri = ca.mtimes([phi, cov, phi.T]) + q_d
-    p_pri = 0.5 * (p_pri + p_pri.T)
-    resid = z - ca.mtimes(hmat, x_pri)
-    a_cov = ca.mtimes([hmat, p_pri, hmat.T]) + ca.diag(r_var)
-    k_gain = ca.solve(a_cov, ca.mtimes(hmat, p_pri)).T
-    ikh = eye2 - ca.mtimes(k_gain, hmat)
-    p_post = ca.mtimes([ikh, p_pri, ikh.T]) + ca.mtimes([k_gain, ca.diag(r_var), k_gain.T])
-    p_post = 0.5 * (p_post + p_post.T)
-    whitened = ca.solve(a_cov, resid)
-    loglik = -0.5 * (ca.dot(resid, whitened) + ca.log(ca.det(a_cov)) + n * ca.log(2 * ca.pi))
-    dz_da = -ca.mtimes([hmat, gamma, sym["yp"]])
-
-    e, ed = sym["q_des"] - arm.q, sym["qd_des"] - arm.qd
-    ff = (ca.mtimes(m, sym["qdd_des"]) + arm.coriolis + arm.gravity
-          + ca.substitute(arm.friction, arm.qd, sym["qd_des"]))
-    control = ff + kv * ed + kp * e
-
-    x = sym["x"]
-    outputs: dict[str, list[ca.SX]] = {
-        "mass_matrix": [m],
-        "coriolis": [arm.coriolis],
-        "coriolis_matrix": [arm.coriolis_matrix()],
-        "gravity": [arm.gravity],
-        "friction": [arm.friction],
-        "payload_split": [*arm.split(m), *arm.split(arm.rne(arm.qd, ca.SX.zeros(n), gravity=True) + arm.friction)],
-        "payload_regressor": [arm.payload_regressor()],
-        "inverse_dynamics": [arm.inverse_dynamics()],
-        "forward_dynamics": [fd_expr],
-        "perturbation_jacobian": [f_prime],
-        "noise_input": [g_noise],
-        "closed_loop_matrix": [f_closed],
-        "transition": [phi, q_d, gamma],
-        "filter_step": [x_pri + ca.mtimes(k_gain, resid), p_post, resid, loglik, whitened, dz_da,
-                        ca.dot(resid, whitened), ca.dot(dz_da, whitened)],
-        "control_law": [control],
-        "rk4_substep": [_rk4(arm, fd, x, arm.tau, sym["h"])],
-        "payload_position": [arm.payload_position],
-    }
-    return {k.name: ([sym[p] for p in k.inputs], outputs[k.name]) for k in KERNELS if k.name in outputs}
-
-
-def _plant_step(substep: ca.Function, n: int) -> tuple[list[ca.MX], list[ca.MX]]:
-    """PLANT_SUBSTEPS calls of the ``rk4_substep`` kernel (MX: its C is emitted once, not inlined)."""
-    ports = ("x", "tau", "payload", "friction_scale", "dt")
-    x, tau, payload, fs, dt = (ca.MX.sym(p, *input_shape(p, n)) for p in ports)
-    xk = x
-    for _ in range(PLANT_SUBSTEPS):
-        xk = substep(xk, tau, payload, fs, dt / PLANT_SUBSTEPS)
-    return [x, tau, payload, fs, dt], [xk]
-
-
 def build_functions(arm: SymbolicArm) -> dict[str, ca.Function]:
     """CasADi Functions of every kernel, named and ported as declared in :data:`KERNELS`."""
+    from .expressions import build_expressions
+
     exprs = build_expressions(arm)
     funcs: dict[str, ca.Function] = {}
     for k in KERNELS:
-        ins, outs = _plant_step(funcs["rk4_substep"], arm.n) if k.name == "plant_step" else exprs[k.name]
+        ins, outs = exprs[k.name]
         outs = [ca.densify(o) for o in outs]  # the loader's buffers are dense, column-major
         funcs[k.name] = ca.Function(
             k.name, ins, outs, list(k.inputs), [o[0] for o in k.outputs], {"cse": True}
         )
         for o, (name, rows, cols) in zip(outs, k.outputs):
-            expect = (dim(rows, arm.n), dim(cols, arm.n))
+            expect = (dim(rows, arm.n, k.bank_size), dim(cols, arm.n, k.bank_size))
             if o.shape != expect:
                 raise AssertionError(f"kernel {k.name}: output {name} is {o.shape}, declared {expect}")
     return funcs

@@ -109,3 +109,27 @@ def test_diverging_gains_stop_with_a_clear_error(model):
 
     with pytest.raises(SimulationError, match=r"diverged at t = [\d.]+ s"):
         mmbc_casadi.simulate(simulation__sample_rate_hz=5.0, controller__controllers=["smbc"], model=model)
+
+
+@pytest.mark.parametrize("overrides", [
+    {},
+    {"payload.events": [{"time_s": 0.6, "mass_kg": 0.0}]},
+    {"estimator.estimate": "mean", "estimator.forcing": False},
+    {"estimator.bank_kg": [0.0, 1.25, 2.5, 3.75, 5.0], "payload.mass_kg": 3.9},
+], ids=["fig2", "fig4", "mean-no-forcing", "K5"])
+def test_fused_step_equals_the_python_loop(model, overrides):
+    sc = mmbc_casadi.load_scenario(overrides={"controller.controllers": ["mmbc"], **overrides})
+    a = mmbc_casadi.simulate(sc, model=model).runs["mmbc"]
+    b = mmbc_casadi.simulate(sc, model=model, engine="fused").runs["mmbc"]
+    np.testing.assert_allclose(b.payload_estimate, a.payload_estimate, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.error, a.error, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.probabilities, a.probabilities, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.tau, a.tau, rtol=0, atol=1e-9)
+
+
+def test_fused_engine_refuses_other_estimators(model):
+    with pytest.raises(ValidationError, match="engine: 'fused' runs the default estimator configuration only"):
+        mmbc_casadi.simulate(estimator__estimate="mean", estimator__reading="incremental",
+                             estimator__direction="paper", engine="fused", model=model)
+    with pytest.raises(ValidationError, match="engine: got 'gpu'"):
+        mmbc_casadi.simulate(engine="gpu", model=model)

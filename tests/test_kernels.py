@@ -10,12 +10,34 @@ from mmbc_casadi.kernels import INPUTS, KERNELS, KERNELS_BY_NAME, input_shape
 N_DRAWS = 25
 
 
-def random_input(port: str, n: int, params, rng: np.random.Generator) -> np.ndarray:
-    """A plausible random value for each declared input port."""
-    shape = input_shape(port, n)
+def random_input(port: str, n: int, params, rng: np.random.Generator, k: int | None = None,
+                 bank: np.ndarray | None = None) -> np.ndarray:
+    """A plausible random value for each declared input port (``k``, ``bank``: the fused step's)."""
+    shape = input_shape(port, n, k)
     lim = params.joint_limits
-    if port in ("q", "q_des"):
+    if port in ("q", "q_des", "q_meas", "q_prev"):
         return rng.uniform(lim[:, 0], lim[:, 1])
+    if port == "bank_xhat":
+        return rng.normal(size=shape) * 1e-3
+    if port == "log_p":
+        p = rng.uniform(0.01, 1.0, k)
+        return np.log(p / p.sum())
+    if port == "support":
+        return -rng.uniform(0, 50, k)
+    if port == "best":
+        return np.array([float(rng.integers(-1, k))])
+    if port == "bank_kg":
+        return bank
+    if port == "fit":
+        return np.linalg.pinv(np.vander(bank, 3)) if k >= 3 else np.zeros(shape)
+    if port in ("floor",):
+        return np.array([1e-3])
+    if port == "memory":
+        return np.array([0.97])
+    if port in ("forcing", "interpolate"):
+        return np.array([float(rng.integers(0, 2))])
+    if port == "tau_prev":
+        return rng.uniform(-80, 80, n)
     if port == "x":
         return np.concatenate([rng.uniform(lim[:, 0], lim[:, 1]), rng.uniform(-2.5, 2.5, n)])
     if port in ("payload",):
@@ -52,12 +74,14 @@ def test_every_port_has_a_generator():
 
 @pytest.mark.parametrize("name", [k.name for k in KERNELS])
 def test_compiled_equals_symbolic(name, model, vm_model, params):
-    rng = np.random.default_rng(abs(hash(name)) % 2**32)
+    rng = np.random.default_rng(sum(map(ord, name)))
     c, v = model.kernels[name], vm_model.kernels[name]
     assert model.backend == "compiled" and vm_model.backend == "vm"
+    k = KERNELS_BY_NAME[name].bank_size
     for _ in range(N_DRAWS):
+        bank = np.sort(rng.choice(np.arange(0.0, 10.5, 0.5), size=k, replace=False)) if k else None
         for port in KERNELS_BY_NAME[name].inputs:
-            value = random_input(port, params.dof, params, rng)
+            value = random_input(port, params.dof, params, rng, k, bank)
             c.inp[port][...] = value.reshape(c.inp[port].shape)
             v.inp[port][...] = value.reshape(v.inp[port].shape)
         c()
@@ -65,5 +89,5 @@ def test_compiled_equals_symbolic(name, model, vm_model, params):
         for out in c.out:
             a, b = c.out[out], v.out[out]
             assert np.all(np.isfinite(b)), (name, out)
-            rel = np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300)
+            rel = np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300) if np.any(b) else np.max(np.abs(a))
             assert rel <= 1e-12, f"{name}.{out}: relative error {rel:.2e}"

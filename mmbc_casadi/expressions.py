@@ -1,0 +1,204 @@
+"""The mathematics of every kernel: CasADi expressions built from the symbolic model.
+
+:func:`build_expressions` returns, for each kernel declared in :mod:`.kernels`, its input
+symbols and output expressions.  Equation numbers are the paper's.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from .kernels import FUSED_BANK_SIZES, INPUTS, KERNELS, PLANT_SUBSTEPS, input_shape
+from .symbolic import SymbolicArm
+
+
+def _rk4(arm: SymbolicArm, fd: ca.Function, x: ca.SX, tau: ca.SX, h: ca.SX) -> ca.SX:
+    n = arm.n
+
+    def rhs(s: ca.SX) -> ca.SX:
+        return ca.vertcat(s[n:], fd(s[:n], s[n:], tau, arm.payload, arm.friction_scale))
+
+    k1 = rhs(x)
+    k2 = rhs(x + h / 2 * k1)
+    k3 = rhs(x + h / 2 * k2)
+    k4 = rhs(x + h * k3)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _kalman_covariance(phi: ca.SX, q_d: ca.SX, cov: ca.SX, r_var: ca.SX, n: int) -> tuple[ca.SX, ...]:
+    """Eqs. 9, 11, 12: (P+ in Joseph form, Kalman gain, innovation covariance A = H P- H' + R)."""
+    eye2 = ca.SX.eye(2 * n)
+    hmat = ca.horzcat(ca.SX.eye(n), ca.SX.zeros(n, n))
+    p_pri = ca.mtimes([phi, cov, phi.T]) + q_d
+    p_pri = 0.5 * (p_pri + p_pri.T)
+    a_cov = ca.mtimes([hmat, p_pri, hmat.T]) + ca.diag(r_var)
+    k_gain = ca.solve(a_cov, ca.mtimes(hmat, p_pri)).T
+    ikh = eye2 - ca.mtimes(k_gain, hmat)
+    p_post = ca.mtimes([ikh, p_pri, ikh.T]) + ca.mtimes([k_gain, ca.diag(r_var), k_gain.T])
+    return 0.5 * (p_post + p_post.T), k_gain, a_cov
+
+
+def _kalman_mean(phi: ca.SX, gamma: ca.SX, xhat: ca.SX, u: ca.SX, z: ca.SX, k_gain: ca.SX, a_cov: ca.SX,
+                 n: int) -> tuple[ca.SX, ...]:
+    """Eqs. 8, 10 with the forcing Gamma u: (x+, residual, A^-1 r, r' A^-1 r, log-likelihood)."""
+    x_pri = ca.mtimes(phi, xhat) + ca.mtimes(gamma, u)
+    resid = z - x_pri[:n]
+    whitened = ca.solve(a_cov, resid)
+    maha = ca.dot(resid, whitened)
+    loglik = -0.5 * (maha + ca.log(ca.det(a_cov)) + n * ca.log(2 * ca.pi))
+    return x_pri + ca.mtimes(k_gain, resid), resid, whitened, maha, loglik
+
+
+def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
+    """Return ``{kernel name: (input symbols, output expressions)}`` for every kernel."""
+    n = arm.n
+    sym: dict[str, ca.SX] = {
+        "q": arm.q, "qd": arm.qd, "qdd": arm.qdd, "tau": arm.tau, "payload": arm.payload,
+        "friction_scale": arm.friction_scale,
+    }
+    for port, (rows, cols, _) in INPUTS.items():
+        if port not in sym and "K" not in (rows, cols):
+            sym[port] = ca.SX.sym(port, *input_shape(port, n))
+    kp, kv, dt = sym["kp"], sym["kv"], sym["dt"]
+
+    m = arm.mass_matrix
+    fd_expr = arm.forward_dynamics()
+    fd = ca.Function("fd", [arm.q, arm.qd, arm.tau, arm.payload, arm.friction_scale], [fd_expr])
+    minv = ca.solve(m, ca.SX.eye(n))
+    g_noise = ca.vertcat(ca.SX.zeros(n, n), minv)
+    # F' through the inverse dynamics: df/dx = -M^-1 dID/dx at qdd = f.
+    d_id = ca.jacobian(arm.inverse_dynamics(), ca.vertcat(arm.q, arm.qd))
+    d_id = ca.substitute(d_id, arm.qdd, fd_expr)
+    f_prime = ca.vertcat(ca.horzcat(ca.SX.zeros(n, n), ca.SX.eye(n)), -ca.mtimes(minv, d_id))
+    gain = ca.horzcat(ca.diag(kp), ca.diag(kv))
+    f_closed = f_prime - ca.mtimes(g_noise, gain)
+    eye2 = ca.SX.eye(2 * n)
+    phi = eye2 + f_closed * dt + 0.5 * ca.mtimes(f_closed, f_closed) * dt**2
+    q_d = ca.mtimes([g_noise, ca.diag(sym["qw"]), g_noise.T]) * dt
+    gamma = ca.mtimes(eye2 * dt + 0.5 * f_closed * dt**2, g_noise)
+
+    # One Kalman filter of the bank.
+    hmat = ca.horzcat(ca.SX.eye(n), ca.SX.zeros(n, n))
+    p_post, k_gain, a_cov = _kalman_covariance(phi, q_d, sym["P"], sym["r_var"], n)
+    x_post, resid, whitened, maha, loglik = _kalman_mean(
+        phi, gamma, sym["xhat"], -sym["mismatch"] * sym["yp"], sym["z"], k_gain, a_cov, n)
+    dz_da = -ca.mtimes([hmat, gamma, sym["yp"]])
+
+    e, ed = sym["q_des"] - arm.q, sym["qd_des"] - arm.qd
+    ff = (ca.mtimes(m, sym["qdd_des"]) + arm.coriolis + arm.gravity
+          + ca.substitute(arm.friction, arm.qd, sym["qd_des"]))
+    control = ff + kv * ed + kp * e
+
+    x = sym["x"]
+    outputs: dict[str, list[ca.SX]] = {
+        "mass_matrix": [m],
+        "coriolis": [arm.coriolis],
+        "coriolis_matrix": [arm.coriolis_matrix()],
+        "gravity": [arm.gravity],
+        "friction": [arm.friction],
+        "payload_split": [*arm.split(m), *arm.split(arm.rne(arm.qd, ca.SX.zeros(n), gravity=True) + arm.friction)],
+        "payload_regressor": [arm.payload_regressor()],
+        "inverse_dynamics": [arm.inverse_dynamics()],
+        "forward_dynamics": [fd_expr],
+        "perturbation_jacobian": [f_prime],
+        "noise_input": [g_noise],
+        "closed_loop_matrix": [f_closed],
+        "transition": [phi, q_d, gamma],
+        "filter_step": [x_post, p_post, resid, loglik, whitened, dz_da, maha, ca.dot(dz_da, whitened)],
+        "control_law": [control],
+        "rk4_substep": [_rk4(arm, fd, x, arm.tau, sym["h"])],
+        "payload_position": [arm.payload_position],
+    }
+    result = {k.name: ([sym[p] for p in k.inputs], outputs[k.name]) for k in KERNELS if k.name in outputs}
+
+    def function(name: str) -> ca.Function:
+        ins, outs = result[name]
+        return ca.Function(name, ins, outs, list(next(k for k in KERNELS if k.name == name).inputs), [])
+
+    substep = function("rk4_substep")
+    result["plant_step"] = _plant_step(substep, n)
+    for k in FUSED_BANK_SIZES:
+        result[f"mmbc_step_k{k}"] = _fused_step(k, n, sym, function("transition"), function("payload_regressor"),
+                                                function("control_law"))
+    return result
+
+
+def _plant_step(substep: ca.Function, n: int) -> tuple[list[ca.MX], list[ca.MX]]:
+    """PLANT_SUBSTEPS calls of the ``rk4_substep`` kernel (MX: its C is emitted once, not inlined)."""
+    ports = ("x", "tau", "payload", "friction_scale", "dt")
+    x, tau, payload, fs, dt = (ca.MX.sym(p, *input_shape(p, n)) for p in ports)
+    xk = x
+    for _ in range(PLANT_SUBSTEPS):
+        xk = substep(xk, tau, payload, fs, dt / PLANT_SUBSTEPS)
+    return [x, tau, payload, fs, dt], [xk]
+
+
+def _first_argmax(values: list[ca.SX]) -> tuple[ca.SX, ca.SX]:
+    """(index, value) of the first largest entry, as numpy's argmax picks it."""
+    best, top = ca.SX(0), values[0]
+    for j, v in enumerate(values[1:], start=1):
+        better = v > top
+        best = ca.if_else(better, j, best)
+        top = ca.if_else(better, v, top)
+    return best, top
+
+
+def _fused_step(k: int, n: int, sym: dict[str, ca.SX], transition: ca.Function, regressor: ca.Function,
+                control: ca.Function) -> tuple[list[ca.SX], list[ca.SX]]:
+    """One MMBC sample with a K-filter bank, mirroring ``DeltaMMAE.update`` + ``ControlLaw``.
+
+    The default estimator configuration: absolute reading, every filter's F and G at a_hat
+    (so the filters share one covariance and gain), the forcing switchable, and the
+    interpolated or eq.-15 estimate.
+    """
+    s = dict(sym)
+    for port, (rows, cols, _) in INPUTS.items():
+        if "K" in (rows, cols):
+            s[port] = ca.SX.sym(port, *input_shape(port, n, k))
+    dt, a_hat = s["dt"], s["payload"]
+    qd_est = (s["q_meas"] - s["q_prev"]) / dt
+    z = s["q_meas"] - s["q_des"]
+    yp = regressor(s["q_prev"], s["qd_prev"], s["qdd_des_prev"])
+    phi, q_d, gamma = transition(s["q_prev"], s["qd_prev"], s["tau_prev"], a_hat, s["friction_scale"], s["kp"],
+                                 s["kv"], s["qw"], dt)
+    p_post, k_gain, a_cov = _kalman_covariance(phi, q_d, s["P"], s["r_var"], n)
+    xs, mahas, lls = [], [], []
+    for j in range(k):
+        u = -s["forcing"] * (s["bank_kg"][j] - a_hat) * yp
+        x_post, _, _, maha, ll = _kalman_mean(phi, gamma, s["bank_xhat"][:, j], u, z, k_gain, a_cov, n)
+        xs.append(x_post)
+        mahas.append(maha)
+        lls.append(ll)
+    lp = [s["log_p"][j] + lls[j] for j in range(k)]
+    top = lp[0]
+    for v in lp[1:]:
+        top = ca.fmax(top, v)
+    e = [ca.exp(v - top) for v in lp]
+    total = sum(e)
+    p = [ca.fmax(v / total, s["floor"]) for v in e]
+    total = sum(p)
+    p = [v / total for v in p]
+    mean = sum(s["bank_kg"][j] * p[j] for j in range(k))
+    best, _ = _first_argmax(p)
+    if k >= 3:
+        changed = best != s["best"]
+        support = [s["memory"] * ca.if_else(changed, 0, s["support"][j]) - 0.5 * mahas[j] for j in range(k)]
+        c2 = sum(s["fit"][0, j] * support[j] for j in range(k))
+        c1 = sum(s["fit"][1, j] * support[j] for j in range(k))
+        lo, hi = s["bank_kg"][0], s["bank_kg"][0]
+        for j in range(1, k):
+            lo, hi = ca.fmin(lo, s["bank_kg"][j]), ca.fmax(hi, s["bank_kg"][j])
+        vertex = ca.fmin(ca.fmax(-c1 / (2 * ca.if_else(c2 < 0, c2, -1)), lo), hi)
+        interpolated = ca.if_else(c2 < 0, vertex, mean)
+        use = s["interpolate"] > 0.5
+        estimate = ca.if_else(use, interpolated, mean)
+        support_new = ca.vertcat(*[ca.if_else(use, v, s["support"][j]) for j, v in enumerate(support)])
+        best_new = ca.if_else(use, best, s["best"])
+    else:
+        estimate, support_new, best_new = mean, s["support"], s["best"]
+    tau = control(s["q_meas"], qd_est, s["q_des"], s["qd_des"], s["qdd_des"], estimate, s["friction_scale"], s["kp"],
+                  s["kv"])
+    kernel = next(kk for kk in KERNELS if kk.name == f"mmbc_step_k{k}")
+    return ([s[port] for port in kernel.inputs],
+            [ca.horzcat(*xs), p_post, ca.vertcat(*[ca.log(v) for v in p]), support_new, best_new, estimate,
+             ca.vertcat(*p), qd_est, tau])
