@@ -431,6 +431,114 @@ int mmbc_step_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int 
 #define mmbc_step_k17_SZ_RES 9
 #define mmbc_step_k17_SZ_IW 0
 #define mmbc_step_k17_SZ_W 0
+int sample_smbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int sample_smbc_checkout(void);
+void sample_smbc_release(int mem);
+void sample_smbc_incref(void);
+void sample_smbc_decref(void);
+casadi_int sample_smbc_n_in(void);
+casadi_int sample_smbc_n_out(void);
+casadi_real sample_smbc_default_in(casadi_int i);
+const char* sample_smbc_name_in(casadi_int i);
+const char* sample_smbc_name_out(casadi_int i);
+const casadi_int* sample_smbc_sparsity_in(casadi_int i);
+const casadi_int* sample_smbc_sparsity_out(casadi_int i);
+int sample_smbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int sample_smbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define sample_smbc_SZ_ARG 26
+#define sample_smbc_SZ_RES 7
+#define sample_smbc_SZ_IW 0
+#define sample_smbc_SZ_W 171
+int sample_mmbc_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int sample_mmbc_k1_checkout(void);
+void sample_mmbc_k1_release(int mem);
+void sample_mmbc_k1_incref(void);
+void sample_mmbc_k1_decref(void);
+casadi_int sample_mmbc_k1_n_in(void);
+casadi_int sample_mmbc_k1_n_out(void);
+casadi_real sample_mmbc_k1_default_in(casadi_int i);
+const char* sample_mmbc_k1_name_in(casadi_int i);
+const char* sample_mmbc_k1_name_out(casadi_int i);
+const casadi_int* sample_mmbc_k1_sparsity_in(casadi_int i);
+const casadi_int* sample_mmbc_k1_sparsity_out(casadi_int i);
+int sample_mmbc_k1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int sample_mmbc_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define sample_mmbc_k1_SZ_ARG 57
+#define sample_mmbc_k1_SZ_RES 21
+#define sample_mmbc_k1_SZ_IW 0
+#define sample_mmbc_k1_SZ_W 350
+int sample_mmbc_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int sample_mmbc_k3_checkout(void);
+void sample_mmbc_k3_release(int mem);
+void sample_mmbc_k3_incref(void);
+void sample_mmbc_k3_decref(void);
+casadi_int sample_mmbc_k3_n_in(void);
+casadi_int sample_mmbc_k3_n_out(void);
+casadi_real sample_mmbc_k3_default_in(casadi_int i);
+const char* sample_mmbc_k3_name_in(casadi_int i);
+const char* sample_mmbc_k3_name_out(casadi_int i);
+const casadi_int* sample_mmbc_k3_sparsity_in(casadi_int i);
+const casadi_int* sample_mmbc_k3_sparsity_out(casadi_int i);
+int sample_mmbc_k3_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int sample_mmbc_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define sample_mmbc_k3_SZ_ARG 57
+#define sample_mmbc_k3_SZ_RES 21
+#define sample_mmbc_k3_SZ_IW 0
+#define sample_mmbc_k3_SZ_W 403
+int sample_mmbc_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int sample_mmbc_k5_checkout(void);
+void sample_mmbc_k5_release(int mem);
+void sample_mmbc_k5_incref(void);
+void sample_mmbc_k5_decref(void);
+casadi_int sample_mmbc_k5_n_in(void);
+casadi_int sample_mmbc_k5_n_out(void);
+casadi_real sample_mmbc_k5_default_in(casadi_int i);
+const char* sample_mmbc_k5_name_in(casadi_int i);
+const char* sample_mmbc_k5_name_out(casadi_int i);
+const casadi_int* sample_mmbc_k5_sparsity_in(casadi_int i);
+const casadi_int* sample_mmbc_k5_sparsity_out(casadi_int i);
+int sample_mmbc_k5_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int sample_mmbc_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define sample_mmbc_k5_SZ_ARG 57
+#define sample_mmbc_k5_SZ_RES 21
+#define sample_mmbc_k5_SZ_IW 0
+#define sample_mmbc_k5_SZ_W 427
+int sample_mmbc_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int sample_mmbc_k9_checkout(void);
+void sample_mmbc_k9_release(int mem);
+void sample_mmbc_k9_incref(void);
+void sample_mmbc_k9_decref(void);
+casadi_int sample_mmbc_k9_n_in(void);
+casadi_int sample_mmbc_k9_n_out(void);
+casadi_real sample_mmbc_k9_default_in(casadi_int i);
+const char* sample_mmbc_k9_name_in(casadi_int i);
+const char* sample_mmbc_k9_name_out(casadi_int i);
+const casadi_int* sample_mmbc_k9_sparsity_in(casadi_int i);
+const casadi_int* sample_mmbc_k9_sparsity_out(casadi_int i);
+int sample_mmbc_k9_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int sample_mmbc_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define sample_mmbc_k9_SZ_ARG 57
+#define sample_mmbc_k9_SZ_RES 21
+#define sample_mmbc_k9_SZ_IW 0
+#define sample_mmbc_k9_SZ_W 448
+int sample_mmbc_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int sample_mmbc_k17_checkout(void);
+void sample_mmbc_k17_release(int mem);
+void sample_mmbc_k17_incref(void);
+void sample_mmbc_k17_decref(void);
+casadi_int sample_mmbc_k17_n_in(void);
+casadi_int sample_mmbc_k17_n_out(void);
+casadi_real sample_mmbc_k17_default_in(casadi_int i);
+const char* sample_mmbc_k17_name_in(casadi_int i);
+const char* sample_mmbc_k17_name_out(casadi_int i);
+const casadi_int* sample_mmbc_k17_sparsity_in(casadi_int i);
+const casadi_int* sample_mmbc_k17_sparsity_out(casadi_int i);
+int sample_mmbc_k17_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int sample_mmbc_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define sample_mmbc_k17_SZ_ARG 57
+#define sample_mmbc_k17_SZ_RES 21
+#define sample_mmbc_k17_SZ_IW 0
+#define sample_mmbc_k17_SZ_W 526
 void mmbc_puma560_casadi_version(int* major, int* minor, int* patch);
 int mmbc_puma560_casadi_int_size(void);
 int mmbc_puma560_casadi_real_size(void);

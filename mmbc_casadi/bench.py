@@ -1,16 +1,20 @@
-"""Benchmarks that print figures: ``mmbc bench kernels``.
+"""Benchmarks that print figures: ``mmbc bench [kernels|steps|runs|startup|scaling|all] [--json F]``.
 
-Each figure is a median over repeated timing runs after a warm-up; spreads are the
-interquartile range.  Ratios are between figures measured in the same run.
+Every figure is a median over repeated timing runs after a warm-up, with the
+interquartile range as its spread; ratios compare figures measured in the same run.
+Nothing here asserts a time: machines are noisy.  The C figures come from programs in
+``codegen/`` compiled against the generated kernels, with no Python in their loops.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import platform
 import shlex
 import statistics
 import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -20,23 +24,33 @@ import casadi as ca
 import numpy as np
 
 from . import codegen, compiler
-from .kernels import KERNELS
+from .closed_loop import simulate
+from .controller import ControlLaw, design_gains
+from .estimator import DeltaMMAE
+from .kernels import FUSED_BANK_SIZES, KERNELS
+from .model import Model, load_model
 from .params import load_params
-from .runtime import load_kernels
+from .scenario import load_scenario
+from .studies import scenario_file
+
+WHAT = ("kernels", "steps", "runs", "startup", "scaling", "all")
+BANK_SIZES = (1, 3, 5, 9, 17)
+SUBSTEPS = (1, 5, 10, 20, 50)
 
 
 def time_call(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.05) -> tuple[float, float]:
     """Median and interquartile range of the seconds per call of ``fn``."""
     fn()
     n = 1
-    while True:  # calls per timing run, so one run lasts about min_time
+    while True:  # calls per timing run, so that one run lasts about min_time
         t0 = time.perf_counter()
         for _ in range(n):
             fn()
-        if time.perf_counter() - t0 >= min_time / 4 or n >= 1 << 22:
+        elapsed = time.perf_counter() - t0
+        if elapsed >= min_time / 4 or n >= 1 << 22:
             break
         n *= 2
-    n = max(1, int(n * (min_time / 4) / max(time.perf_counter() - t0, 1e-9)))
+    n = max(1, int(n * min_time / max(elapsed, 1e-9)))
     runs = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -47,52 +61,210 @@ def time_call(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.05
     return statistics.median(runs), q[2] - q[0]
 
 
-def c_kernel_times(min_seconds: float = 0.2) -> dict[str, float]:
-    """Nanoseconds per call of every kernel, timed by the C driver in ``codegen/``."""
-    params = load_params("puma560")
+def build_c_program(program: str, headers: dict[str, str], folder: Path) -> Path:
+    """Compile ``codegen/<program>`` with the generated kernels and ``headers`` into ``folder``."""
     cc = compiler.find_compiler()
     if cc is None:
-        return {}
+        raise compiler.CompileError("no C compiler found")
+    params = load_params("puma560")
     gen = codegen.shipped("_generated", "generated")
     base = codegen.c_basename(params)
+    (folder / "kernel.c").write_bytes(gen.joinpath(f"{base}.c").read_bytes())
+    (folder / "kernel_header.h").write_bytes(gen.joinpath(f"{base}.h").read_bytes())
+    for name, text in headers.items():
+        (folder / name).write_text(text)
+    src = folder / program
+    src.write_bytes(codegen.shipped("_csrc", "codegen").joinpath(program).read_bytes())
+    exe = folder / Path(program).stem
+    flags = [f for f in compiler.compiler_flags() if f not in ("-shared", "-fPIC")]
+    cmd = [*shlex.split(cc), *flags, "-I", str(folder), str(src), str(folder / "kernel.c"), "-o", str(exe), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise compiler.CompileError(f"{program}: {proc.stderr.strip()[-400:]}")
+    return exe
+
+
+def c_kernel_times(min_seconds: float = 0.2) -> dict[str, float]:
+    """Nanoseconds per call of every kernel, timed by ``codegen/bench_kernels.c``."""
     with tempfile.TemporaryDirectory() as tmp:
-        t = Path(tmp)
-        (t / "kernel.c").write_bytes(gen.joinpath(f"{base}.c").read_bytes())
-        (t / "kernel_header.h").write_bytes(gen.joinpath(f"{base}.h").read_bytes())
-        (t / "kernel_list.h").write_text("".join(f"X({k.name})\n" for k in KERNELS))
-        (t / "bench.c").write_bytes(codegen.shipped("_csrc", "codegen").joinpath("bench_kernels.c").read_bytes())
-        flags = [f for f in compiler.compiler_flags() if f not in ("-shared", "-fPIC")]
-        cmd = [*shlex.split(cc), *flags, "-I", tmp, str(t / "bench.c"), str(t / "kernel.c"),
-               "-o", str(t / "bench"), "-lm"]
-        subprocess.run(cmd, check=True, capture_output=True)
-        out = subprocess.run([str(t / "bench"), str(min_seconds)], check=True, capture_output=True, text=True).stdout
+        exe = build_c_program("bench_kernels.c", {"kernel_list.h": "".join(f"X({k.name})\n" for k in KERNELS)},
+                              Path(tmp))
+        out = subprocess.run([str(exe), str(min_seconds)], check=True, capture_output=True, text=True).stdout
     return {name: float(ns) for name, ns in (line.split() for line in out.splitlines())}
 
 
-def kernel_table() -> list[dict]:
+def _c_array(values: np.ndarray) -> str:
+    return "{" + ", ".join(repr(float(v)) for v in np.ravel(values, order="F")) + "}"
+
+
+def example_header(scenario: dict, model: Model) -> str:
+    """``example_params.h`` for ``codegen/closed_loop_example.c``, from a resolved scenario."""
+    from .closed_loop import LOCK_TOLERANCE_KG
+
+    sim, ctl, est, tr = scenario["simulation"], scenario["controller"], scenario["estimator"], scenario["trajectory"]
+    bank = np.array(est["bank_kg"], dtype=float)
+    dt = 1.0 / sim["sample_rate_hz"]
+    defs = {
+        "N_DOF": model.n, "BANK_K": len(bank), "DT": repr(dt),
+        "STEPS": round(sim["duration_s"] * sim["sample_rate_hz"]),
+        "START": _c_array(np.radians(tr["start_deg"])), "END": _c_array(np.radians(tr["end_deg"])),
+        "DURATION": repr(tr["duration_s"]), "WN": repr(ctl["natural_frequency_rad_s"]),
+        "ZETA": repr(ctl["damping_ratio"]), "LIMIT": _c_array(model.params.array("torque_limit_nm")),
+        "QUANTUM": _c_array(model.params.quantum), "BANK": _c_array(bank),
+        "FIT": _c_array(np.linalg.pinv(np.vander(bank, 3)) if len(bank) >= 3 else np.zeros((3, len(bank)))),
+        "FLOOR": repr(est["probability_floor"]), "MEMORY": repr(float(np.exp(-dt / est["likelihood_memory_s"]))),
+        "QW": _c_array(np.broadcast_to(np.asarray(est["process_noise"], dtype=float), (model.n,))),
+        "RVAR": _c_array(model.params.quantum**2 / 12.0), "FRICTION": "1.0" if sim["friction"] else "0.0",
+        "FORCING": "1.0" if est["forcing"] else "0.0",
+        "INTERPOLATE": "1.0" if est["estimate"] == "interpolated" else "0.0",
+        "PAYLOAD": repr(scenario["payload"]["mass_kg"]), "A0": repr(ctl["initial_estimate_kg"]),
+        "LOCK_TOLERANCE": repr(LOCK_TOLERANCE_KG),
+    }
+    lines = [f"static const double {k}[] = {v};\n" if str(v).startswith("{") else f"#define {k} {v}\n"
+             for k, v in defs.items()]
+    return "/* Written by mmbc_casadi.bench.example_header; do not edit. */\n" + "".join(lines)
+
+
+def example_scenario() -> dict:
+    """The C example's scenario: figure 2, MMBC only, no torque noise (the C program draws none)."""
+    return load_scenario(load_scenario(scenario_file("fig2.toml")),
+                         overrides={"simulation.torque_noise": 0.0, "controller.controllers": ["mmbc"]})
+
+
+def run_c_example(model: Model, scenario: dict | None = None) -> dict:
+    """Build and run ``codegen/closed_loop_example.c``; return its JSON line."""
+    scenario = scenario or example_scenario()
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = build_c_program("closed_loop_example.c", {"example_params.h": example_header(scenario, model)},
+                              Path(tmp))
+        out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def _replay(model: Model) -> dict:
+    """Inputs of every figure-2 MMBC sample, recorded from a run, to time one step on real data."""
+    sc = load_scenario(scenario_file("fig2.toml"))
+    run = simulate(sc, model=model, controller__controllers=["mmbc"]).runs["mmbc"]
+    return {"scenario": sc, "run": run}
+
+
+def step_figures(model: Model, bank_sizes: tuple[int, ...] = (3,)) -> dict:
+    """Microseconds per MMBC control step (controller + bank), per engine and bank size K."""
+    rec = _replay(model)
+    sc, run = rec["scenario"], rec["run"]
+    dt = 1.0 / sc["simulation"]["sample_rate_hz"]
+    gains = design_gains(model, run.q_des, sc["controller"]["natural_frequency_rad_s"],
+                         sc["controller"]["damping_ratio"])
+    n_samples = len(run.t)
+    out: dict = {"python": {}, "fused_python": {}}
+    for k in bank_sizes:
+        bank = list(np.linspace(0.0, 5.0, k)) if k > 1 else [2.5]
+        est = {**sc["estimator"], "bank_kg": bank, "estimate": "interpolated" if k >= 3 else "mean",
+               "probability_floor": min(sc["estimator"]["probability_floor"], 0.5 / k)}
+        filt = DeltaMMAE(model, gains, est["bank_kg"], est["probability_floor"], "absolute", "none", True,
+                         est["process_noise"], dt, True, 0.0, "estimate", est["estimate"], est["likelihood_memory_s"])
+        law = ControlLaw(model, gains, True)
+        fused = model.kernels.fresh(f"mmbc_step_k{k}")
+        fused.inp["bank_kg"][:] = bank
+        if k >= 3:
+            fused.inp["fit"][:] = np.linalg.pinv(np.vander(np.array(bank), 3))
+        for port, value in (("kp", gains.kp), ("kv", gains.kv), ("qw", est["process_noise"]), ("dt", dt),
+                            ("r_var", model.params.quantum**2 / 12), ("friction_scale", 1.0),
+                            ("floor", est["probability_floor"]), ("memory", np.exp(-dt / est["likelihood_memory_s"])),
+                            ("forcing", 1.0), ("interpolate", 1.0 if k >= 3 else 0.0), ("best", -1.0),
+                            ("log_p", -np.log(k))):
+            fused.inp[port][...] = value
+        i = [1]
+
+        def python_step(filt=filt, law=law, i=i) -> None:
+            j = i[0] = i[0] % (n_samples - 1) + 1
+            a = filt.update(run.t[j], run.q[j] - run.q_des[j], run.q[j - 1], run.q[j - 1] * 0.0, run.tau[j - 1],
+                            run.q_des[j - 1] * 0.0)
+            law(run.q[j], run.q[j] * 0.0, run.q_des[j], run.q_des[j] * 0.0, run.q_des[j] * 0.0, a)
+
+        def fused_step(fused=fused, i=i) -> None:  # the sample's inputs copied in, one call, as a loop would
+            j = i[0] = i[0] % (n_samples - 1) + 1
+            f = fused.inp
+            f["q_meas"][:] = run.q[j]
+            f["q_prev"][:] = run.q[j - 1]
+            f["tau_prev"][:] = run.tau[j - 1]
+            f["q_des"][:] = run.q_des[j]
+            f["payload"][0] = fused.out["payload_new"][0]
+            fused()
+
+        out["python"][k] = time_call(python_step)[0] * 1e6
+        out["fused_python"][k] = time_call(fused_step)[0] * 1e6
+    return out
+
+
+def run_figures(model: Model, vm_model: Model) -> dict:
+    """Milliseconds per figure-2 run (2 s at 142 Hz, three controllers): each engine, compiled and VM."""
+    sc = load_scenario(scenario_file("fig2.toml"))
+
+    def ms(m: Model, engine: str, repeats: int) -> float:
+        return time_call(lambda: simulate(sc, model=m, engine=engine), repeats=repeats, min_time=0.2)[0] * 1e3
+
+    return {"fig2_python_loop": ms(model, "python", 7), "fig2_compiled": ms(model, "fused", 7),
+            "fig2_vm_python_loop": ms(vm_model, "python", 3), "fig2_vm": ms(vm_model, "fused", 3)}
+
+
+def substep_figures(model: Model) -> dict[int, float]:
+    """Milliseconds per figure-2 MMBC run for each number of RK4 sub-steps."""
+    out = {}
+    for n in SUBSTEPS:
+        sc = load_scenario(load_scenario(scenario_file("fig2.toml")),
+                           overrides={"simulation.substeps": n, "controller.controllers": ["mmbc"]})
+        out[n] = time_call(lambda sc=sc: simulate(sc, model=model), repeats=5, min_time=0.1)[0] * 1e3
+    return out
+
+
+_STARTUP = """
+import time, numpy as np
+t0 = time.perf_counter()
+import mmbc_casadi
+m = mmbc_casadi.load_model("puma560", backend="compiled")
+m.inverse_dynamics(np.zeros(3), np.zeros(3), np.zeros(3), 1.0)
+print(time.perf_counter() - t0)
+"""
+
+
+def startup_figures() -> dict:
+    """Cold start (generate the C, compile it into an empty cache) and warm start (import + first step), s."""
+    with tempfile.TemporaryDirectory() as tmp:
+        env = {**os.environ, "MMBC_CACHE_DIR": tmp}
+        t0 = time.perf_counter()
+        files = codegen.render(load_params("puma560"))
+        generate = time.perf_counter() - t0
+
+        def first_use() -> float:
+            proc = subprocess.run([sys.executable, "-c", _STARTUP], capture_output=True, text=True, env=env,
+                                  cwd=tempfile.gettempdir(), check=True)
+            return float(proc.stdout.strip().splitlines()[-1])
+
+        cold = first_use()
+        warm = statistics.median(first_use() for _ in range(5))
+    return {"generate_s": generate, "cold_import_compile_first_step_s": cold, "warm_import_first_step_s": warm,
+            "generated_c_bytes": len(files[f"{codegen.c_basename(load_params('puma560'))}.c"])}
+
+
+def kernel_table(model: Model, vm_model: Model, c_ns: dict[str, float]) -> list[dict]:
     """Per kernel: instructions, C ns/call, loader us/call, VM us/call (CasADi f(numpy))."""
-    params = load_params("puma560")
-    compiled = load_kernels(params, "auto")
-    vm = load_kernels(params, "vm")
-    c_ns = c_kernel_times()
-    manifest = {k["name"]: k for k in compiled.manifest.get("kernels", [])}
+    manifest = {k["name"]: k for k in model.kernels.manifest.get("kernels", [])}
     rows = []
+    rng = np.random.default_rng(0)
     for k in KERNELS:
-        ck, vk = compiled[k.name], vm[k.name]
+        ck, vk = model.kernels.fresh(k.name), vm_model.kernels.fresh(k.name)
         for port, buf in ck.inp.items():
-            buf[...] = 0.1
-            vk.inp[port][...] = 0.1
+            value = 0.1 + 0.01 * rng.standard_normal(buf.shape)
+            buf[...] = value
+            vk.inp[port][...] = value
         args = [vk.inp[p] for p in k.inputs]
         f = vk._f  # type: ignore[union-attr]
         loader, loader_iqr = time_call(ck)
         vm_t, vm_iqr = time_call(lambda f=f, args=args: f(*args), repeats=5)
-        rows.append({
-            "kernel": k.name,
-            "instructions": manifest.get(k.name, {}).get("instructions"),
-            "c_ns": c_ns.get(k.name),
-            "loader_us": loader * 1e6, "loader_iqr_us": loader_iqr * 1e6,
-            "vm_us": vm_t * 1e6, "vm_iqr_us": vm_iqr * 1e6,
-        })
+        rows.append({"kernel": k.name, "instructions": manifest.get(k.name, {}).get("instructions"),
+                     "c_ns": c_ns.get(k.name), "loader_us": loader * 1e6, "loader_iqr_us": loader_iqr * 1e6,
+                     "vm_us": vm_t * 1e6, "vm_iqr_us": vm_iqr * 1e6})
     return rows
 
 
@@ -105,12 +277,13 @@ def machine_info() -> dict:
                 break
     except OSError:
         pass
-    return {"cpu": cpu, "python": platform.python_version(), "casadi": ca.__version__, "numpy": np.__version__,
-            "compiler": compiler.find_compiler(), "cflags": " ".join(compiler.compiler_flags())}
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(), "casadi": ca.__version__,
+            "numpy": np.__version__, "compiler": compiler.find_compiler(),
+            "cflags": " ".join(compiler.compiler_flags())}
 
 
 def format_kernel_table(rows: list[dict]) -> str:
-    lines = ["| kernel | SX instructions | C (ns/call) | Python via loader (us/call) | CasADi VM f(numpy) (us/call) "
+    lines = ["| kernel | instructions | C (ns/call) | Python via loader (us/call) | CasADi VM f(numpy) (us/call) "
              "| VM / loader |", "|---|---:|---:|---:|---:|---:|"]
     for r in rows:
         c = f"{r['c_ns']:.0f}" if r["c_ns"] is not None else "n/a"
@@ -120,12 +293,70 @@ def format_kernel_table(rows: list[dict]) -> str:
 
 
 def run(what: str, as_json: Path | None) -> int:
-    results: dict = {"machine": machine_info()}
+    if what not in WHAT:
+        from .errors import ValidationError
+
+        raise ValidationError("what", f"got {what!r}; allowed: {', '.join(WHAT)}")
+    model = load_model("puma560", backend="compiled")
+    need_vm = what in ("kernels", "runs", "all")  # the VM needs the symbolic model: about 2 s to build
+    vm_model = load_model("puma560", backend="vm") if need_vm else None
+    res: dict = {"machine": machine_info()}
+    c_ns = c_kernel_times() if what in ("kernels", "steps", "scaling", "all") else {}
     if what in ("kernels", "all"):
-        rows = kernel_table()
-        results["kernels"] = rows
-        print(format_kernel_table(rows))
+        res["kernels"] = kernel_table(model, vm_model, c_ns)  # type: ignore[arg-type]
+        print(format_kernel_table(res["kernels"]))
+        print()
+    if what in ("steps", "all"):
+        steps = step_figures(model)
+        example = run_c_example(model)
+        res["step_us"] = {"python": steps["python"][3], "fused_python": steps["fused_python"][3],
+                          "fused_c": c_ns["mmbc_step_k3"] / 1e3, "fused_c_in_loop": example["fused_step_ns"] / 1e3}
+        res["c_example"] = example
+        s = res["step_us"]
+        print("| one MMBC control step, K = 3 (controller + bank) | us |\n|---|---:|")
+        print(f"| Python loop (kernels per filter) | {s['python']:.1f} |\n| fused kernel called from Python "
+              f"| {s['fused_python']:.2f} |\n| fused kernel from C (bench driver) | {s['fused_c']:.2f} |\n"
+              f"| fused kernel inside the C closed-loop example | {s['fused_c_in_loop']:.2f} |")
+        print("\nC closed-loop example (figure 2, no torque noise): final a_hat "
+              f"{example['payload_estimate_final']:.4f} kg, lock {example['lock_time_s']:.3f} s, "
+              f"joint-2 RMS {example['rms_e2_deg']:.4f} deg\n")
+    if what in ("runs", "all"):
+        runs = run_figures(model, vm_model)
+        res["run_ms"] = runs
+        res["speedup_vs_vm"] = runs["fig2_vm"] / runs["fig2_compiled"]
+        res["speedup_vs_vm_python_loop"] = runs["fig2_vm_python_loop"] / runs["fig2_python_loop"]
+        print("| figure-2 run, 2 s at 142 Hz, RK4 x 10, three controllers | compiled C (ms) | ms per controller "
+              "| same loop, CasADi VM (ms) | speed-up |\n|---|---:|---:|---:|---:|")
+        for key, vm_key, label in (("fig2_compiled", "fig2_vm", "fused engine: one kernel per sample"),
+                                   ("fig2_python_loop", "fig2_vm_python_loop", "Python loop: kernels per part")):
+            print(f"| {label} | {runs[key]:.1f} | {runs[key] / 3:.1f} | {runs[vm_key]:.0f} "
+                  f"| {runs[vm_key] / runs[key]:.0f}x |")
+        print()
+    if what in ("startup", "all"):
+        res["startup"] = startup_figures()
+        st = res["startup"]
+        print(f"| start | s |\n|---|---:|\n| generate the C from the model | {st['generate_s']:.2f} |\n"
+              "| cold: import, compile into an empty cache, first call | "
+              f"{st['cold_import_compile_first_step_s']:.2f} |\n"
+              f"| warm: import, load the cached library, first call | {st['warm_import_first_step_s']:.2f} |\n")
+    if what in ("scaling", "all"):
+        steps = step_figures(model, BANK_SIZES)
+        res["bank_size"] = {str(k): {"python_us": steps["python"][k], "fused_python_us": steps["fused_python"][k],
+                                     "fused_c_us": c_ns[f"mmbc_step_k{k}"] / 1e3} for k in FUSED_BANK_SIZES}
+        res["substeps_ms"] = {str(k): v for k, v in substep_figures(model).items()}
+        print("| bank size K | Python loop (us/step) | fused from Python (us/step) | fused in C (us/step) |\n"
+              "|---:|---:|---:|---:|")
+        for k, v in res["bank_size"].items():
+            print(f"| {k} | {v['python_us']:.1f} | {v['fused_python_us']:.2f} | {v['fused_c_us']:.2f} |")
+        print("\n| RK4 sub-steps per period | figure-2 MMBC run (ms) |\n|---:|---:|")
+        for k, v in res["substeps_ms"].items():
+            print(f"| {k} | {v:.1f} |")
+    flat = {"step_us.python": res.get("step_us", {}).get("python"),
+            "step_us.fused_c": res.get("step_us", {}).get("fused_c"),
+            "run_ms.fig2_compiled": res.get("run_ms", {}).get("fig2_compiled"),
+            "run_ms.fig2_vm": res.get("run_ms", {}).get("fig2_vm"), "speedup_vs_vm": res.get("speedup_vs_vm")}
+    res["summary"] = {k: v for k, v in flat.items() if v is not None}
     if as_json is not None:
-        codegen.write_atomic(as_json, (json.dumps(results, indent=2) + "\n").encode())
-        print(f"wrote {as_json}")
+        codegen.write_atomic(as_json, (json.dumps(res, indent=2) + "\n").encode())
+        print(f"\nwrote {as_json}")
     return 0

@@ -18,11 +18,11 @@ from typing import Any
 
 import numpy as np
 
+from . import fused
 from .codegen import write_atomic
 from .controller import ControlLaw, Gains, design_gains
 from .errors import SimulationError, ValidationError
 from .estimator import DeltaMMAE
-from .fused import FusedMMBC
 from .model import Model, load_model
 from .plant import Plant
 from .scenario import load_scenario
@@ -176,6 +176,8 @@ def simulate(scenario: Mapping[str, Any] | str | Path | None = None, model: Mode
                       sc["trajectory"]["duration_s"], sc["trajectory"]["profile"])
     q_des, qd_des, qdd_des = traj.table(t)
     check_torque_feasible(model, sc, t, q_des, qd_des, qdd_des)
+    if engine == "fused":
+        fused.check(sc)
     gains = design_gains(model, q_des, ctl["natural_frequency_rad_s"], ctl["damping_ratio"])
     truth = payload_schedule(sc, t)
     result = Result(sc, gains)
@@ -184,22 +186,27 @@ def simulate(scenario: Mapping[str, Any] | str | Path | None = None, model: Mode
     return result
 
 
-def _check_diverged(name: str, t: float, x: np.ndarray, q_des: np.ndarray, n: int) -> None:
-    """Stop with a SimulationError naming the time and the cause when the loop runs away."""
-    xs, qs = x.tolist(), q_des.tolist()
-    if max(abs(v) for v in xs[n:]) < MAX_JOINT_SPEED and max(abs(a - b) for a, b in zip(qs, xs)) < MAX_TRACKING_ERROR:
-        return  # the usual case; NaN fails both comparisons and falls through
-    err = np.abs(q_des - x[:n])
-    cause = None
-    if not np.all(np.isfinite(x)):
+def check_diverged(name: str, t: np.ndarray, x: np.ndarray, q_des: np.ndarray) -> None:
+    """Raise a SimulationError naming the first time and the cause where a run ran away.
+
+    ``x`` is the (samples, 2n) plant state and ``q_des`` the desired angles.  Checked once,
+    on the whole run, before anything is written: a diverged run's numbers never reach a file.
+    """
+    n = q_des.shape[1]
+    speed = np.abs(x[:, n:]).max(axis=1)
+    err = np.abs(q_des - x[:, :n])
+    bad = ~np.isfinite(x).all(axis=1) | (speed >= MAX_JOINT_SPEED) | (err.max(axis=1) >= MAX_TRACKING_ERROR)
+    if not bad.any():
+        return
+    k = int(np.argmax(bad))
+    if not np.isfinite(x[k]).all():
         cause = "the state is not finite"
-    elif np.max(np.abs(x[n:])) >= MAX_JOINT_SPEED:
-        cause = f"joint {int(np.argmax(np.abs(x[n:]))) + 1} reached {np.max(np.abs(x[n:])):.3g} rad/s"
-    elif err.max() >= MAX_TRACKING_ERROR:
-        cause = f"the tracking error of joint {int(np.argmax(err)) + 1} reached {math.degrees(err.max()):.1f} deg"
-    if cause:
-        raise SimulationError(f"{name}: the simulation diverged at t = {t:.4f} s ({cause}); "
-                              "check the gains and the sample rate")
+    elif speed[k] >= MAX_JOINT_SPEED:
+        cause = f"joint {int(np.argmax(np.abs(x[k, n:]))) + 1} reached {speed[k]:.3g} rad/s"
+    else:
+        cause = f"the tracking error of joint {int(np.argmax(err[k])) + 1} reached {math.degrees(err[k].max()):.1f} deg"
+    raise SimulationError(f"{name}: the simulation diverged at t = {t[k]:.4f} s ({cause}); "
+                          "check the gains and the sample rate")
 
 
 def _is_resolved(s: Mapping[str, Any]) -> bool:
@@ -208,71 +215,76 @@ def _is_resolved(s: Mapping[str, Any]) -> bool:
 
 def _run_one(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t: np.ndarray, q_des: np.ndarray,
              qd_des: np.ndarray, qdd_des: np.ndarray, truth: np.ndarray, dt: float, engine: str = "python") -> Run:
-    """One controller over the whole run.  The loop allocates almost nothing: buffers are swapped."""
-    sim, ctl, est = sc["simulation"], sc["controller"], sc["estimator"]
+    """One controller over the whole run, by the Python loop or the fused engine."""
+    sim, est = sc["simulation"], sc["estimator"]
     n, steps = model.n, len(t) - 1
+    x_log, tau_log, a_log = np.zeros((steps + 1, 2 * n)), np.zeros((steps + 1, n)), np.zeros(steps + 1)
+    p_log = np.zeros((steps + 1, len(est["bank_kg"]))) if name == "mmbc" else None
+    saturated = [0]
+
+    def on_sample(k: int, x: np.ndarray, a_hat: float, tau: np.ndarray, probabilities: np.ndarray | None,
+                  sat: bool) -> None:
+        x_log[k] = x
+        a_log[k] = a_hat
+        tau_log[k] = tau
+        if p_log is not None:
+            p_log[k] = probabilities
+        saturated[0] += sat
+
     rng = np.random.default_rng(sim["seed"])
     plant = Plant(model, q_des[0], dt, sim["substeps"], sim["friction"], sim["torque_noise"], sim["quantization"],
                   rng, steps)
+    if engine == "fused":
+        noise = plant.noise if plant.noise is not None else np.zeros((steps, n))
+        logs = fused.run_controller(name, model, sc, gains, q_des, qd_des, qdd_des, truth, noise, dt)
+        x_log, a_log, tau_log, p_log = logs["x"], logs["a_hat"], logs["tau"], logs["p"]
+        saturated[0] = logs["saturated"]
+    else:
+        _python_loop(name, model, sc, gains, t, q_des, qd_des, qdd_des, truth, dt, plant, on_sample)
+    check_diverged(name, t, x_log, q_des)
+    return Run(name, t, x_log[:, :n], q_des, tau_log, truth, a_log, p_log, saturated[0])
+
+
+def _python_loop(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t: np.ndarray, q_des: np.ndarray,
+                 qd_des: np.ndarray, qdd_des: np.ndarray, truth: np.ndarray, dt: float, plant: Plant,
+                 on_sample: Any) -> None:
+    """The loop in Python, one kernel per part; allocates almost nothing (buffers are swapped)."""
+    sim, ctl, est = sc["simulation"], sc["controller"], sc["estimator"]
+    n, steps = model.n, len(t) - 1
     law = ControlLaw(model, gains, sim["friction"])
-    bank = fused = None
-    if name == "mmbc" and engine == "fused":
-        fused = FusedMMBC(model, gains, est, dt, sim["friction"], ctl["initial_estimate_kg"])
-    elif name == "mmbc":
+    bank = None
+    if name == "mmbc":
         bank = DeltaMMAE(model, gains, est["bank_kg"], est["probability_floor"], est["reading"], est["direction"],
                          est["forcing"], est["process_noise"], dt, sim["friction"], ctl["initial_estimate_kg"],
                          est["model_payload"], est["estimate"], est["likelihood_memory_s"])
-    q_log, tau_log, a_log = np.zeros((steps + 1, n)), np.zeros((steps + 1, n)), np.zeros(steps + 1)
-    p_log = np.zeros((steps + 1, len(est["bank_kg"]))) if name == "mmbc" else None
     limit_arr = model.params.array("torque_limit_nm")
     limit = limit_arr.tolist()
     q_meas, q_prev = np.zeros(n), plant.measure()
     qd_est, qd_new = np.zeros(n), np.zeros(n)
     z = np.zeros(n)
     tau_prev = np.zeros(n)
-    a_hat = ctl["initial_estimate_kg"] if name == "mmbc" else ctl["fixed_estimate_kg"]
+    applied = np.zeros(n)
+    a_hat = ctl["initial_estimate_kg"] if bank else ctl["fixed_estimate_kg"]
     informed = name == "smbc-informed"
-    saturated = 0
     for k in range(steps + 1):
         plant.measure(q_meas)
-        if k > 0 and fused is not None:
-            f = fused.inputs
-            f["q_meas"][:] = q_meas
-            f["q_prev"][:] = q_prev
-            f["qd_prev"][:] = qd_est
-            f["tau_prev"][:] = tau_prev
-            f["qdd_des_prev"][:] = qdd_des[k - 1]
-            f["q_des"][:] = q_des[k]
-            f["qd_des"][:] = qd_des[k]
-            f["qdd_des"][:] = qdd_des[k]
-            tau = fused()
-            a_hat = fused.estimate
-            qd_est[:] = fused.qd_est
-            p_log[k] = fused.probabilities  # type: ignore[index]
-        elif k > 0:
+        if k > 0:
             np.subtract(q_meas, q_prev, out=qd_new)
             qd_new /= dt
             if bank is not None:
                 np.subtract(q_meas, q_des[k], out=z)
                 a_hat = bank.update(t[k], z, q_prev, qd_est, tau_prev, qdd_des[k - 1])
-                p_log[k] = bank.probabilities  # type: ignore[index]
             qd_est, qd_new = qd_new, qd_est
         if informed:
             a_hat = truth[k]
-        q_log[k] = plant.q
-        a_log[k] = a_hat
-        if fused is None or k == 0:
-            tau = law(q_meas, qd_est, q_des[k], qd_des[k], qdd_des[k], a_hat)
-        if any(abs(v) > lim for v, lim in zip(tau.tolist(), limit)):
-            saturated += 1
+        x = plant.x.copy()
+        tau = law(q_meas, qd_est, q_des[k], qd_des[k], qdd_des[k], a_hat)
+        sat = any(abs(v) > lim for v, lim in zip(tau.tolist(), limit))
         if k == steps:
-            np.clip(tau, -limit_arr, limit_arr, out=tau_log[k])
+            np.clip(tau, -limit_arr, limit_arr, out=applied)
+            on_sample(k, x, a_hat, applied, bank.probabilities if bank else None, sat)
             break
         plant.step(tau, truth[k])
-        tau_log[k] = plant.applied
-        _check_diverged(name, t[k + 1], plant.x, q_des[k + 1], n)
+        on_sample(k, x, a_hat, plant.applied, bank.probabilities if bank else None, sat)
         q_prev, q_meas = q_meas, q_prev
         tau_prev[:] = plant.applied
-    if p_log is not None:
-        p_log[0] = 1.0 / p_log.shape[1]
-    return Run(name, t, q_log, q_des, tau_log, truth, a_log, p_log, saturated)

@@ -113,14 +113,42 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
 
     def function(name: str) -> ca.Function:
         ins, outs = result[name]
-        return ca.Function(name, ins, outs, list(next(k for k in KERNELS if k.name == name).inputs), [])
+        kernel = next(k for k in KERNELS if k.name == name)
+        return ca.Function(name, ins, outs, list(kernel.inputs), [o[0] for o in kernel.outputs])
 
-    substep = function("rk4_substep")
-    result["plant_step"] = _plant_step(substep, n)
+    result["plant_step"] = _plant_step(function("rk4_substep"), n)
+    plant = function("plant_step")
     for k in FUSED_BANK_SIZES:
         result[f"mmbc_step_k{k}"] = _fused_step(k, n, sym, function("transition"), function("payload_regressor"),
                                                 function("control_law"))
+        result[f"sample_mmbc_k{k}"] = _sample(f"sample_mmbc_k{k}", n, k, plant, function(f"mmbc_step_k{k}"))
+    result["sample_smbc"] = _sample("sample_smbc", n, None, plant, function("control_law"))
     return result
+
+
+def _sample(name: str, n: int, k: int | None, plant: ca.Function, controller: ca.Function) -> tuple[list, list]:
+    """A whole control sample (MX, calling the controller's and the plant's kernels)."""
+    kernel = next(kk for kk in KERNELS if kk.name == name)
+    s = {p: ca.MX.sym(p, *input_shape(p, n, k)) for p in kernel.inputs}
+    x, dt = s["x"], s["dt"]
+    exact = x[:n]
+    q_meas = ca.if_else(s["quantize"] > 0.5, ca.floor(exact / s["quantum"] + 0.5) * s["quantum"], exact)
+    if k is None:  # SMBC: eq. 18 with the given a_hat
+        qd_est = ca.if_else(s["first"] > 0.5, ca.MX.zeros(n), (q_meas - s["q_prev"]) / dt)
+        tau = controller(q_meas, qd_est, s["q_des"], s["qd_des"], s["qdd_des"], s["payload"], s["friction_scale"],
+                         s["kp"], s["kv"])
+        bank_out: list = []
+    else:  # MMBC: the fused step (the bank, the estimate, eq. 18)
+        ins = [q_meas if p == "q_meas" else s[p] for p in controller.name_in()]
+        bank_out = list(controller(*ins))
+        tau, qd_est = bank_out[8], bank_out[7]
+        bank_out = bank_out[:8]
+    applied = ca.fmin(ca.fmax(tau, -s["limit"]), s["limit"])
+    saturated = ca.mmax(ca.fabs(tau) - s["limit"]) > 0
+    x_next = plant(x, applied + s["noise"], s["payload_true"], s["friction_scale"], dt)
+    outs = [x_next, q_meas, qd_est, applied, saturated] if k is None else [*bank_out, x_next, q_meas, applied,
+                                                                             saturated]
+    return [s[p] for p in kernel.inputs], outs
 
 
 def _plant_step(substep: ca.Function, n: int) -> tuple[list[ca.MX], list[ca.MX]]:

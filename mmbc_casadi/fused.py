@@ -1,9 +1,12 @@
-"""The fused MMBC step from Python: one compiled call per control sample.
+"""The fused engine: each control sample of a controller is one compiled call.
 
-``mmbc_step_k<K>`` (see :mod:`.expressions`) does in C what :class:`~.estimator.DeltaMMAE`
-and :class:`~.controller.ControlLaw` do together, for the default estimator configuration.
-:class:`FusedMMBC` binds it with two sets of state buffers used in turn (ping-pong), so a
-sample copies only the new measurements in.
+``sample_smbc`` and ``sample_mmbc_k<K>`` (see :mod:`.expressions`) do in C what the
+Python loop of :mod:`.closed_loop` does with the plant, the controller and the bank:
+measure, estimate, compute eq. 18, saturate, add the noise and integrate the period.
+Their inputs and outputs point straight into the run's log arrays, one row per sample
+(the bank's state is logged too: sample k reads row k - 1 and writes row k), and the
+pointer tables of all samples are computed before the run, so a sample copies nothing
+through Python.  The results equal the Python loop's (a test checks 1e-9).
 """
 
 from __future__ import annotations
@@ -15,76 +18,101 @@ import numpy as np
 
 from .controller import Gains
 from .errors import ValidationError
-from .kernels import FUSED_BANK_SIZES
+from .kernels import FUSED_BANK_SIZES, PLANT_SUBSTEPS
 from .model import Model
 
-_STATE = (("bank_xhat", "bank_xhat_new"), ("P", "P_new"), ("log_p", "log_p_new"), ("support", "support_new"),
-          ("best", "best_new"), ("payload", "payload_new"))
 
-
-def unsupported(estimator: Mapping[str, Any]) -> str | None:
-    """Why the fused step cannot run this ``[estimator]`` table, or None if it can."""
-    if estimator["reading"] != "absolute":
+def unsupported(scenario: Mapping[str, Any]) -> str | None:
+    """Why the fused engine cannot run this scenario, or None if it can."""
+    est = scenario["estimator"]
+    if scenario["simulation"]["substeps"] != PLANT_SUBSTEPS:
+        return f"simulation.substeps must be {PLANT_SUBSTEPS}"
+    if "mmbc" not in scenario["controller"]["controllers"]:
+        return None
+    if est["reading"] != "absolute":
         return "estimator.reading must be 'absolute'"
-    if estimator["model_payload"] != "estimate":
+    if est["model_payload"] != "estimate":
         return "estimator.model_payload must be 'estimate'"
-    if len(estimator["bank_kg"]) not in FUSED_BANK_SIZES:
-        return f"the bank must have K in {FUSED_BANK_SIZES} hypotheses, not {len(estimator['bank_kg'])}"
+    if len(est["bank_kg"]) not in FUSED_BANK_SIZES:
+        return f"the bank must have K in {FUSED_BANK_SIZES} hypotheses, not {len(est['bank_kg'])}"
     return None
 
 
-class FusedMMBC:
-    """MMBC (bank + estimate + eq. 18) as one compiled call per sample."""
+def check(scenario: Mapping[str, Any]) -> None:
+    reason = unsupported(scenario)
+    if reason:
+        raise ValidationError("engine", f"'fused' runs the default estimator configuration only: {reason}")
 
-    def __init__(self, model: Model, gains: Gains, estimator: Mapping[str, Any], dt: float, friction: bool,
-                 initial_estimate: float) -> None:
-        reason = unsupported(estimator)
-        if reason:
-            raise ValidationError("engine", f"'fused' runs the default estimator configuration only: {reason}")
-        n, bank = model.n, np.array(estimator["bank_kg"], dtype=float)
-        k = len(bank)
-        name = f"mmbc_step_k{k}"
-        self.K = k
-        states = [{}, {}]
-        for side in (0, 1):
-            b = states[side]
-            b["bank_xhat"] = np.zeros((2 * n, k), order="F")
-            b["P"] = np.zeros((2 * n, 2 * n), order="F")
-            b["log_p"] = np.full(k, -np.log(k))
-            b["support"] = np.zeros(k)
-            b["best"] = np.array([-1.0])
-            b["payload"] = np.array([float(initial_estimate)])
-        fit = np.asfortranarray(np.linalg.pinv(np.vander(bank, 3))) if k >= 3 else np.zeros((3, k), order="F")
-        memory = np.exp(-dt / estimator["likelihood_memory_s"])
-        shared = {p: np.zeros(n) for p in ("q_meas", "q_prev", "qd_prev", "tau_prev", "qdd_des_prev", "q_des",
-                                            "qd_des", "qdd_des")}
-        qn = np.broadcast_to(np.asarray(estimator["process_noise"], dtype=float), (n,)).copy()
-        const = {"bank_kg": bank, "fit": fit, "kp": np.array(gains.kp, dtype=float),
-                 "kv": np.array(gains.kv, dtype=float), "qw": qn, "dt": np.array([dt]),
-                 "r_var": model.params.quantum**2 / 12.0, "friction_scale": np.array([1.0 if friction else 0.0]),
-                 "floor": np.array([estimator["probability_floor"]]), "memory": np.array([memory]),
-                 "forcing": np.array([1.0 if estimator["forcing"] else 0.0]),
-                 "interpolate": np.array([1.0 if estimator["estimate"] == "interpolated" else 0.0])}
-        self.probabilities = np.zeros(k)
-        self.qd_est = np.zeros(n)
-        self.tau = np.zeros(n)
-        outs = {"probabilities": self.probabilities, "qd_est": self.qd_est, "tau": self.tau}
-        self._bindings = []
-        for side in (0, 1):
-            given = {**shared, **const, **outs}
-            for inp, out in _STATE:
-                given[inp], given[out] = states[side][inp], states[1 - side][inp]
-            self._bindings.append(model.kernels.fresh(name, **given))
-        self._states = states
-        self._side = 0
-        self.inputs = shared  # write the sample's measurements and trajectory here, then call
 
-    @property
-    def estimate(self) -> float:
-        return float(self._states[self._side]["payload"][0])
+def run_controller(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, q_des: np.ndarray,
+                   qd_des: np.ndarray, qdd_des: np.ndarray, truth: np.ndarray, noise: np.ndarray,
+                   dt: float) -> dict[str, Any]:
+    """Run one controller; return its logs: x (samples, 2n), a_hat, tau (applied), p (MMBC), saturated."""
+    sim, ctl, est = sc["simulation"], sc["controller"], sc["estimator"]
+    n, steps = model.n, len(q_des) - 1
+    def padded(shape: tuple[int, ...], fill: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(log, behind): row k of ``behind`` is row k - 1 of ``log`` (views of one array)."""
+        store = np.full((steps + 2, *shape), fill)
+        return store[1:], store[:-1]
 
-    def __call__(self) -> np.ndarray:
-        """Run one sample from ``self.inputs``; return the eq.-18 torque (the buffer: copy to keep)."""
-        self._bindings[self._side]()
-        self._side = 1 - self._side
-        return self.tau
+    states = np.zeros((steps + 2, 2 * n))  # row k: the state at sample k; the last row is never logged
+    x, x_next = states[:-1], states[1:]
+    x[0, :n] = q_des[0]
+    q_meas, q_prev = padded((n,))
+    qd_est, qd_prev = padded((n,))
+    tau, tau_prev = padded((n,))
+    qdd, qdd_prev = padded((n,))
+    qdd[:] = qdd_des
+    a0 = ctl["initial_estimate_kg"] if name == "mmbc" else ctl["fixed_estimate_kg"]
+    a_hat, a_prev = padded((), a0)
+    sat = np.zeros(steps + 1)
+    noise = np.vstack([noise, np.zeros((1, n))])  # the last sample integrates a period nobody logs
+    per_sample = {"x": x, "x_next": x_next, "q_meas": q_meas, "qd_est": qd_est, "tau_applied": tau,
+                  "saturated": sat, "q_des": np.ascontiguousarray(q_des, dtype=float),
+                  "qd_des": np.ascontiguousarray(qd_des, dtype=float), "qdd_des": qdd,
+                  "payload_true": np.ascontiguousarray(truth, dtype=float), "noise": noise}
+    common = {"kp": np.array(gains.kp, dtype=float), "kv": np.array(gains.kv, dtype=float), "dt": np.array([dt]),
+              "friction_scale": np.array([1.0 if sim["friction"] else 0.0]), "quantum": model.params.quantum.copy(),
+              "quantize": np.array([1.0 if sim["quantization"] else 0.0]),
+              "limit": model.params.array("torque_limit_nm")}
+    smbc = model.kernels.fresh("sample_smbc", **common, first=np.ones(1))
+    logs: dict[str, Any] = {"x": x, "a_hat": a_hat, "tau": tau, "p": None}
+
+    smbc_ports = {**per_sample, "q_prev": q_prev}
+    if name != "mmbc":
+        payload = per_sample["payload_true"] if name == "smbc-informed" else a_hat
+        smbc.schedule({**smbc_ports, "payload": payload}, 0, 0)
+        smbc.point("first", np.zeros(1))
+        smbc.schedule({**smbc_ports, "payload": payload}, 1, steps)
+        if name == "smbc-informed":
+            a_hat[:] = truth
+        logs["saturated"] = int(sat.sum())
+        return logs
+
+    bank = np.array(est["bank_kg"], dtype=float)
+    kk = len(bank)
+    p = np.zeros((steps + 1, kk))
+    p[0] = 1.0 / kk
+    # The bank's state is logged too: sample k reads row k - 1 and writes row k, so no state is copied.
+    xh, xh_prev = padded((2 * n * kk,))
+    cov, cov_prev = padded((4 * n * n,))
+    log_p, log_p_prev = padded((kk,))
+    log_p[0] = -np.log(kk)
+    sup, sup_prev = padded((kk,))
+    best, best_prev = padded((), -1.0)
+    fit = np.linalg.pinv(np.vander(bank, 3)) if kk >= 3 else np.zeros((3, kk))
+    const = {**common, "bank_kg": bank, "fit": np.asfortranarray(fit),
+             "qw": np.broadcast_to(np.asarray(est["process_noise"], dtype=float), (n,)).copy(),
+             "r_var": model.params.quantum**2 / 12.0, "floor": np.array([est["probability_floor"]]),
+             "memory": np.array([np.exp(-dt / est["likelihood_memory_s"])]),
+             "forcing": np.array([1.0 if est["forcing"] else 0.0]),
+             "interpolate": np.array([1.0 if est["estimate"] == "interpolated" else 0.0])}
+    mmbc = model.kernels.fresh(f"sample_mmbc_k{kk}", **const)
+    smbc.schedule({**smbc_ports, "payload": a_hat}, 0, 0)  # sample 0: no history yet, eq. 18 with the initial a_hat
+    mmbc.schedule({**per_sample, "q_prev": q_prev, "qd_prev": qd_prev, "tau_prev": tau_prev, "qdd_des_prev": qdd_prev,
+                   "payload": a_prev, "payload_new": a_hat, "probabilities": p, "bank_xhat": xh_prev,
+                   "bank_xhat_new": xh, "P": cov_prev, "P_new": cov, "log_p": log_p_prev, "log_p_new": log_p,
+                   "support": sup_prev, "support_new": sup, "best": best_prev, "best_new": best}, 1, steps)
+    logs["p"] = p
+    logs["saturated"] = int(sat.sum())
+    return logs

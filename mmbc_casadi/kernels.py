@@ -58,6 +58,13 @@ INPUTS: dict[str, tuple[str, str, str]] = {
     "memory": ("1", "1", "exp(-dt / likelihood memory)"),
     "forcing": ("1", "1", "1 = the filters include their payload forcing, 0 = not"),
     "interpolate": ("1", "1", "1 = interpolated estimate, 0 = eq. 15 mean"),
+    # whole control samples: measurement, controller, saturation, noise and plant period
+    "first": ("1", "1", "1 at the first sample (no velocity estimate yet), else 0"),
+    "payload_true": ("1", "1", "the plant's payload over this period (kg)"),
+    "noise": ("n", "1", "torque noise added over this period (N m)"),
+    "quantum": ("n", "1", "encoder resolution (rad)"),
+    "quantize": ("1", "1", "1 = quantize the measured positions, 0 = exact"),
+    "limit": ("n", "1", "torque limits (N m)"),
 }
 
 
@@ -138,6 +145,26 @@ KERNELS: tuple[Kernel, ...] = (
         (("bank_xhat_new", "2n", "K"), ("P_new", "2n", "2n"), ("log_p_new", "K", "1"), ("support_new", "K", "1"),
          ("best_new", "1", "1"), ("payload_new", "1", "1"), ("probabilities", "K", "1"), ("qd_est", "n", "1"),
          ("tau", "n", "1")),
+        bank_size=k,
+    ) for k in FUSED_BANK_SIZES),
+    Kernel(
+        "sample_smbc",
+        "one control sample of an SMBC: quantized measurement, velocity estimate, eq. 18 with a fixed a_hat,"
+        " saturation, then the plant over the period with the torque noise added",
+        ("x", "q_prev", "first", "q_des", "qd_des", "qdd_des", "payload", "payload_true", "noise", "kp", "kv",
+         "friction_scale", "dt", "quantum", "quantize", "limit"),
+        (("x_next", "2n", "1"), ("q_meas", "n", "1"), ("qd_est", "n", "1"), ("tau_applied", "n", "1"),
+         ("saturated", "1", "1")),
+    ),
+    *(Kernel(
+        f"sample_mmbc_k{k}",
+        f"one control sample of MMBC, K = {k}: measurement, mmbc_step_k{k}, saturation, noise and plant",
+        ("x", "q_prev", "qd_prev", "tau_prev", "qdd_des_prev", "q_des", "qd_des", "qdd_des", "bank_xhat", "P",
+         "log_p", "support", "best", "payload", "bank_kg", "fit", "kp", "kv", "qw", "dt", "r_var", "friction_scale",
+         "floor", "memory", "forcing", "interpolate", "payload_true", "noise", "quantum", "quantize", "limit"),
+        (("bank_xhat_new", "2n", "K"), ("P_new", "2n", "2n"), ("log_p_new", "K", "1"), ("support_new", "K", "1"),
+         ("best_new", "1", "1"), ("payload_new", "1", "1"), ("probabilities", "K", "1"), ("qd_est", "n", "1"),
+         ("x_next", "2n", "1"), ("q_meas", "n", "1"), ("tau_applied", "n", "1"), ("saturated", "1", "1")),
         bank_size=k,
     ) for k in FUSED_BANK_SIZES),
 )

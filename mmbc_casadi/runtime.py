@@ -16,6 +16,7 @@ import warnings
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -81,6 +82,61 @@ class CompiledKernel:
         self._w = (ctypes.c_double * sz_w)()
         self._fn = fn
         self._ptrs = tuple(ctypes.addressof(o) for o in (self._arg, self._res, self._iw, self._w))
+        self._slot = {p: (self._arg, i, self.inp) for i, p in enumerate(kernel.inputs)}
+        self._slot.update({o[0]: (self._res, i, self.out) for i, o in enumerate(kernel.outputs)})
+
+    def point(self, port: str, array: np.ndarray) -> None:
+        """Read (or write) ``port`` from ``array`` from now on: a contiguous float64 array of the port's size.
+
+        Cheap enough to call every sample, e.g. to aim an output at the next row of a log.
+        """
+        table, i, arrays = self._slot[port]
+        table[i] = array.ctypes.data
+        arrays[port] = array
+
+    def aimer(self, port: str, log: np.ndarray) -> Any:
+        """A fast ``f(k)`` that points ``port`` at row ``k`` of the C-contiguous ``log`` (no checks per call)."""
+        if not log.flags.c_contiguous or log.dtype != np.float64:
+            raise KernelError(f"{self.name}.{port}: the log must be a C-contiguous float64 array")
+        table, i, arrays = self._slot[port]
+        arrays[port] = log  # keeps the memory alive
+        base, stride = log.ctypes.data, log.strides[0]
+
+        def aim(k: int) -> None:
+            table[i] = base + k * stride
+
+        return aim
+
+    def schedule(self, logs: dict[str, np.ndarray], first: int, last: int) -> None:
+        """Call the kernel for k = first..last, each port in ``logs`` aimed at row k of its log.
+
+        The pointers of every sample are computed up front; a sample then costs two
+        ``memmove`` of the pointer tables and the call.  Logs must be C-contiguous float64.
+        """
+        rows = last - first + 1
+        tables = []
+        for table in (self._arg, self._res):
+            t = np.array([ctypes.cast(table, ctypes.POINTER(ctypes.c_void_p))[i] or 0 for i in range(len(table))],
+                         dtype=np.uint64)
+            tables.append(np.tile(t, (rows, 1)))
+        for port, log in logs.items():
+            if not log.flags.c_contiguous or log.dtype != np.float64:
+                raise KernelError(f"{self.name}.{port}: the log must be a C-contiguous float64 array")
+            table, i, arrays = self._slot[port]
+            arrays[port] = log
+            which = 0 if table is self._arg else 1
+            tables[which][:, i] = log.ctypes.data + (first + np.arange(rows, dtype=np.uint64)) * log.strides[0]
+        arg_addr, res_addr = ctypes.addressof(self._arg), ctypes.addressof(self._res)
+        arg_bytes, res_bytes = ctypes.sizeof(self._arg), ctypes.sizeof(self._res)
+        a_base, r_base = tables[0].ctypes.data, tables[1].ctypes.data
+        a_step, r_step = tables[0].strides[0], tables[1].strides[0]
+        move, fn, ptrs = ctypes.memmove, self._fn, self._ptrs
+        for j in range(rows):
+            move(arg_addr, a_base + j * a_step, arg_bytes)
+            move(res_addr, r_base + j * r_step, res_bytes)
+            if fn(*ptrs, 0) != 0:
+                raise KernelError(f"kernel {self.name} returned an error at sample {first + j}")
+        self._keep = tables  # the tables' memory must outlive nothing, but keep the last for inspection
 
     def __call__(self) -> None:
         if self._fn(*self._ptrs, 0) != 0:
@@ -96,6 +152,28 @@ class VMKernel:
         self._f = function
         self._in_order = kernel.inputs
         self._out_order = [o[0] for o in kernel.outputs]
+
+    def point(self, port: str, array: np.ndarray) -> None:
+        """As :meth:`CompiledKernel.point`."""
+        (self.inp if port in self.inp else self.out)[port] = array
+
+    def schedule(self, logs: dict[str, np.ndarray], first: int, last: int) -> None:
+        """As :meth:`CompiledKernel.schedule` (here one port at a time: the VM is slow anyway)."""
+        aims = [self.aimer(port, log) for port, log in logs.items()]
+        for k in range(first, last + 1):
+            for aim in aims:
+                aim(k)
+            self()
+
+    def aimer(self, port: str, log: np.ndarray) -> Any:
+        """As :meth:`CompiledKernel.aimer`."""
+        rows = log.reshape(log.shape[0], -1) if log.ndim > 1 else log.reshape(-1, 1)
+        shape = (self.inp if port in self.inp else self.out)[port].shape
+
+        def aim(k: int) -> None:
+            self.point(port, rows[k].reshape(shape))
+
+        return aim
 
     def __call__(self) -> None:
         res = self._f.call([self.inp[p] for p in self._in_order])

@@ -39,6 +39,11 @@ class Trajectory:
         return self.start + p * delta, v / self.duration * delta, a / self.duration**2 * delta
 
     def table(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q, qdot, qddot) at each of ``times``, each of shape (len(times), n)."""
-        rows = [self.sample(float(t)) for t in times]
-        return tuple(np.array([r[i] for r in rows]) for i in range(3))  # type: ignore[return-value]
+        """(q, qdot, qddot) at each of ``times``, each of shape (len(times), n); the same as ``sample``."""
+        t = np.asarray(times, dtype=float)
+        s = np.clip(t / self.duration, 0.0, 1.0)
+        p, v, a = _shape(self.profile, s)  # type: ignore[arg-type]
+        inside = ((t > 0.0) & (t < self.duration))[:, None]
+        delta = (self.end - self.start)[None, :]
+        q = self.start + np.where(inside, p[:, None], (t >= self.duration)[:, None] * 1.0) * delta
+        return q, inside * v[:, None] / self.duration * delta, inside * a[:, None] / self.duration**2 * delta

@@ -117,14 +117,18 @@ def test_diverging_gains_stop_with_a_clear_error(model):
     {"estimator.estimate": "mean", "estimator.forcing": False},
     {"estimator.bank_kg": [0.0, 1.25, 2.5, 3.75, 5.0], "payload.mass_kg": 3.9},
 ], ids=["fig2", "fig4", "mean-no-forcing", "K5"])
-def test_fused_step_equals_the_python_loop(model, overrides):
-    sc = mmbc_casadi.load_scenario(overrides={"controller.controllers": ["mmbc"], **overrides})
-    a = mmbc_casadi.simulate(sc, model=model).runs["mmbc"]
-    b = mmbc_casadi.simulate(sc, model=model, engine="fused").runs["mmbc"]
-    np.testing.assert_allclose(b.payload_estimate, a.payload_estimate, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(b.error, a.error, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(b.probabilities, a.probabilities, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(b.tau, a.tau, rtol=0, atol=1e-9)
+def test_fused_engine_equals_the_python_loop(model, overrides):
+    sc = mmbc_casadi.load_scenario(overrides=overrides)
+    python = mmbc_casadi.simulate(sc, model=model)
+    fused = mmbc_casadi.simulate(sc, model=model, engine="fused")
+    for name, a in python.runs.items():
+        b = fused.runs[name]
+        np.testing.assert_allclose(b.payload_estimate, a.payload_estimate, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(b.error, a.error, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(b.tau, a.tau, rtol=0, atol=1e-9)
+        assert a.saturated == b.saturated
+    np.testing.assert_allclose(fused.runs["mmbc"].probabilities, python.runs["mmbc"].probabilities, rtol=0, atol=1e-9)
+
 
 
 def test_fused_engine_refuses_other_estimators(model):
@@ -133,3 +137,14 @@ def test_fused_engine_refuses_other_estimators(model):
                              estimator__direction="paper", engine="fused", model=model)
     with pytest.raises(ValidationError, match="engine: got 'gpu'"):
         mmbc_casadi.simulate(engine="gpu", model=model)
+
+
+def test_c_closed_loop_example_equals_python(model):
+    """codegen/closed_loop_example.c runs the loop in C alone; it must agree with the Python loop."""
+    from mmbc_casadi import bench
+
+    out = bench.run_c_example(model)
+    m = mmbc_casadi.simulate(bench.example_scenario(), model=model).metrics()["controllers"]["mmbc"]
+    assert out["payload_estimate_final"] == pytest.approx(m["payload_estimate_kg"]["final"], abs=1e-9)
+    assert out["rms_e2_deg"] == pytest.approx(m["joints"][1]["rms_error_deg"], abs=1e-9)
+    assert out["lock_time_s"] == pytest.approx(m["payload_estimate_kg"]["lock_time_s"], abs=1e-12)
