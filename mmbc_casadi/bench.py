@@ -144,7 +144,7 @@ def run_c_example(model: Model, scenario: dict | None = None) -> dict:
 def _replay(model: Model) -> dict:
     """Inputs of every figure-2 MMBC sample, recorded from a run, to time one step on real data."""
     sc = load_scenario(scenario_file("fig2.toml"))
-    run = simulate(sc, model=model, controller__controllers=["mmbc"]).runs["mmbc"]
+    run = simulate(sc, model=model, engine="python", controller__controllers=["mmbc"]).runs["mmbc"]
     return {"scenario": sc, "run": run}
 
 
@@ -209,12 +209,12 @@ def run_figures(model: Model, vm_model: Model) -> dict:
 
 
 def substep_figures(model: Model) -> dict[int, float]:
-    """Milliseconds per figure-2 MMBC run for each number of RK4 sub-steps."""
+    """Milliseconds per figure-2 MMBC run (Python loop) for each number of RK4 sub-steps."""
     out = {}
     for n in SUBSTEPS:
         sc = load_scenario(load_scenario(scenario_file("fig2.toml")),
                            overrides={"simulation.substeps": n, "controller.controllers": ["mmbc"]})
-        out[n] = time_call(lambda sc=sc: simulate(sc, model=model), repeats=5, min_time=0.1)[0] * 1e3
+        out[n] = time_call(lambda sc=sc: simulate(sc, model=model, engine="python"), repeats=5, min_time=0.1)[0] * 1e3
     return out
 
 
@@ -348,7 +348,7 @@ def run(what: str, as_json: Path | None) -> int:
               "|---:|---:|---:|---:|")
         for k, v in res["bank_size"].items():
             print(f"| {k} | {v['python_us']:.1f} | {v['fused_python_us']:.2f} | {v['fused_c_us']:.2f} |")
-        print("\n| RK4 sub-steps per period | figure-2 MMBC run (ms) |\n|---:|---:|")
+        print("\n| RK4 sub-steps per period | figure-2 MMBC run, Python loop (ms) |\n|---:|---:|")
         for k, v in res["substeps_ms"].items():
             print(f"| {k} | {v:.1f} |")
     flat = {"step_us.python": res.get("step_us", {}).get("python"),

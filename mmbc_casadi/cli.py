@@ -34,7 +34,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario, overrides=parse_sets(args.set))
-    result = simulate(scenario)
+    result = simulate(scenario, engine=args.engine)
     written = result.write(args.out)
     print(summary_table(result.metrics()))
     print(f"wrote {', '.join(str(p) for p in written)}")
@@ -90,6 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", type=Path, default=Path("results/simulate"), help="output folder")
     s.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a scenario field, e.g. --set payload.mass_kg=3.0 (repeatable)")
+    s.add_argument("--engine", default="auto", choices=["auto", "python", "fused"],
+                   help="auto (default): one compiled call per sample where the estimator allows, else python")
     s.set_defaults(run=_simulate)
     r = sub.add_parser("reproduce", help="reproduce the paper's studies (figures 2-4, trajectory dependence)")
     r.add_argument("study", nargs="?", default="all",

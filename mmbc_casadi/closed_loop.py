@@ -150,16 +150,17 @@ def check_torque_feasible(model: Model, scenario: Mapping[str, Any], t: np.ndarr
                               f"{a:g} kg, above its limit of {limit[i]:g} N m; slow the move or lighten the payload")
 
 
-ENGINES = ("python", "fused")
+ENGINES = ("auto", "python", "fused")
 
 
 def simulate(scenario: Mapping[str, Any] | str | Path | None = None, model: Model | None = None,
-             engine: str = "python", **overrides: Any) -> Result:
+             engine: str = "auto", **overrides: Any) -> Result:
     """Run every controller of ``scenario`` (path, dict or None for the defaults).
 
-    ``engine``: ``"python"`` (the bank's filters called one by one, any estimator
-    configuration) or ``"fused"`` (MMBC's whole sample in one compiled call; the default
-    estimator configuration only; the same numbers to rounding).  Keyword arguments are
+    ``engine``: ``"python"`` (a kernel per part, the bank's filters one by one, any
+    estimator configuration), ``"fused"`` (each whole control sample one compiled call;
+    the default estimator configuration and 10 RK4 sub-steps; the same numbers to
+    rounding), or ``"auto"``: fused where it applies, else python.  Keyword arguments are
     dotted-name overrides with ``__`` for the dot, e.g. ``simulate(payload__mass_kg=3.0)``.
     """
     if engine not in ENGINES:
@@ -176,7 +177,9 @@ def simulate(scenario: Mapping[str, Any] | str | Path | None = None, model: Mode
                       sc["trajectory"]["duration_s"], sc["trajectory"]["profile"])
     q_des, qd_des, qdd_des = traj.table(t)
     check_torque_feasible(model, sc, t, q_des, qd_des, qdd_des)
-    if engine == "fused":
+    if engine == "auto":
+        engine = "python" if fused.unsupported(sc) else "fused"
+    elif engine == "fused":
         fused.check(sc)
     gains = design_gains(model, q_des, ctl["natural_frequency_rad_s"], ctl["damping_ratio"])
     truth = payload_schedule(sc, t)
@@ -214,7 +217,7 @@ def _is_resolved(s: Mapping[str, Any]) -> bool:
 
 
 def _run_one(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t: np.ndarray, q_des: np.ndarray,
-             qd_des: np.ndarray, qdd_des: np.ndarray, truth: np.ndarray, dt: float, engine: str = "python") -> Run:
+             qd_des: np.ndarray, qdd_des: np.ndarray, truth: np.ndarray, dt: float, engine: str) -> Run:
     """One controller over the whole run, by the Python loop or the fused engine."""
     sim, est = sc["simulation"], sc["estimator"]
     n, steps = model.n, len(t) - 1

@@ -119,7 +119,7 @@ def test_diverging_gains_stop_with_a_clear_error(model):
 ], ids=["fig2", "fig4", "mean-no-forcing", "K5"])
 def test_fused_engine_equals_the_python_loop(model, overrides):
     sc = mmbc_casadi.load_scenario(overrides=overrides)
-    python = mmbc_casadi.simulate(sc, model=model)
+    python = mmbc_casadi.simulate(sc, model=model, engine="python")
     fused = mmbc_casadi.simulate(sc, model=model, engine="fused")
     for name, a in python.runs.items():
         b = fused.runs[name]
