@@ -104,14 +104,14 @@ class Model:
             else:
                 raise ValidationError(name, f"expected shape {buf.shape} or (N, *{buf.shape}), got {value.shape}")
         count = 1 if count is None else count
-        outs = {o: np.empty((count, *buf.shape)) for o, buf in k.out.items()}
-        for i in range(count):
-            for port, value in rows.items():
-                k.inp[port][...] = value[i]
-            k()
-            for o, buf in k.out.items():
-                outs[o][i] = buf
-        return list(outs.values())
+
+        def column_major(a: np.ndarray) -> np.ndarray:  # rows whose memory is each matrix in column-major order
+            return np.ascontiguousarray(np.swapaxes(a, 1, 2)) if a.ndim == 3 else np.ascontiguousarray(a)
+
+        logs = {port: column_major(v) for port, v in rows.items()}
+        outs = {o: np.empty((count, *buf.shape[::-1])) for o, buf in k.out.items()}
+        k.schedule({**logs, **outs}, 0, count - 1)
+        return [np.swapaxes(v, 1, 2) if v.ndim == 3 else v for v in outs.values()]
 
     def mass_matrix(self, q: np.ndarray, payload: float = 0.0) -> np.ndarray:
         """M(q; a) = D + N^2 M (kg m^2), symmetric positive definite."""

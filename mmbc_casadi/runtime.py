@@ -170,8 +170,8 @@ class VMKernel:
         rows = log.reshape(log.shape[0], -1) if log.ndim > 1 else log.reshape(-1, 1)
         shape = (self.inp if port in self.inp else self.out)[port].shape
 
-        def aim(k: int) -> None:
-            self.point(port, rows[k].reshape(shape))
+        def aim(k: int) -> None:  # a row's memory holds a matrix column by column
+            self.point(port, rows[k].reshape(shape, order="F"))
 
         return aim
 
@@ -190,6 +190,7 @@ class KernelSet:
     manifest: dict
     library: Path | None = None
     kernels: dict[str, CompiledKernel | VMKernel] = field(default_factory=dict)
+    _lib: ctypes.CDLL | None = None
 
     def __getitem__(self, name: str) -> CompiledKernel | VMKernel:
         return self.kernels[name]
@@ -197,7 +198,9 @@ class KernelSet:
     def fresh(self, name: str, **given: np.ndarray) -> CompiledKernel | VMKernel:
         """Another binding of one kernel: its own buffers, except the ports given as arrays."""
         if self.backend == "compiled":
-            return CompiledKernel(ctypes.CDLL(str(self.library)), KERNELS_BY_NAME[name], self.params.dof, given)
+            if self._lib is None:
+                self._lib = ctypes.CDLL(str(self.library))
+            return CompiledKernel(self._lib, KERNELS_BY_NAME[name], self.params.dof, given)
         return VMKernel(self[name]._f, KERNELS_BY_NAME[name], self.params.dof, given)  # type: ignore[union-attr]
 
 

@@ -148,3 +148,14 @@ def test_c_closed_loop_example_equals_python(model):
     assert out["payload_estimate_final"] == pytest.approx(m["payload_estimate_kg"]["final"], abs=1e-9)
     assert out["rms_e2_deg"] == pytest.approx(m["joints"][1]["rms_error_deg"], abs=1e-9)
     assert out["lock_time_s"] == pytest.approx(m["payload_estimate_kg"]["lock_time_s"], abs=1e-12)
+
+
+@pytest.mark.parametrize("engine", ["python", "fused"])
+def test_vm_backend_runs_the_same_loop(model, vm_model, engine):
+    """Without a compiler the same scenario gives the same numbers (kernels in CasADi's VM)."""
+    sc = mmbc_casadi.load_scenario(overrides={"simulation.duration_s": 0.5, "trajectory.duration_s": 0.4})
+    a = mmbc_casadi.simulate(sc, model=model, engine=engine)
+    b = mmbc_casadi.simulate(sc, model=vm_model, engine=engine)
+    for name in a.runs:
+        np.testing.assert_allclose(b.runs[name].q, a.runs[name].q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b.runs[name].payload_estimate, a.runs[name].payload_estimate, rtol=0, atol=1e-12)
