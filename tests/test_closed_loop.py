@@ -153,7 +153,7 @@ def test_c_closed_loop_example_equals_python(model):
 @pytest.mark.parametrize("engine", ["python", "fused"])
 def test_vm_backend_runs_the_same_loop(model, vm_model, engine):
     """Without a compiler the same scenario gives the same numbers (kernels in CasADi's VM)."""
-    sc = mmbc_casadi.load_scenario(overrides={"simulation.duration_s": 0.5, "trajectory.duration_s": 0.4})
+    sc = mmbc_casadi.load_scenario()
     a = mmbc_casadi.simulate(sc, model=model, engine=engine)
     b = mmbc_casadi.simulate(sc, model=vm_model, engine=engine)
     for name in a.runs:
