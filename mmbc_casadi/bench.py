@@ -61,8 +61,11 @@ def time_call(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.05
     return statistics.median(runs), q[2] - q[0]
 
 
-def build_c_program(program: str, headers: dict[str, str], folder: Path) -> Path:
-    """Compile ``codegen/<program>`` with the generated kernels and ``headers`` into ``folder``."""
+def build_c_program(program: str, headers: dict[str, str], folder: Path, opt: str | None = None) -> Path:
+    """Compile ``codegen/<program>`` with the generated kernels and ``headers`` into ``folder``.
+
+    ``opt`` (e.g. ``"-O3"``) replaces the configured optimisation flags.
+    """
     cc = compiler.find_compiler()
     if cc is None:
         raise compiler.CompileError("no C compiler found")
@@ -76,7 +79,7 @@ def build_c_program(program: str, headers: dict[str, str], folder: Path) -> Path
     src = folder / program
     src.write_bytes(codegen.shipped("_csrc", "codegen").joinpath(program).read_bytes())
     exe = folder / Path(program).stem
-    flags = [f for f in compiler.compiler_flags() if f not in ("-shared", "-fPIC")]
+    flags = [f for f in compiler.compiler_flags() if f not in ("-shared", "-fPIC")] if opt is None else [opt]
     cmd = [*shlex.split(cc), *flags, "-I", str(folder), str(src), str(folder / "kernel.c"), "-o", str(exe), "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
@@ -84,11 +87,11 @@ def build_c_program(program: str, headers: dict[str, str], folder: Path) -> Path
     return exe
 
 
-def c_kernel_times(min_seconds: float = 0.2) -> dict[str, float]:
+def c_kernel_times(min_seconds: float = 0.2, opt: str | None = None) -> dict[str, float]:
     """Nanoseconds per call of every kernel, timed by ``codegen/bench_kernels.c``."""
     with tempfile.TemporaryDirectory() as tmp:
         exe = build_c_program("bench_kernels.c", {"kernel_list.h": "".join(f"X({k.name})\n" for k in KERNELS)},
-                              Path(tmp))
+                              Path(tmp), opt)
         out = subprocess.run([str(exe), str(min_seconds)], check=True, capture_output=True, text=True).stdout
     return {name: float(ns) for name, ns in (line.split() for line in out.splitlines())}
 
@@ -247,6 +250,25 @@ def startup_figures() -> dict:
             "generated_c_bytes": len(files[f"{codegen.c_basename(load_params('puma560'))}.c"])}
 
 
+def flag_figures(levels: tuple[str, ...] = ("-O1", "-O2", "-O3")) -> dict[str, dict[str, float]]:
+    """Per optimisation level: seconds to compile the kernel library, and two kernels' C times (ns)."""
+    cc = compiler.find_compiler()
+    if cc is None:
+        return {}
+    source = codegen.shipped("_generated", "generated") / f"{codegen.c_basename(load_params('puma560'))}.c"
+    out = {}
+    for opt in levels:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            subprocess.run([*shlex.split(cc), opt, "-fPIC", "-shared", str(source), "-o", str(Path(tmp) / "k.so"),
+                            "-lm"], check=True, capture_output=True)
+            compile_s = time.perf_counter() - t0
+        ns = c_kernel_times(0.2, opt)
+        out[opt] = {"compile_s": compile_s, "plant_step_ns": ns["plant_step"], "mmbc_step_k3_ns": ns["mmbc_step_k3"],
+                    "sample_mmbc_k3_ns": ns["sample_mmbc_k3"]}
+    return out
+
+
 def kernel_table(model: Model, vm_model: Model, c_ns: dict[str, float]) -> list[dict]:
     """Per kernel: instructions, C ns/call, loader us/call, VM us/call (CasADi f(numpy))."""
     manifest = {k["name"]: k for k in model.kernels.manifest.get("kernels", [])}
@@ -334,11 +356,18 @@ def run(what: str, as_json: Path | None) -> int:
         print()
     if what in ("startup", "all"):
         res["startup"] = startup_figures()
+        res["flags"] = flag_figures()
         st = res["startup"]
         print(f"| start | s |\n|---|---:|\n| generate the C from the model | {st['generate_s']:.2f} |\n"
               "| cold: import, compile into an empty cache, first call | "
               f"{st['cold_import_compile_first_step_s']:.2f} |\n"
               f"| warm: import, load the cached library, first call | {st['warm_import_first_step_s']:.2f} |\n")
+        print("| flags | compile the kernel library (s) | plant_step (ns) | mmbc_step_k3 (ns) | sample_mmbc_k3 (ns) |\n"
+              "|---|---:|---:|---:|---:|")
+        for opt, f in res["flags"].items():
+            print(f"| {opt} | {f['compile_s']:.1f} | {f['plant_step_ns']:.0f} | {f['mmbc_step_k3_ns']:.0f} "
+                  f"| {f['sample_mmbc_k3_ns']:.0f} |")
+        print()
     if what in ("scaling", "all"):
         steps = step_figures(model, BANK_SIZES)
         res["bank_size"] = {str(k): {"python_us": steps["python"][k], "fused_python_us": steps["fused_python"][k],

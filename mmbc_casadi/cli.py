@@ -66,6 +66,51 @@ def _reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+SWEEP_FAILURE_BASE = 10
+"""``mmbc sweep`` exits 10 + N when N cases failed (N capped at 100): never confused with 1 or 2."""
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    import os
+    import time
+
+    from . import figures
+    from .sweep import load_results, load_sweep, run_sweep, summary, write_summary
+
+    _, cases = load_sweep(args.sweep, seeds=args.seeds)  # every case validated before anything runs
+    axes = [k for k in cases[0].labels if k != "seed"] + ["seed"]
+    t0 = time.perf_counter()
+    if args.scheduler:
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise ValidationError("--scheduler", "needs dask.distributed: "
+                                  "pip install 'mmbc-casadi[distributed]'") from None
+        with Client(args.scheduler) as client:
+            outcome = run_sweep(cases, args.out, client.get_executor(), progress=not args.no_progress,
+                                timeseries=args.timeseries)
+    elif args.workers == 1:
+        outcome = run_sweep(cases, args.out, None, progress=not args.no_progress, timeseries=args.timeseries)
+    else:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=args.workers or os.cpu_count()) as pool:
+            outcome = run_sweep(cases, args.out, pool, progress=not args.no_progress, timeseries=args.timeseries)
+    wall = time.perf_counter() - t0
+    rows = summary(load_results(args.out, cases), axes)
+    write_summary(args.out, rows)
+    for axis in axes:
+        figures.axis_figure(rows, axis, args.out / f"rms_vs_{axis.replace('.', '_')}")
+    print((args.out / "summary.md").read_text())
+    ran = outcome["done"] + len(outcome["failed"])
+    print(f"{len(cases)} cases: {outcome['done']} run, {outcome['skipped']} already done, "
+          f"{len(outcome['failed'])} failed; {ran / wall if wall > 0 and ran else 0:.1f} cases/s")
+    for cid, err in outcome["failed"].items():
+        print(f"  failed {cid}: {err}", file=sys.stderr)
+    n_failed = len(outcome["failed"])
+    return SWEEP_FAILURE_BASE + min(n_failed, 100) if n_failed else 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from . import bench
 
@@ -101,6 +146,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quick", action="store_true", help="one seed, first and last value of each axis (smoke test)")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     r.set_defaults(run=_reproduce)
+    w = sub.add_parser("sweep", help="run a sweep file's cases (process pool or Dask), resumable")
+    w.add_argument("sweep", type=Path, help="sweep TOML: base scenario, seeds, [axes]")
+    w.add_argument("--out", type=Path, required=True, help="output folder (rerun to resume)")
+    w.add_argument("--workers", type=_positive_int, default=None, help="local processes (default: the CPU count)")
+    w.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on this Dask scheduler instead")
+    w.add_argument("--seeds", type=_positive_int, default=None, help="override the file's seeds")
+    w.add_argument("--timeseries", action="store_true", help="also write each case's timeseries.csv")
+    w.add_argument("--no-progress", action="store_true", help="no progress bar")
+    w.set_defaults(run=_sweep)
     b = sub.add_parser("bench", help="print kernel and loop timings")
     b.add_argument("what", nargs="?", default="all", choices=["kernels", "steps", "runs", "startup", "scaling", "all"])
     b.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")

@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 
 DEFAULT_FLAGS = ("-O1", "-fPIC", "-shared")
-"""-O1: measured ~11 s to compile against ~16 s at -O3, for the same kernel speed (see README)."""
+"""-O1: the fastest to compile for kernels about as fast as -O3 (`mmbc bench startup` measures both)."""
 
 
 def cache_dir() -> Path:

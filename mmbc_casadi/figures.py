@@ -137,3 +137,30 @@ def bar_figure(groups: list[str], series: dict[str, list[float]], ylabel: str, t
 
 def run_error_deg(run: Run, joint: int) -> np.ndarray:
     return np.degrees(run.error[:, joint])
+
+
+def axis_figure(rows: list[dict], axis: str, stem: Path) -> list[Path]:
+    """Joint-2 RMS error (mean +- sigma) of each controller against the values of one sweep axis."""
+    mine = [r for r in rows if r["axis"] == axis]
+    numeric = all(isinstance(r["value"], (int, float)) and not isinstance(r["value"], bool) for r in mine)
+    x = [r["value"] for r in mine] if numeric else list(range(len(mine)))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    names = {"smbc-informed": "SMBC with full payload information", "smbc": "SMBC without payload information",
+             "mmbc": "MMBC"}
+    for name, text in names.items():
+        key = f"{name}_rms_mean_deg"
+        if not all(key in r for r in mine):
+            continue
+        mean = np.array([r[key] for r in mine])
+        std = np.array([r[f"{name}_rms_std_deg"] for r in mine])
+        style = {k: v for k, v in STYLE[name].items() if k != "linewidth"}
+        ax.errorbar(x, mean, yerr=std, marker="o", capsize=3, label=text, **style)
+    ax.set_xlabel(axis if numeric else f"{axis} (case index)")
+    if not numeric:
+        ax.set_xticks(x)
+    ax.set_ylabel("joint-2 RMS error (deg), mean ± σ")
+    ax.set_yscale("log")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return save(fig, stem)

@@ -19,9 +19,10 @@ from tqdm import tqdm
 from . import figures
 from .closed_loop import LOCK_TOLERANCE_KG, Result, simulate
 from .codegen import write_atomic
+from .errors import SimulationError
 from .model import Model, load_model
 from .scenario import load_scenario, set_dotted
-from .sweep import Case, load_sweep
+from .sweep import CASES_DIR, Case, case_folder, load_sweep, run_sweep
 
 STUDIES = ("fig2", "fig3", "fig4", "trajectories", "estimators")
 
@@ -71,13 +72,6 @@ def _j2(metrics: dict, controller: str, key: str) -> float:
 
 def _write_run(folder: Path, result: Result) -> list[Path]:
     return result.write(folder)
-
-
-def _run_cases(cases: list[Case], model: Model, desc: str, progress: bool) -> list[tuple[Case, Result]]:
-    out = []
-    for case in tqdm(cases, desc=desc, unit="run", disable=not progress or len(cases) < 4, leave=False):
-        out.append((case, simulate(case.scenario, model=model)))
-    return out
 
 
 def _seeded(scenario: dict, seeds: int) -> list[dict]:
@@ -143,16 +137,54 @@ def fig2(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> St
     return StudyOutput("fig2", table, claims, files)
 
 
+@dataclass
+class _StoredRun:
+    t: np.ndarray
+    error: np.ndarray  # rad
+
+
+@dataclass
+class _Stored:
+    """A finished sweep case read back from its files, shaped like a :class:`Result` for the studies."""
+
+    _metrics: dict
+    runs: dict[str, _StoredRun]
+
+    @property
+    def scenario(self) -> dict:
+        return self._metrics["scenario"]
+
+    def metrics(self) -> dict:
+        return self._metrics
+
+
+def _read_case(folder: Path) -> _Stored:
+    import csv
+
+    metrics = json.loads((folder / "metrics.json").read_text())
+    cols: dict[str, list] = {}
+    with (folder / "timeseries.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    for name in metrics["controllers"]:
+        mine = [r for r in rows if r["controller"] == name]
+        joints = sorted(k for k in mine[0] if k.startswith("e") and k.endswith("_deg"))
+        cols[name] = [np.array([float(r["t_s"]) for r in mine]),
+                      np.radians([[float(r[j]) for j in joints] for r in mine])]
+    return _Stored(metrics, {name: _StoredRun(*v) for name, v in cols.items()})
+
+
 def _ensemble(name: str, sweep_file: str, out: Path, model: Model, seeds: int, quick: bool,
-              progress: bool) -> list[tuple[Case, Result]]:
+              progress: bool) -> list[tuple[Case, _Stored]]:
+    """Run a shipped sweep file through :func:`sweep.run_sweep` into ``out`` and read the cases back."""
+    import shutil
+
     _, cases = load_sweep(scenario_file(sweep_file), seeds=seeds, quick=quick)
-    done = _run_cases(cases, model, name, progress)
-    for case, result in done:
-        result.write(out / "runs" / case.id)
-    index = [{"id": c.id, **{k: v for k, v in c.labels.items() if k != "trajectory"},
-              **({"move": _move_name(c.labels["trajectory"])} if "trajectory" in c.labels else {})} for c, _ in done]
-    write_atomic(out / "runs" / "index.json", (json.dumps(index, indent=2) + "\n").encode())
-    return done
+    shutil.rmtree(out / CASES_DIR, ignore_errors=True)  # a study is recomputed, never resumed from old code
+    outcome = run_sweep(cases, out, None, progress=progress, timeseries=True)
+    if outcome["failed"]:
+        raise SimulationError(f"{name}: {len(outcome['failed'])} case(s) failed, e.g. "
+                              f"{next(iter(outcome['failed'].values()))}")
+    return [(c, _read_case(case_folder(out, c))) for c in cases]
 
 
 def fig3(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
@@ -189,7 +221,7 @@ def fig3(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> St
     ]
     files.append(_summary(out, "Figure 3: payload ensemble", f"`mmbc reproduce fig3`: sweep `fig3.toml`, "
                           f"{len(done)} runs ({len(payloads)} payloads × {n_seeds} seeds); per-run JSON/CSV in "
-                          "`runs/<case id>/`, listed in `runs/index.json`.  Means over seeds.", table, claims))
+                          "`cases/<case id>/`, listed in `index.json`.  Means over seeds.", table, claims))
     return StudyOutput("fig3", table, claims, files)
 
 

@@ -106,3 +106,177 @@ def load_sweep(source: str | Path | Mapping[str, Any], seeds: int | None = None,
                 raise ValidationError(exc.field, f"{str(exc).split(': ', 1)[1]} (in the case {labels})") from None
             cases.append(Case(case_id(resolved), {**labels, "seed": resolved["simulation"]["seed"]}, resolved))
     return base, cases
+
+
+# --- running a sweep -------------------------------------------------------------------------
+
+CASES_DIR = "cases"
+
+
+def case_folder(out: Path, case: Case) -> Path:
+    return Path(out) / CASES_DIR / case.id
+
+
+def run_case(case: Case, timeseries: bool = False) -> dict[str, Any]:
+    """Simulate one case in this process (kernels loaded once per process) and return its metrics."""
+    from .closed_loop import simulate
+    from .model import load_model
+
+    model = load_model(case.scenario["model"])
+    result = simulate(case.scenario, model=model)
+    metrics = result.metrics()
+    metrics["case"] = {"id": case.id, "labels": case.labels}
+    return {"metrics": metrics, "timeseries": result.timeseries_csv() if timeseries else None}
+
+
+def _run_and_write(case: Case, out: str, timeseries: bool) -> tuple[str, str | None]:
+    """Worker entry point: simulate ``case`` and write its files atomically; (id, error or None)."""
+    from .codegen import write_atomic
+
+    folder = case_folder(Path(out), case)
+    try:
+        res = run_case(case, timeseries)
+    except Exception as exc:  # recorded, and the sweep goes on
+        msg = f"{type(exc).__name__}: {exc}"
+        write_atomic(folder / "error.json", (json.dumps({"id": case.id, "labels": case.labels, "error": msg},
+                                                        indent=2) + "\n").encode())
+        return case.id, msg
+    if res["timeseries"] is not None:
+        write_atomic(folder / "timeseries.csv", res["timeseries"].encode())
+    # metrics.json last: its presence marks the case done
+    write_atomic(folder / "metrics.json", (json.dumps(res["metrics"], indent=2) + "\n").encode())
+    (folder / "error.json").unlink(missing_ok=True)
+    return case.id, None
+
+
+def is_done(out: Path, case: Case) -> bool:
+    return (case_folder(out, case) / "metrics.json").is_file()
+
+
+def run_sweep(cases: list[Case], out: Path, executor: Any = None, progress: bool = True,
+              timeseries: bool = False) -> dict[str, Any]:
+    """Run every case not done yet in ``out``; return {"done": n, "skipped": n, "failed": {id: error}}.
+
+    ``executor``: any ``concurrent.futures.Executor`` (a process pool, a Dask client's
+    executor, ...), or None to run here, one case after another.  Each case's files are
+    written as it finishes (temporary file + rename), so a killed sweep resumes where it
+    stopped, with nothing lost and nothing duplicated.
+    """
+    from tqdm import tqdm
+
+    from .codegen import write_atomic
+
+    out = Path(out)
+    todo = [c for c in cases if not is_done(out, c)]
+    failed: dict[str, str] = {}
+    bar = tqdm(total=len(cases), initial=len(cases) - len(todo), desc="cases", unit="case", disable=not progress,
+               smoothing=0.1)
+    write_atomic(out / "index.json", (json.dumps([{"id": c.id, **_plain(c.labels)} for c in cases], indent=2)
+                                      + "\n").encode())
+    try:
+        if executor is None:
+            for case in todo:
+                _, err = _run_and_write(case, str(out), timeseries)
+                if err:
+                    failed[case.id] = err
+                bar.update()
+        else:
+            from concurrent.futures import as_completed
+
+            futures = [executor.submit(_run_and_write, c, str(out), timeseries) for c in todo]
+            for fut in as_completed(futures):
+                cid, err = fut.result()
+                if err:
+                    failed[cid] = err
+                bar.update()
+    finally:
+        bar.close()
+    return {"done": len(todo) - len(failed), "skipped": len(cases) - len(todo), "failed": failed}
+
+
+def _plain(labels: dict[str, Any]) -> dict[str, Any]:
+    """Labels for tables: a table-valued axis (e.g. a whole trajectory) becomes its index-free JSON text."""
+    return {k: (json.dumps(v, sort_keys=True) if isinstance(v, (dict, list)) else v) for k, v in labels.items()}
+
+
+def load_results(out: Path, cases: list[Case]) -> list[tuple[Case, dict]]:
+    """(case, metrics) of every finished case, in sweep order."""
+    res = []
+    for c in cases:
+        path = case_folder(out, c) / "metrics.json"
+        if path.is_file():
+            res.append((c, json.loads(path.read_text())))
+    return res
+
+
+def summary(results: list[tuple[Case, dict]], axes: list[str], joint: int = 1) -> list[dict[str, Any]]:
+    """Per axis value: mean and sigma of each controller's RMS error of ``joint``, MMBC lock time and recovery.
+
+    recovery = (SMBC RMS - MMBC RMS) / (SMBC RMS - informed RMS): the share of the payload
+    error that MMBC removes (1 = as good as the informed SMBC), where all three ran.
+    """
+    import numpy as np
+
+    rows = []
+    for axis in axes:
+        values: dict[str, list] = {}
+        for case, m in results:
+            values.setdefault(json.dumps(case.labels[axis], sort_keys=True), []).append(m)
+        for value, ms in values.items():
+            row: dict[str, Any] = {"axis": axis, "value": json.loads(value), "cases": len(ms)}
+            ctrl: dict[str, list[float]] = {}
+            for m in ms:
+                for name, c in m["controllers"].items():
+                    ctrl.setdefault(name, []).append(c["joints"][joint]["rms_error_deg"])
+            for name, v in ctrl.items():
+                row[f"{name}_rms_mean_deg"] = float(np.mean(v))
+                row[f"{name}_rms_std_deg"] = float(np.std(v))
+            locks = [m["controllers"]["mmbc"]["payload_estimate_kg"]["lock_time_s"] for m in ms
+                     if "mmbc" in m["controllers"]]
+            if locks:
+                got = [x for x in locks if x is not None]
+                row["mmbc_lock_time_mean_s"] = float(np.mean(got)) if got else None
+                row["mmbc_never_locked"] = len(locks) - len(got)
+            rec = [(m["controllers"]["smbc"]["joints"][joint]["rms_error_deg"]
+                    - m["controllers"]["mmbc"]["joints"][joint]["rms_error_deg"])
+                   / max(m["controllers"]["smbc"]["joints"][joint]["rms_error_deg"]
+                         - m["controllers"]["smbc-informed"]["joints"][joint]["rms_error_deg"], 1e-12)
+                   for m in ms if {"mmbc", "smbc", "smbc-informed"} <= set(m["controllers"])]
+            if rec:
+                row["recovery_mean"] = float(np.mean(rec))
+            rows.append(row)
+    return rows
+
+
+SUMMARY_COLUMNS = ("axis", "value", "cases", "mmbc_rms_mean_deg", "mmbc_rms_std_deg", "smbc-informed_rms_mean_deg",
+                   "smbc-informed_rms_std_deg", "smbc_rms_mean_deg", "smbc_rms_std_deg", "mmbc_lock_time_mean_s",
+                   "mmbc_never_locked", "recovery_mean")
+
+
+def write_summary(out: Path, rows: list[dict[str, Any]]) -> list[Path]:
+    """``summary.csv`` and ``summary.md`` of :func:`summary` rows (atomic writes)."""
+    import csv
+    import io
+
+    from .codegen import write_atomic
+
+    cols = [c for c in SUMMARY_COLUMNS if any(c in r for r in rows)]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+
+    def cell(v: Any) -> str:
+        if v is None:
+            return ""
+        if isinstance(v, float):
+            return f"{v:.6g}"
+        return json.dumps(v) if isinstance(v, (dict, list)) else str(v)
+
+    for r in rows:
+        w.writerow([cell(r.get(c)) for c in cols])
+    md = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    md += ["| " + " | ".join(cell(r.get(c)).replace("|", "/") for c in cols) + " |" for r in rows]
+    paths = [Path(out) / "summary.csv", Path(out) / "summary.md"]
+    write_atomic(paths[0], buf.getvalue().encode())
+    write_atomic(paths[1], ("\n".join(md) + "\n").encode())
+    return paths

@@ -38,10 +38,10 @@ def test_reproduce_quick_writes_every_study(tmp_path):
         assert set(m["controllers"]) == {"mmbc", "smbc", "smbc-informed"} and _finite(m["controllers"])
         assert (out / study / "timeseries.csv").stat().st_size > 0
     for study in ("fig3", "trajectories"):
-        index = json.loads((out / study / "runs" / "index.json").read_text())
+        index = json.loads((out / study / "index.json").read_text())
         assert index
         for row in index:
-            m = json.loads((out / study / "runs" / row["id"] / "metrics.json").read_text())
+            m = json.loads((out / study / "cases" / row["id"] / "metrics.json").read_text())
             assert _finite(m["controllers"])
             for c in m["controllers"].values():
                 assert {"rms_error_deg", "peak_abs_error_deg", "final_error_deg"} <= set(c["joints"][1])
