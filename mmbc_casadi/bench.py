@@ -19,6 +19,7 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -33,7 +34,7 @@ from .params import load_params
 from .scenario import load_scenario
 from .studies import scenario_file
 
-WHAT = ("kernels", "steps", "runs", "startup", "scaling", "all")
+WHAT = ("kernels", "steps", "runs", "startup", "scaling", "sweep", "all")
 BANK_SIZES = (1, 3, 5, 9, 17)
 SUBSTEPS = (1, 5, 10, 20, 50)
 
@@ -269,6 +270,67 @@ def flag_figures(levels: tuple[str, ...] = ("-O1", "-O2", "-O3")) -> dict[str, d
     return out
 
 
+def sweep_figures(cases_count: int = 64) -> dict:
+    """Sweep throughput (cases/s): in-process, process pool and Dask on 1 and 2 workers, startup included."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from .sweep import load_sweep, run_sweep
+
+    spec = {"base": str(scenario_file("fig2.toml")), "seeds": cases_count // 4,
+            "axes": {"payload.mass_kg": [0.9, 1.9, 2.9, 3.9]}}
+    _, cases = load_sweep(spec)
+    out: dict = {"cases": len(cases)}
+
+    def timed(make: Callable[[], Any]) -> float:
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            with make() as ex:
+                run_sweep(cases, Path(tmp), ex if not isinstance(ex, _Serial) else None, progress=False)
+            return time.perf_counter() - t0
+
+    class _Serial:
+        def __enter__(self) -> _Serial:
+            return self
+
+        def __exit__(self, *exc: object) -> None:
+            return None
+
+    serial = timed(_Serial)
+    out["serial_cases_per_s"] = len(cases) / serial
+    out["simulation_ms_per_case"] = 1e3 * serial / len(cases)
+    for workers in (1, 2):
+        wall = timed(lambda w=workers: ProcessPoolExecutor(max_workers=w))
+        out[f"process_pool_{workers}_cases_per_s"] = len(cases) / wall
+        out[f"process_pool_{workers}_overhead_ms_per_case"] = 1e3 * (wall * workers / len(cases)) - \
+            out["simulation_ms_per_case"]
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        return out
+    for workers in (1, 2):
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as lc, \
+                Client(lc) as client:
+            client.submit(lambda: 0).result()  # the cluster is up before the clock starts
+            wall = timed(lambda client=client: _Using(client.get_executor()))
+        out[f"dask_{workers}_cases_per_s"] = len(cases) / wall
+        out[f"dask_{workers}_overhead_ms_per_case"] = 1e3 * (wall * workers / len(cases)) - \
+            out["simulation_ms_per_case"]
+    return out
+
+
+class _Using:
+    """An executor that a ``with`` block must not shut down (the Dask client owns it)."""
+
+    def __init__(self, executor: Any) -> None:
+        self.executor = executor
+
+    def __enter__(self) -> Any:
+        return self.executor
+
+    def __exit__(self, *exc: object) -> None:
+        return None
+
+
 def kernel_table(model: Model, vm_model: Model, c_ns: dict[str, float]) -> list[dict]:
     """Per kernel: instructions, C ns/call, loader us/call, VM us/call (CasADi f(numpy))."""
     manifest = {k["name"]: k for k in model.kernels.manifest.get("kernels", [])}
@@ -380,6 +442,16 @@ def run(what: str, as_json: Path | None) -> int:
         print("\n| RK4 sub-steps per period | figure-2 MMBC run, Python loop (ms) |\n|---:|---:|")
         for k, v in res["substeps_ms"].items():
             print(f"| {k} | {v:.1f} |")
+    if what in ("sweep", "all"):
+        sw = res["sweep"] = sweep_figures()
+        print(f"\n| sweep of {sw['cases']} figure-2 cases | cases/s | overhead per case (ms) |\n|---|---:|---:|")
+        print(f"| in this process, one after another | {sw['serial_cases_per_s']:.1f} | "
+              f"(simulation: {sw['simulation_ms_per_case']:.1f} ms per case) |")
+        for kind, label in (("process_pool", "process pool"), ("dask", "Dask LocalCluster")):
+            for w in (1, 2):
+                if f"{kind}_{w}_cases_per_s" in sw:
+                    print(f"| {label}, {w} worker{'s' if w > 1 else ''} | {sw[f'{kind}_{w}_cases_per_s']:.1f} | "
+                          f"{sw[f'{kind}_{w}_overhead_ms_per_case']:.1f} |")
     flat = {"step_us.python": res.get("step_us", {}).get("python"),
             "step_us.fused_c": res.get("step_us", {}).get("fused_c"),
             "run_ms.fig2_compiled": res.get("run_ms", {}).get("fig2_compiled"),

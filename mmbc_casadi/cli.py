@@ -156,7 +156,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
     w.set_defaults(run=_sweep)
     b = sub.add_parser("bench", help="print kernel and loop timings")
-    b.add_argument("what", nargs="?", default="all", choices=["kernels", "steps", "runs", "startup", "scaling", "all"])
+    b.add_argument("what", nargs="?", default="all",
+                   choices=["kernels", "steps", "runs", "startup", "scaling", "sweep", "all"])
     b.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")
     b.set_defaults(run=_bench)
     return parser
