@@ -24,7 +24,7 @@ from .controller import ControlLaw, Gains, design_gains
 from .errors import SimulationError, ValidationError
 from .estimator import DeltaMMAE
 from .model import Model, load_model
-from .plant import Plant
+from .plant import Plant, draw_torque_noise
 from .scenario import load_scenario
 from .trajectory import Trajectory
 
@@ -235,14 +235,15 @@ def _run_one(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t: np
         saturated[0] += sat
 
     rng = np.random.default_rng(sim["seed"])
-    plant = Plant(model, q_des[0], dt, sim["substeps"], sim["friction"], sim["torque_noise"], sim["quantization"],
-                  rng, steps)
     if engine == "fused":
-        noise = plant.noise if plant.noise is not None else np.zeros((steps, n))
+        noise = draw_torque_noise(rng, steps, n, sim["torque_noise"], dt)
+        noise = np.zeros((steps, n)) if noise is None else noise
         logs = fused.run_controller(name, model, sc, gains, q_des, qd_des, qdd_des, truth, noise, dt)
         x_log, a_log, tau_log, p_log = logs["x"], logs["a_hat"], logs["tau"], logs["p"]
         saturated[0] = logs["saturated"]
     else:
+        plant = Plant(model, q_des[0], dt, sim["substeps"], sim["friction"], sim["torque_noise"],
+                      sim["quantization"], rng, steps)
         _python_loop(name, model, sc, gains, t, q_des, qd_des, qdd_des, truth, dt, plant, on_sample)
     check_diverged(name, t, x_log, q_des)
     return Run(name, t, x_log[:, :n], q_des, tau_log, truth, a_log, p_log, saturated[0])

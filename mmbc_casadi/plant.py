@@ -13,6 +13,15 @@ from .kernels import PLANT_SUBSTEPS
 from .model import Model
 
 
+def draw_torque_noise(rng: np.random.Generator, steps: int, n: int, strength: float, dt: float) -> np.ndarray | None:
+    """The whole run's torque noise (N m), one row per period: white noise of strength Q held
+    over each period, i.e. variance Q / dt; drawn at once, the same numbers as one draw per
+    period.  None when Q = 0."""
+    if strength <= 0:
+        return None
+    return np.sqrt(strength / dt) * rng.standard_normal((steps, n))
+
+
 class Plant:
     def __init__(self, model: Model, q0: np.ndarray, dt: float, substeps: int, friction: bool,
                  torque_noise: float, quantization: bool, rng: np.random.Generator, steps: int) -> None:
@@ -21,9 +30,7 @@ class Plant:
         self.limit = model.params.array("torque_limit_nm")
         self.quantum = model.params.quantum
         self.quantization = quantization
-        # The whole run's torque noise, drawn at once: the same numbers as one draw per period.
-        std = float(np.sqrt(torque_noise / dt)) if torque_noise > 0 else 0.0
-        self.noise = std * rng.standard_normal((steps, n)) if std else None
+        self.noise = draw_torque_noise(rng, steps, n, torque_noise, dt)
         self._k_step = 0
         name = "plant_step" if substeps == PLANT_SUBSTEPS else "rk4_substep"
         self._k = model.kernels.fresh(name)

@@ -136,7 +136,6 @@ class CompiledKernel:
             move(res_addr, r_base + j * r_step, res_bytes)
             if fn(*ptrs, 0) != 0:
                 raise KernelError(f"kernel {self.name} returned an error at sample {first + j}")
-        self._keep = tables  # the tables' memory must outlive nothing, but keep the last for inspection
 
     def __call__(self) -> None:
         if self._fn(*self._ptrs, 0) != 0:
@@ -228,10 +227,8 @@ def _generated_files(params: ArmParams) -> tuple[bytes, dict]:
                               "run 'python -m mmbc_casadi.codegen'")
         return source, manifest
     folder = _writable(compiler.cache_dir() / "models") / f"{params.name}-{want[:16]}"
-    files = None
     if not (folder / "manifest.json").is_file():
-        files = codegen.render(params)
-        codegen.write(files, folder)
+        codegen.write(codegen.render(params), folder)
     return (folder / f"{base}.c").read_bytes(), json.loads((folder / "manifest.json").read_text("utf-8"))
 
 

@@ -70,10 +70,6 @@ def _j2(metrics: dict, controller: str, key: str) -> float:
     return metrics["controllers"][controller]["joints"][JOINT][key]
 
 
-def _write_run(folder: Path, result: Result) -> list[Path]:
-    return result.write(folder)
-
-
 def _seeded(scenario: dict, seeds: int) -> list[dict]:
     base = scenario["simulation"]["seed"]
     return [load_scenario(set_dotted(scenario, {"simulation.seed": base + s})) for s in range(seeds)]
@@ -100,15 +96,24 @@ def _controller_table(results: list[Result]) -> str:
     return "\n".join(lines)
 
 
-def fig2(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
-    base = load_scenario(scenario_file("fig2.toml"))
+def _seeded_study(name: str, out: Path, model: Model, seeds: int, quick: bool, progress: bool,
+                  title: str) -> tuple[list[dict], list[Result], list[Path]]:
+    """Run ``<name>.toml`` over the seeds; write every run (the first in ``out``, the others in
+    ``out/seeds/seed-<s>``) and the first run's figure; return (scenarios, results, files)."""
+    base = load_scenario(scenario_file(f"{name}.toml"))
     scenarios = _seeded(base, 1 if quick else seeds)
-    results = [simulate(s, model=model) for s in tqdm(scenarios, desc="fig2", disable=not progress, leave=False)]
-    files = _write_run(out, results[0])
+    results = [simulate(s, model=model) for s in tqdm(scenarios, desc=name, disable=not progress, leave=False)]
+    files = results[0].write(out)
     for s, r in zip(scenarios[1:], results[1:]):
-        files += _write_run(out / "seeds" / f"seed-{s['simulation']['seed']}", r)
-    files += figures.tracking_figure(results[0], "Figure 2: trajectory 1, 2.3 kg payload, MMBC starts at â = 0 "
-                                     f"(seed {scenarios[0]['simulation']['seed']})", out / "fig2")
+        files += r.write(out / "seeds" / f"seed-{s['simulation']['seed']}")
+    files += figures.tracking_figure(results[0], f"{title} (seed {scenarios[0]['simulation']['seed']})",
+                                     out / name)
+    return scenarios, results, files
+
+
+def fig2(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
+    scenarios, results, files = _seeded_study("fig2", out, model, seeds, quick, progress,
+                                                 "Figure 2: trajectory 1, 2.3 kg payload, MMBC starts at â = 0")
     ms = [r.metrics() for r in results]
     rms = np.array([[_j2(m, c, "rms_error_deg") for c in ("mmbc", "smbc-informed", "smbc")] for m in ms])
     peak = np.array([[_j2(m, c, "peak_abs_error_deg") for c in ("mmbc", "smbc-informed")] for m in ms])
@@ -226,15 +231,9 @@ def fig3(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> St
 
 
 def fig4(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
-    base = load_scenario(scenario_file("fig4.toml"))
-    scenarios = _seeded(base, 1 if quick else seeds)
-    results = [simulate(s, model=model) for s in tqdm(scenarios, desc="fig4", disable=not progress, leave=False)]
-    files = _write_run(out, results[0])
-    for s, r in zip(scenarios[1:], results[1:]):
-        files += _write_run(out / "seeds" / f"seed-{s['simulation']['seed']}", r)
-    drop = base["payload"]["events"][0]["time_s"]
-    files += figures.tracking_figure(results[0], f"Figure 4: trajectory 1, 2.3 kg dropped at {drop:g} s "
-                                     f"(seed {scenarios[0]['simulation']['seed']})", out / "fig4")
+    drop = load_scenario(scenario_file("fig4.toml"))["payload"]["events"][0]["time_s"]
+    _, results, files = _seeded_study("fig4", out, model, seeds, quick, progress,
+                                      f"Figure 4: trajectory 1, 2.3 kg dropped at {drop:g} s")
     acq, rec, ratio = [], [], []
     for r in results:
         run = r.runs["mmbc"]
