@@ -61,6 +61,7 @@ extern "C" {
 #define casadi_f34 CASADI_PREFIX(f34)
 #define casadi_f35 CASADI_PREFIX(f35)
 #define casadi_f36 CASADI_PREFIX(f36)
+#define casadi_f37 CASADI_PREFIX(f37)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
@@ -22294,8 +22295,421 @@ CASADI_SYMBOL_EXPORT int payload_position_work_bytes(casadi_int *sz_arg, casadi_
   return 0;
 }
 
-/* mmbc_step_k1:(q_meas[3],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6],P[6x6],log_p,support,best,payload,bank_kg,fit[3],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate)->(bank_xhat_new[6],P_new[6x6],log_p_new,support_new,best_new,payload_new,probabilities,qd_est[3],tau[3]) */
+/* energy:(q[3],qd[3],payload)->(kinetic,potential) */
 static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42;
+  a00=5.0000000000000000e-01;
+  a01=arg[1]? arg[1][0] : 0;
+  a02=3.4999999999999998e-01;
+  a03=arg[0]? arg[0][1] : 0;
+  a04=(-a03);
+  a04=sin(a04);
+  a03=cos(a03);
+  a05=4.3180000000000002e-01;
+  a06=(a05*a04);
+  a07=(a03*a06);
+  a08=(a05*a03);
+  a09=(a04*a08);
+  a07=(a07-a09);
+  a09=6.0000000000000001e-03;
+  a10=(a07+a09);
+  a11=1.7399999999999999e+01;
+  a12=(a04*a07);
+  a08=(a03*a08);
+  a13=(a04*a06);
+  a08=(a08+a13);
+  a13=(a03*a08);
+  a12=(a12-a13);
+  a13=(a09*a04);
+  a14=-3.6380000000000001e-01;
+  a15=(a14*a03);
+  a13=(a13-a15);
+  a13=(a12+a13);
+  a13=(a11*a13);
+  a15=(a10*a13);
+  a16=9.0055874999999996e-01;
+  a17=(a16*a04);
+  a15=(a15+a17);
+  a17=1.3000000000000000e-01;
+  a17=(a17*a04);
+  a15=(a15+a17);
+  a17=arg[0]? arg[0][2] : 0;
+  a18=cos(a17);
+  a19=-7.8791999999999995e-01;
+  a20=-1.5004999999999999e-01;
+  a21=(a18*a04);
+  a17=(-a17);
+  a17=sin(a17);
+  a22=(a17*a03);
+  a21=(a21+a22);
+  a22=(a20*a21);
+  a23=-1.4100000000000000e-02;
+  a24=(a23*a21);
+  a24=(a22+a24);
+  a25=(a19*a24);
+  a26=2.0299999999999999e-02;
+  a27=(a26*a17);
+  a28=(a18*a27);
+  a29=(a26*a18);
+  a30=(a17*a29);
+  a28=(a28-a30);
+  a30=7.0000000000000007e-02;
+  a31=(a28+a30);
+  a32=4.7999999999999998e+00;
+  a33=(a18*a03);
+  a34=(a17*a04);
+  a33=(a33-a34);
+  a34=(a18*a29);
+  a35=(a17*a27);
+  a34=(a34+a35);
+  a35=(a33*a34);
+  a36=(a21*a28);
+  a35=(a35-a36);
+  a35=(a35-a12);
+  a12=-2.0299999999999999e-02;
+  a36=(a12*a33);
+  a37=(a30*a21);
+  a36=(a36-a37);
+  a36=(a35+a36);
+  a36=(a32*a36);
+  a37=(a31*a36);
+  a25=(a25-a37);
+  a37=6.6000000000000003e-02;
+  a37=(a37*a21);
+  a25=(a25+a37);
+  a37=arg[2]? arg[2][0] : 0;
+  a22=(a37*a22);
+  a38=(a20*a22);
+  a39=(a28+a05);
+  a21=(a05*a21);
+  a35=(a35-a21);
+  a35=(a37*a35);
+  a21=(a39*a35);
+  a38=(a38-a21);
+  a25=(a25+a38);
+  a38=(a18*a25);
+  a21=(a34+a12);
+  a40=(a21*a36);
+  a41=(a20*a33);
+  a23=(a23*a33);
+  a23=(a41+a23);
+  a42=(a19*a23);
+  a40=(a40+a42);
+  a42=1.2500000000000001e-02;
+  a42=(a42*a33);
+  a40=(a40+a42);
+  a42=(a34*a35);
+  a41=(a37*a41);
+  a33=(a20*a41);
+  a42=(a42+a33);
+  a40=(a40+a42);
+  a42=(a17*a40);
+  a38=(a38-a42);
+  a15=(a15+a38);
+  a36=(a36+a35);
+  a35=(a07*a36);
+  a15=(a15-a35);
+  a15=(a04*a15);
+  a16=(a16*a03);
+  a35=(a08+a14);
+  a13=(a35*a13);
+  a16=(a16-a13);
+  a13=5.2400000000000002e-01;
+  a13=(a13*a03);
+  a16=(a16+a13);
+  a25=(a17*a25);
+  a40=(a18*a40);
+  a25=(a25+a40);
+  a16=(a16+a25);
+  a36=(a08*a36);
+  a16=(a16+a36);
+  a16=(a03*a16);
+  a15=(a15+a16);
+  a02=(a02+a15);
+  a15=7.8402996864200003e-01;
+  a02=(a02+a15);
+  a02=(a01*a02);
+  a02=(a02*a01);
+  a15=arg[1]? arg[1][1] : 0;
+  a23=(a32*a23);
+  a16=(a31*a23);
+  a24=(a32*a24);
+  a36=(a21*a24);
+  a16=(a16+a36);
+  a36=(a39*a41);
+  a25=(a34*a22);
+  a36=(a36+a25);
+  a16=(a16+a36);
+  a36=3.9584999999999999e+00;
+  a25=(a36*a04);
+  a25=(a35*a25);
+  a40=(a36*a03);
+  a40=(a10*a40);
+  a25=(a25+a40);
+  a25=(a16-a25);
+  a24=(a24+a22);
+  a22=(a18*a24);
+  a23=(a23+a41);
+  a41=(a17*a23);
+  a22=(a22-a41);
+  a22=(a08*a22);
+  a23=(a18*a23);
+  a24=(a17*a24);
+  a23=(a23+a24);
+  a23=(a07*a23);
+  a22=(a22+a23);
+  a25=(a25+a22);
+  a25=(a15*a25);
+  a25=(a25*a01);
+  a02=(a02-a25);
+  a25=arg[1]? arg[1][2] : 0;
+  a16=(a25*a16);
+  a16=(a16*a01);
+  a02=(a02-a16);
+  a16=(a17*a07);
+  a22=(a18*a08);
+  a16=(a16+a22);
+  a16=(a16+a34);
+  a22=(a26-a16);
+  a23=(a19*a22);
+  a16=(a37*a16);
+  a24=(a20*a16);
+  a23=(a23-a24);
+  a24=(a18*a23);
+  a41=(a18*a07);
+  a40=(a17*a08);
+  a41=(a41-a40);
+  a41=(a41+a28);
+  a28=(a41+a30);
+  a40=(a19*a28);
+  a41=(a41+a05);
+  a41=(a37*a41);
+  a13=(a20*a41);
+  a40=(a40+a13);
+  a13=(a17*a40);
+  a24=(a24+a13);
+  a13=3.6380000000000001e-01;
+  a13=(a13-a08);
+  a38=(a36*a13);
+  a24=(a24-a38);
+  a24=(a04*a24);
+  a36=(a36*a10);
+  a23=(a17*a23);
+  a40=(a18*a40);
+  a23=(a23-a40);
+  a36=(a36+a23);
+  a36=(a03*a36);
+  a24=(a24+a36);
+  a24=(a01*a24);
+  a24=(a24*a15);
+  a02=(a02+a24);
+  a24=2.3248148450000001e+00;
+  a13=(a11*a13);
+  a35=(a35*a13);
+  a11=(a11*a10);
+  a10=(a10*a11);
+  a35=(a35-a10);
+  a10=-5.3900000000000003e-01;
+  a35=(a35+a10);
+  a28=(a32*a28);
+  a10=(a31*a28);
+  a22=(a32*a22);
+  a11=(a21*a22);
+  a10=(a10-a11);
+  a11=8.5999999999999993e-02;
+  a10=(a10+a11);
+  a13=(a39*a41);
+  a36=(a34*a16);
+  a13=(a13+a36);
+  a10=(a10+a13);
+  a35=(a35-a10);
+  a28=(a28+a41);
+  a41=(a17*a28);
+  a22=(a22-a16);
+  a16=(a18*a22);
+  a41=(a41+a16);
+  a41=(a08*a41);
+  a28=(a18*a28);
+  a22=(a17*a22);
+  a28=(a28-a22);
+  a28=(a07*a28);
+  a41=(a41-a28);
+  a35=(a35+a41);
+  a24=(a24-a35);
+  a24=(a15*a24);
+  a24=(a24*a15);
+  a02=(a02+a24);
+  a10=(a25*a10);
+  a10=(a10*a15);
+  a02=(a02+a10);
+  a26=(a26-a34);
+  a10=(a19*a26);
+  a24=(a37*a34);
+  a35=(a20*a24);
+  a10=(a10-a35);
+  a35=(a18*a10);
+  a19=(a19*a31);
+  a41=(a37*a39);
+  a20=(a20*a41);
+  a19=(a19+a20);
+  a20=(a17*a19);
+  a35=(a35+a20);
+  a35=(a04*a35);
+  a10=(a17*a10);
+  a19=(a18*a19);
+  a10=(a10-a19);
+  a10=(a03*a10);
+  a35=(a35+a10);
+  a01=(a01*a35);
+  a01=(a01*a25);
+  a02=(a02+a01);
+  a01=(a32*a31);
+  a35=(a01+a41);
+  a10=(a17*a35);
+  a32=(a32*a26);
+  a26=(a32-a24);
+  a19=(a18*a26);
+  a10=(a10+a19);
+  a08=(a08*a10);
+  a35=(a18*a35);
+  a26=(a17*a26);
+  a35=(a35-a26);
+  a07=(a07*a35);
+  a08=(a08-a07);
+  a31=(a31*a01);
+  a21=(a21*a32);
+  a31=(a31-a21);
+  a31=(a31+a11);
+  a39=(a39*a41);
+  a34=(a34*a24);
+  a39=(a39+a34);
+  a31=(a31+a39);
+  a08=(a08-a31);
+  a15=(a15*a08);
+  a15=(a15*a25);
+  a02=(a02-a15);
+  a15=5.7687333193799994e-01;
+  a31=(a31+a15);
+  a31=(a25*a31);
+  a31=(a31*a25);
+  a02=(a02+a31);
+  a00=(a00*a02);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=9.8100000000000005e+00;
+  a00=(a00*a37);
+  a29=(a04*a29);
+  a27=(a03*a27);
+  a29=(a29+a27);
+  a29=(a29+a06);
+  a27=(a03*a18);
+  a37=(a04*a17);
+  a27=(a27-a37);
+  a05=(a05*a27);
+  a05=(a29+a05);
+  a00=(a00*a05);
+  a05=1.7069399999999999e+02;
+  a14=(a14*a04);
+  a09=(a09*a03);
+  a14=(a14+a09);
+  a06=(a06+a14);
+  a05=(a05*a06);
+  a00=(a00+a05);
+  a05=4.7088000000000001e+01;
+  a04=(a04*a18);
+  a03=(a03*a17);
+  a04=(a04+a03);
+  a12=(a12*a04);
+  a30=(a30*a27);
+  a12=(a12+a30);
+  a29=(a29+a12);
+  a05=(a05*a29);
+  a00=(a00+a05);
+  if (res[1]!=0) res[1][0]=a00;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f19(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int energy_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void energy_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void energy_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void energy_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int energy_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int energy_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real energy_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* energy_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "q";
+    case 1: return "qd";
+    case 2: return "payload";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* energy_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "kinetic";
+    case 1: return "potential";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* energy_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* energy_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s1;
+    case 1: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 2;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 2*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* mmbc_step_k1:(q_meas[3],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6],P[6x6],log_p,support,best,payload,bank_kg,fit[3],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate)->(bank_xhat_new[6],P_new[6x6],log_p_new,support_new,best_new,payload_new,probabilities,qd_est[3],tau[3]) */
+static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -27301,7 +27715,7 @@ static int casadi_f19(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int mmbc_step_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f19(arg, res, iw, w, mem);
+  return casadi_f20(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int mmbc_step_k1_checkout(void) {
@@ -27438,7 +27852,7 @@ CASADI_SYMBOL_EXPORT int mmbc_step_k1_work_bytes(casadi_int *sz_arg, casadi_int*
 }
 
 /* mmbc_step_k3:(q_meas[3],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6x3],P[6x6],log_p[3],support[3],best,payload,bank_kg[3],fit[3x3],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate)->(bank_xhat_new[6x3],P_new[6x6],log_p_new[3],support_new[3],best_new,payload_new,probabilities[3],qd_est[3],tau[3]) */
-static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -32959,7 +33373,7 @@ static int casadi_f20(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int mmbc_step_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f20(arg, res, iw, w, mem);
+  return casadi_f21(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int mmbc_step_k3_checkout(void) {
@@ -33096,7 +33510,7 @@ CASADI_SYMBOL_EXPORT int mmbc_step_k3_work_bytes(casadi_int *sz_arg, casadi_int*
 }
 
 /* mmbc_step_k5:(q_meas[3],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6x5],P[6x6],log_p[5],support[5],best,payload,bank_kg[5],fit[3x5],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate)->(bank_xhat_new[6x5],P_new[6x6],log_p_new[5],support_new[5],best_new,payload_new,probabilities[5],qd_est[3],tau[3]) */
-static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -39063,7 +39477,7 @@ static int casadi_f21(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int mmbc_step_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f21(arg, res, iw, w, mem);
+  return casadi_f22(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int mmbc_step_k5_checkout(void) {
@@ -39200,7 +39614,7 @@ CASADI_SYMBOL_EXPORT int mmbc_step_k5_work_bytes(casadi_int *sz_arg, casadi_int*
 }
 
 /* mmbc_step_k9:(q_meas[3],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6x9],P[6x6],log_p[9],support[9],best,payload,bank_kg[9],fit[3x9],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate)->(bank_xhat_new[6x9],P_new[6x6],log_p_new[9],support_new[9],best_new,payload_new,probabilities[9],qd_est[3],tau[3]) */
-static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -46059,7 +46473,7 @@ static int casadi_f22(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int mmbc_step_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f22(arg, res, iw, w, mem);
+  return casadi_f23(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int mmbc_step_k9_checkout(void) {
@@ -46196,7 +46610,7 @@ CASADI_SYMBOL_EXPORT int mmbc_step_k9_work_bytes(casadi_int *sz_arg, casadi_int*
 }
 
 /* mmbc_step_k17:(q_meas[3],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6x17],P[6x6],log_p[17],support[17],best,payload,bank_kg[17],fit[3x17],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate)->(bank_xhat_new[6x17],P_new[6x6],log_p_new[17],support_new[17],best_new,payload_new,probabilities[17],qd_est[3],tau[3]) */
-static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -54841,7 +55255,7 @@ static int casadi_f23(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int mmbc_step_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f23(arg, res, iw, w, mem);
+  return casadi_f24(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int mmbc_step_k17_checkout(void) {
@@ -54978,7 +55392,7 @@ CASADI_SYMBOL_EXPORT int mmbc_step_k17_work_bytes(casadi_int *sz_arg, casadi_int
 }
 
 /* control_law:(q[3],qd[3],q_des[3],qd_des[3],qdd_des[3],payload,friction_scale,kp[3],kv[3])->(tau[3]) */
-static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
@@ -55705,7 +56119,7 @@ static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 /* plant_step:(x[6],tau[3],payload,friction_scale,dt)->(x_next[6]) */
-static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real **res1=res+1, *w0=w+116, *w1=w+122, w2, w3, w4, w5, *w6=w+125;
   const casadi_real **arg1=arg+5;
   /* #0: @0 = input[0][0] */
@@ -55844,7 +56258,7 @@ static int casadi_f26(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 /* sample_smbc:(x[6],q_prev[3],first,q_des[3],qd_des[3],qdd_des[3],payload,payload_true,noise[3],kp[3],kv[3],friction_scale,dt,quantum[3],quantize,limit[3])->(x_next[6],q_meas[3],qd_est[3],tau_applied[3],saturated) */
-static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
   casadi_real **res1=res+5, *rr, *w00=w+135, w01, w02, *w03=w+141, *w04=w+144, *w05=w+147, *w06=w+150, *w07=w+153, w08, *w09=w+156;
   casadi_real *w10=w+159, *w11=w+162, *w12=w+165;
@@ -55920,7 +56334,7 @@ static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[7]=w09;
   arg1[8]=w10;
   res1[0]=w11;
-  if (casadi_f25(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
   /* #31: @5 = input[15][0] */
   casadi_copy(arg[15], 3, w05);
   /* #32: @6 = (-@5) */
@@ -55942,7 +56356,7 @@ static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[3]=(&w08);
   arg1[4]=(&w02);
   res1[0]=w12;
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f27(arg1, res1, iw, w, 0)) return 1;
   /* #39: output[0][0] = @12 */
   casadi_copy(w12, 6, res[0]);
   /* #40: output[1][0] = @3 */
@@ -55967,7 +56381,7 @@ static int casadi_f24(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int sample_smbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f24(arg, res, iw, w, mem);
+  return casadi_f25(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int sample_smbc_checkout(void) {
@@ -56076,7 +56490,7 @@ CASADI_SYMBOL_EXPORT int sample_smbc_work_bytes(casadi_int *sz_arg, casadi_int* 
 }
 
 /* mmbc_step_k1:(q_meas[3],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6],P[6x6],log_p,support,best,payload,bank_kg,fit[3],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate)->(bank_xhat_new[6],P_new[6x6],log_p_new,support_new,best_new,payload_new,probabilities,qd_est[3],tau[3]) */
-static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -61717,7 +62131,7 @@ static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 /* sample_mmbc_k1:(x[6],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6],P[6x6],log_p,support,best,payload,bank_kg,fit[3],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate,payload_true,noise[3],quantum[3],quantize,limit[3])->(bank_xhat_new[6],P_new[6x6],log_p_new,support_new,best_new,payload_new,probabilities,qd_est[3],x_next[6],q_meas[3],tau_applied[3],saturated) */
-static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
   casadi_real **res1=res+12, *rr, w00, w01, *w02=w+251, *w03=w+254, *w04=w+260, *w05=w+263, *w06=w+266, *w07=w+269, *w08=w+272, *w09=w+275;
   casadi_real *w10=w+278, *w11=w+281, w13, w14, w15, *w16=w+287, *w17=w+290, *w18=w+293, *w19=w+296, w20, *w21=w+299, w22;
@@ -61840,7 +62254,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[6]=(&w33);
   res1[7]=w34;
   res1[8]=w35;
-  if (casadi_f28(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f29(arg1, res1, iw, w, 0)) return 1;
   /* #41: output[0][0] = @27 */
   casadi_copy(w27, 6, res[0]);
   /* #42: output[1][0] = @28 */
@@ -61878,7 +62292,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[3]=(&w22);
   arg1[4]=(&w20);
   res1[0]=w27;
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f27(arg1, res1, iw, w, 0)) return 1;
   /* #57: output[8][0] = @27 */
   casadi_copy(w27, 6, res[8]);
   /* #58: output[9][0] = @2 */
@@ -61901,7 +62315,7 @@ static int casadi_f27(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int sample_mmbc_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f27(arg, res, iw, w, mem);
+  return casadi_f28(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int sample_mmbc_k1_checkout(void) {
@@ -62054,7 +62468,7 @@ CASADI_SYMBOL_EXPORT int sample_mmbc_k1_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* mmbc_step_k3:(q_meas[3],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6x3],P[6x6],log_p[3],support[3],best,payload,bank_kg[3],fit[3x3],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate)->(bank_xhat_new[6x3],P_new[6x6],log_p_new[3],support_new[3],best_new,payload_new,probabilities[3],qd_est[3],tau[3]) */
-static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -68413,7 +68827,7 @@ static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 /* sample_mmbc_k3:(x[6],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6x3],P[6x6],log_p[3],support[3],best,payload,bank_kg[3],fit[3x3],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate,payload_true,noise[3],quantum[3],quantize,limit[3])->(bank_xhat_new[6x3],P_new[6x6],log_p_new[3],support_new[3],best_new,payload_new,probabilities[3],qd_est[3],x_next[6],q_meas[3],tau_applied[3],saturated) */
-static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
   casadi_real **res1=res+12, *rr, w00, w01, *w02=w+277, *w03=w+280, *w04=w+286, *w05=w+289, *w06=w+292, *w07=w+295, *w08=w+298, *w09=w+301;
   casadi_real *w10=w+304, *w13=w+307, *w14=w+310, *w15=w+313, *w17=w+316, *w18=w+319, *w19=w+322, w20, *w21=w+325, w22, w23, w24;
@@ -68535,7 +68949,7 @@ static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[6]=w33;
   res1[7]=w34;
   res1[8]=w35;
-  if (casadi_f30(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f31(arg1, res1, iw, w, 0)) return 1;
   /* #41: output[0][0] = @27 */
   casadi_copy(w27, 18, res[0]);
   /* #42: output[1][0] = @28 */
@@ -68573,7 +68987,7 @@ static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[3]=(&w22);
   arg1[4]=(&w20);
   res1[0]=w36;
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f27(arg1, res1, iw, w, 0)) return 1;
   /* #57: output[8][0] = @36 */
   casadi_copy(w36, 6, res[8]);
   /* #58: output[9][0] = @2 */
@@ -68596,7 +69010,7 @@ static int casadi_f29(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int sample_mmbc_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f29(arg, res, iw, w, mem);
+  return casadi_f30(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int sample_mmbc_k3_checkout(void) {
@@ -68749,7 +69163,7 @@ CASADI_SYMBOL_EXPORT int sample_mmbc_k3_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* mmbc_step_k5:(q_meas[3],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6x5],P[6x6],log_p[5],support[5],best,payload,bank_kg[5],fit[3x5],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate)->(bank_xhat_new[6x5],P_new[6x6],log_p_new[5],support_new[5],best_new,payload_new,probabilities[5],qd_est[3],tau[3]) */
-static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -75690,7 +76104,7 @@ static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 /* sample_mmbc_k5:(x[6],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6x5],P[6x6],log_p[5],support[5],best,payload,bank_kg[5],fit[3x5],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate,payload_true,noise[3],quantum[3],quantize,limit[3])->(bank_xhat_new[6x5],P_new[6x6],log_p_new[5],support_new[5],best_new,payload_new,probabilities[5],qd_est[3],x_next[6],q_meas[3],tau_applied[3],saturated) */
-static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
   casadi_real **res1=res+12, *rr, w00, w01, *w02=w+277, *w03=w+280, *w04=w+286, *w05=w+289, *w06=w+292, *w07=w+295, *w08=w+298, *w09=w+301;
   casadi_real *w10=w+304, *w13=w+307, *w14=w+312, *w15=w+317, *w17=w+322, *w18=w+325, *w19=w+328, w20, *w21=w+331, w22, w23, w24;
@@ -75812,7 +76226,7 @@ static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[6]=w33;
   res1[7]=w34;
   res1[8]=w35;
-  if (casadi_f32(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f33(arg1, res1, iw, w, 0)) return 1;
   /* #41: output[0][0] = @27 */
   casadi_copy(w27, 30, res[0]);
   /* #42: output[1][0] = @28 */
@@ -75850,7 +76264,7 @@ static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[3]=(&w22);
   arg1[4]=(&w20);
   res1[0]=w36;
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f27(arg1, res1, iw, w, 0)) return 1;
   /* #57: output[8][0] = @36 */
   casadi_copy(w36, 6, res[8]);
   /* #58: output[9][0] = @2 */
@@ -75873,7 +76287,7 @@ static int casadi_f31(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int sample_mmbc_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f31(arg, res, iw, w, mem);
+  return casadi_f32(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int sample_mmbc_k5_checkout(void) {
@@ -76026,7 +76440,7 @@ CASADI_SYMBOL_EXPORT int sample_mmbc_k5_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* mmbc_step_k9:(q_meas[3],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6x9],P[6x6],log_p[9],support[9],best,payload,bank_kg[9],fit[3x9],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate)->(bank_xhat_new[6x9],P_new[6x6],log_p_new[9],support_new[9],best_new,payload_new,probabilities[9],qd_est[3],tau[3]) */
-static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -84131,7 +84545,7 @@ static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 /* sample_mmbc_k9:(x[6],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6x9],P[6x6],log_p[9],support[9],best,payload,bank_kg[9],fit[3x9],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate,payload_true,noise[3],quantum[3],quantize,limit[3])->(bank_xhat_new[6x9],P_new[6x6],log_p_new[9],support_new[9],best_new,payload_new,probabilities[9],qd_est[3],x_next[6],q_meas[3],tau_applied[3],saturated) */
-static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f34(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
   casadi_real **res1=res+12, *rr, w00, w01, *w02=w+277, *w03=w+280, *w04=w+286, *w05=w+289, *w06=w+292, *w07=w+295, *w08=w+298, *w09=w+301;
   casadi_real *w10=w+304, *w17=w+307, *w18=w+310, *w19=w+313, w20, *w21=w+316, w22, w23, w24, w25, w26, *w27=w+319;
@@ -84253,7 +84667,7 @@ static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[6]=w33;
   res1[7]=w34;
   res1[8]=w35;
-  if (casadi_f34(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f35(arg1, res1, iw, w, 0)) return 1;
   /* #41: output[0][0] = @27 */
   casadi_copy(w27, 54, res[0]);
   /* #42: output[1][0] = @28 */
@@ -84291,7 +84705,7 @@ static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[3]=(&w22);
   arg1[4]=(&w20);
   res1[0]=w36;
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f27(arg1, res1, iw, w, 0)) return 1;
   /* #57: output[8][0] = @36 */
   casadi_copy(w36, 6, res[8]);
   /* #58: output[9][0] = @2 */
@@ -84314,7 +84728,7 @@ static int casadi_f33(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int sample_mmbc_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f33(arg, res, iw, w, mem);
+  return casadi_f34(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int sample_mmbc_k9_checkout(void) {
@@ -84467,7 +84881,7 @@ CASADI_SYMBOL_EXPORT int sample_mmbc_k9_work_bytes(casadi_int *sz_arg, casadi_in
 }
 
 /* mmbc_step_k17:(q_meas[3],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6x17],P[6x6],log_p[17],support[17],best,payload,bank_kg[17],fit[3x17],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate)->(bank_xhat_new[6x17],P_new[6x6],log_p_new[17],support_new[17],best_new,payload_new,probabilities[17],qd_est[3],tau[3]) */
-static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f37(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
   casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
@@ -94900,7 +95314,7 @@ static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 /* sample_mmbc_k17:(x[6],q_prev[3],qd_prev[3],tau_prev[3],qdd_des_prev[3],q_des[3],qd_des[3],qdd_des[3],bank_xhat[6x17],P[6x6],log_p[17],support[17],best,payload,bank_kg[17],fit[3x17],kp[3],kv[3],qw[3],dt,r_var[3],friction_scale,floor,memory,forcing,interpolate,payload_true,noise[3],quantum[3],quantize,limit[3])->(bank_xhat_new[6x17],P_new[6x6],log_p_new[17],support_new[17],best_new,payload_new,probabilities[17],qd_est[3],x_next[6],q_meas[3],tau_applied[3],saturated) */
-static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f36(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_int i;
   casadi_real **res1=res+12, *rr, w00, w01, *w02=w+283, *w03=w+286, *w04=w+292, *w05=w+295, *w06=w+298, *w07=w+301, *w08=w+304, *w09=w+307;
   casadi_real *w10=w+310, *w17=w+313, *w18=w+316, *w19=w+319, w20, *w21=w+322, w22, w23, w24, w25, w26, *w27=w+325;
@@ -95022,7 +95436,7 @@ static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[6]=w33;
   res1[7]=w34;
   res1[8]=w35;
-  if (casadi_f36(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f37(arg1, res1, iw, w, 0)) return 1;
   /* #41: output[0][0] = @27 */
   casadi_copy(w27, 102, res[0]);
   /* #42: output[1][0] = @28 */
@@ -95060,7 +95474,7 @@ static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg1[3]=(&w22);
   arg1[4]=(&w20);
   res1[0]=w36;
-  if (casadi_f26(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f27(arg1, res1, iw, w, 0)) return 1;
   /* #57: output[8][0] = @36 */
   casadi_copy(w36, 6, res[8]);
   /* #58: output[9][0] = @2 */
@@ -95083,7 +95497,7 @@ static int casadi_f35(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int sample_mmbc_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f35(arg, res, iw, w, mem);
+  return casadi_f36(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int sample_mmbc_k17_checkout(void) {

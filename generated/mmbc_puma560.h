@@ -341,6 +341,24 @@ int payload_position_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_i
 #define payload_position_SZ_RES 1
 #define payload_position_SZ_IW 0
 #define payload_position_SZ_W 0
+int energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int energy_checkout(void);
+void energy_release(int mem);
+void energy_incref(void);
+void energy_decref(void);
+casadi_int energy_n_in(void);
+casadi_int energy_n_out(void);
+casadi_real energy_default_in(casadi_int i);
+const char* energy_name_in(casadi_int i);
+const char* energy_name_out(casadi_int i);
+const casadi_int* energy_sparsity_in(casadi_int i);
+const casadi_int* energy_sparsity_out(casadi_int i);
+int energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define energy_SZ_ARG 3
+#define energy_SZ_RES 2
+#define energy_SZ_IW 0
+#define energy_SZ_W 0
 int mmbc_step_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_step_k1_checkout(void);
 void mmbc_step_k1_release(int mem);

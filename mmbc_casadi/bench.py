@@ -389,7 +389,11 @@ def run(what: str, as_json: Path | None) -> int:
     if what in ("kernels", "all"):
         res["kernels"] = kernel_table(model, vm_model, c_ns)  # type: ignore[arg-type]
         print(format_kernel_table(res["kernels"]))
-        print()
+        q0, qd0 = np.radians([10.0, -60.0, 120.0]), np.array([0.5, -0.3, 0.8])
+        drift, e0 = model.energy_drift(q0, qd0, 2.3)
+        res["energy_drift_j"] = {"drift": drift, "energy": e0}
+        print(f"\nenergy drift of an unforced, frictionless 1 s run (RK4 x 10 at 142 Hz, 2.3 kg, from "
+              f"q = (10, -60, 120) deg): {drift:.2e} J of {e0:.3f} J\n")
     if what in ("steps", "all"):
         steps = step_figures(model)
         example = run_c_example(model)

@@ -108,6 +108,7 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
         "control_law": [control],
         "rk4_substep": [_rk4(arm, fd, x, arm.tau, sym["h"])],
         "payload_position": [arm.payload_position],
+        "energy": list(arm.energy()),
     }
     result = {k.name: ([sym[p] for p in k.inputs], outputs[k.name]) for k in KERNELS if k.name in outputs}
 

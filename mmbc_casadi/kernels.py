@@ -135,6 +135,8 @@ KERNELS: tuple[Kernel, ...] = (
         ("x", "tau", "payload", "friction_scale", "dt"), (("x_next", "2n", "1"),),
     ),
     Kernel("payload_position", "payload (wrist centre) position in the base frame, m", ("q",), (("p", "3", "1"),)),
+    Kernel("energy", "kinetic and potential energy, J (motor inertia included; potential zero at the base)",
+           ("q", "qd", "payload"), (("kinetic", "1", "1"), ("potential", "1", "1"))),
     *(Kernel(
         f"mmbc_step_k{k}",
         f"one whole MMBC control sample, K = {k}: velocity estimate, the bank (absolute reading, F and G at"

@@ -184,6 +184,22 @@ class Model:
         """Position of the payload (the wrist centre) in the base frame (m)."""
         return self._call("payload_position", q=q)[0]
 
+    def energy(self, q: np.ndarray, qdot: np.ndarray, payload: float = 0.0) -> tuple[float, float]:
+        """(kinetic, potential) energy (J), potential zero at the shoulder height."""
+        kinetic, potential = self._call("energy", q=q, qdot=qdot, payload=payload)
+        return float(kinetic[0]), float(potential[0])
+
+    def energy_drift(self, q: np.ndarray, qdot: np.ndarray, payload: float, seconds: float = 1.0,
+                     dt: float = 1 / 142) -> tuple[float, float]:
+        """(largest |E(t) - E(0)|, E(0)) in J over an unforced, frictionless ``plant_step`` run."""
+        e0 = sum(self.energy(q, qdot, payload))
+        drift = 0.0
+        tau = np.zeros(self.n)
+        for _ in range(round(seconds / dt)):
+            q, qdot = self.plant_step(q, qdot, tau, payload, dt, friction=False)
+            drift = max(drift, abs(sum(self.energy(q, qdot, payload)) - e0))
+        return drift, e0
+
     def paper_to_dh(self, q: np.ndarray) -> np.ndarray:
         """The paper's joint angles to standard-DH angles (rad): s * q + offset."""
         return self.params.paper_sign * as_vector("q", q, self.n) + self.params.paper_offset

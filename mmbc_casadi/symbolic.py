@@ -137,6 +137,15 @@ class SymbolicArm:
         """Y_p(q, qdot, qdd) = d tau / d a: torque per kg of payload (N m / kg)."""
         return ca.jacobian(self.inverse_dynamics(), self.payload)
 
+    def energy(self) -> tuple[ca.SX, ca.SX]:
+        """(kinetic, potential) energy in J; potential zero at the base, gravity along -z."""
+        grav = self.params.gravity_m_s2
+        potential = self.payload * grav * self.payload_position[2]
+        for frame, joint in zip(self.frames, self.params.joints):
+            com = frame[:3, 3] + ca.mtimes(frame[:3, :3], ca.DM(joint.com_m))
+            potential += joint.mass_kg * grav * com[2]
+        return 0.5 * ca.bilin(self.mass_matrix, self.qd, self.qd), potential
+
     def coriolis_matrix(self) -> ca.SX:
         """C(q, qdot) from the Christoffel symbols of M, so that Mdot - 2C is skew."""
         m, q, qd, n = self.mass_matrix, self.q, self.qd, self.n

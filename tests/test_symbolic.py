@@ -155,6 +155,7 @@ def test_energy_is_conserved_in_unforced_frictionless_run(model, params):
         return 0.5 * qd @ model.mass_matrix(q, a) @ qd + potential(params, q, a)
 
     e0 = energy(q, qd)
+    assert sum(model.energy(q, qd, a)) == pytest.approx(e0, abs=1e-10)  # the kernel against the oracle's
     drift = 0.0
     for _ in range(142):  # 1 s of free fall, RK4 x 10 per period
         q, qd = model.plant_step(q, qd, tau, a, dt, friction=False)

@@ -1,0 +1,33 @@
+"""Copy the tables of ``docs/bench.md`` into the README's marked blocks.
+
+    mmbc bench all --json docs/bench.json > docs/bench.md && python docs/refresh_readme.py
+
+Each README block between ``<!-- bench:NAME -->`` and ``<!-- /bench:NAME -->`` is replaced
+by the benchmark table whose header starts as listed in HEADERS.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+HEADERS = {"kernels": "| kernel |", "steps": "| one MMBC", "runs": "| figure-2 run", "startup": "| start |",
+           "flags": "| flags", "bank": "| bank size", "substeps": "| RK4 sub-steps", "sweep": "| sweep of"}
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    bench = (ROOT / "docs" / "bench.md").read_text()
+    tables = [b.strip() for b in bench.split("\n\n") if b.strip().startswith("|")]
+    readme = (ROOT / "README.md").read_text()
+    for name, head in HEADERS.items():
+        table = next(t for t in tables if t.startswith(head))
+        pattern = re.compile(rf"(<!-- bench:{name} -->\n).*?(\n<!-- /bench:{name} -->)", re.S)
+        readme, count = pattern.subn(lambda m, table=table: m.group(1) + table + m.group(2), readme)
+        if count != 1:
+            raise SystemExit(f"README has {count} blocks named bench:{name}")
+    (ROOT / "README.md").write_text(readme)
+
+
+if __name__ == "__main__":
+    main()
