@@ -20,6 +20,7 @@ import numpy as np
 
 from . import fused
 from .codegen import write_atomic
+from .comparators import IMM, AugmentedKF, SlotineLi
 from .controller import ControlLaw, Gains, design_gains
 from .errors import SimulationError, ValidationError
 from .estimator import DeltaMMAE
@@ -222,7 +223,7 @@ def _run_one(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t: np
     sim, est = sc["simulation"], sc["estimator"]
     n, steps = model.n, len(t) - 1
     x_log, tau_log, a_log = np.zeros((steps + 1, 2 * n)), np.zeros((steps + 1, n)), np.zeros(steps + 1)
-    p_log = np.zeros((steps + 1, len(est["bank_kg"]))) if name == "mmbc" else None
+    p_log = np.zeros((steps + 1, len(est["bank_kg"]))) if name in ("mmbc", "imm") else None
     saturated = [0]
 
     def on_sample(k: int, x: np.ndarray, a_hat: float, tau: np.ndarray, probabilities: np.ndarray | None,
@@ -256,11 +257,22 @@ def _python_loop(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t
     sim, ctl, est = sc["simulation"], sc["controller"], sc["estimator"]
     n, steps = model.n, len(t) - 1
     law = ControlLaw(model, gains, sim["friction"])
-    bank = None
+    cmp_, a0 = sc["comparators"], ctl["initial_estimate_kg"]
+    bank: Any = None  # anything with update(...) -> a_hat, fed to eq. 18
+    adaptive = None  # Slotine-Li: its own control law
     if name == "mmbc":
         bank = DeltaMMAE(model, gains, est["bank_kg"], est["probability_floor"], est["reading"], est["direction"],
-                         est["forcing"], est["process_noise"], dt, sim["friction"], ctl["initial_estimate_kg"],
+                         est["forcing"], est["process_noise"], dt, sim["friction"], a0,
                          est["model_payload"], est["estimate"], est["likelihood_memory_s"])
+    elif name == "imm":
+        bank = IMM(model, gains, est["bank_kg"], cmp_["imm_stay_probability"], est["process_noise"], dt,
+                   sim["friction"], a0)
+    elif name == "akf":
+        bank = AugmentedKF(model, gains, est["process_noise"], cmp_["akf_payload_noise"], cmp_["akf_prior_sd_kg"], dt,
+                           sim["friction"], a0)
+    elif name == "slotine-li":
+        adaptive = SlotineLi(model, gains, cmp_["slotine_li_gain"], sim["friction"], a0, dt)
+    probabilities = getattr(bank, "probabilities", None)
     limit_arr = model.params.array("torque_limit_nm")
     limit = limit_arr.tolist()
     q_meas, q_prev = np.zeros(n), plant.measure()
@@ -268,27 +280,35 @@ def _python_loop(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t
     z = np.zeros(n)
     tau_prev = np.zeros(n)
     applied = np.zeros(n)
-    a_hat = ctl["initial_estimate_kg"] if bank else ctl["fixed_estimate_kg"]
+    a_hat = a0 if name not in ("smbc", "smbc-informed") else ctl["fixed_estimate_kg"]
     informed = name == "smbc-informed"
     for k in range(steps + 1):
         plant.measure(q_meas)
         if k > 0:
             np.subtract(q_meas, q_prev, out=qd_new)
             qd_new /= dt
-            if bank is not None:
+            if isinstance(bank, DeltaMMAE):
                 np.subtract(q_meas, q_des[k], out=z)
                 a_hat = bank.update(t[k], z, q_prev, qd_est, tau_prev, qdd_des[k - 1])
+            elif bank is not None:
+                np.subtract(q_meas, q_des[k], out=z)
+                a_hat = bank.update(z, q_prev, qd_est, tau_prev, qdd_des[k - 1])
+                probabilities = getattr(bank, "probabilities", None)
             qd_est, qd_new = qd_new, qd_est
         if informed:
             a_hat = truth[k]
         x = plant.x.copy()
-        tau = law(q_meas, qd_est, q_des[k], qd_des[k], qdd_des[k], a_hat)
+        if adaptive is not None:
+            a_hat = adaptive.estimate
+            tau = adaptive(q_meas, qd_est, q_des[k], qd_des[k], qdd_des[k])
+        else:
+            tau = law(q_meas, qd_est, q_des[k], qd_des[k], qdd_des[k], a_hat)
         sat = any(abs(v) > lim for v, lim in zip(tau.tolist(), limit))
         if k == steps:
             np.clip(tau, -limit_arr, limit_arr, out=applied)
-            on_sample(k, x, a_hat, applied, bank.probabilities if bank else None, sat)
+            on_sample(k, x, a_hat, applied, probabilities, sat)
             break
         plant.step(tau, truth[k])
-        on_sample(k, x, a_hat, plant.applied, bank.probabilities if bank else None, sat)
+        on_sample(k, x, a_hat, plant.applied, probabilities, sat)
         q_prev, q_meas = q_meas, q_prev
         tau_prev[:] = plant.applied

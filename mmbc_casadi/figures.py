@@ -164,3 +164,29 @@ def axis_figure(rows: list[dict], axis: str, stem: Path) -> list[Path]:
     ax.legend(fontsize=8)
     fig.tight_layout()
     return save(fig, stem)
+
+
+COMPARE_STYLE = {"mmbc": ("tab:blue", "--", "MMBC (Δ-MMAE)"), "slotine-li": ("tab:orange", "-.", "Slotine-Li adaptive"),
+                 "akf": ("tab:green", ":", "augmented-state Kalman filter"), "imm": ("tab:purple", "--", "IMM"),
+                 "smbc-informed": ("black", "-", "SMBC with full payload information")}
+
+
+def compare_figure(fig2: Result, fig4: Result, names: tuple[str, ...], stem: Path, joint: int = 1) -> list[Path]:
+    """Joint error and payload estimate of every controller on figures 2 and 4."""
+    fig, axes = plt.subplots(2, 2, figsize=(12, 7), sharex=True)
+    for col, (res, title) in enumerate(((fig2, "figure 2: 2.3 kg"), (fig4, "figure 4: 2.3 kg dropped at 0.6 s"))):
+        for name in names:
+            color, ls, text = COMPARE_STYLE[name]
+            run = res.runs[name]
+            axes[0, col].plot(run.t, np.degrees(run.error[:, joint]), color=color, linestyle=ls, label=text)
+            axes[1, col].plot(run.t, run.payload_estimate, color=color, linestyle=ls, label=text)
+        axes[0, col].set_title(title)
+        axes[0, col].set_ylabel(f"joint {joint + 1} error (deg)")
+        axes[1, col].set_ylabel("payload estimate (kg)")
+        axes[1, col].set_xlabel("time (s)")
+        for ax in axes[:, col]:
+            _events(ax, res.scenario)
+            _time_axis(ax, res.scenario["simulation"]["duration_s"])
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    return save(fig, stem)

@@ -27,6 +27,9 @@ def unsupported(scenario: Mapping[str, Any]) -> str | None:
     est = scenario["estimator"]
     if scenario["simulation"]["substeps"] != PLANT_SUBSTEPS:
         return f"simulation.substeps must be {PLANT_SUBSTEPS}"
+    others = [c for c in scenario["controller"]["controllers"] if c not in ("mmbc", "smbc", "smbc-informed")]
+    if others:
+        return f"{', '.join(others)} run in the python engine only"
     if "mmbc" not in scenario["controller"]["controllers"]:
         return None
     if est["reading"] != "absolute":

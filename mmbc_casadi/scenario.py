@@ -20,7 +20,8 @@ from .errors import ValidationError, did_you_mean, reject_unknown
 from .params import BUILTIN_MODELS, load_params
 from .trajectory import PROFILES
 
-CONTROLLERS = ("mmbc", "smbc", "smbc-informed")
+CONTROLLERS = ("mmbc", "smbc", "smbc-informed", "slotine-li", "akf", "imm")
+PAPER_CONTROLLERS = ("mmbc", "smbc", "smbc-informed")
 READINGS = ("absolute", "incremental")
 DIRECTIONS = ("none", "paper", "score")
 MODEL_PAYLOADS = ("estimate", "hypothesis")
@@ -52,7 +53,7 @@ DEFAULTS: dict[str, dict[str, tuple[Any, str]]] = {
         "damping_ratio": (1.0, "PD design damping ratio (1 = critical)"),
         "initial_estimate_kg": (0.0, "MMBC's payload estimate at t = 0 (kg)"),
         "fixed_estimate_kg": (0.0, "the SMBC's constant payload estimate (kg); 0 is the paper's worst case"),
-        "controllers": (list(CONTROLLERS), f"which controllers to run: any of {', '.join(CONTROLLERS)}"),
+        "controllers": (list(PAPER_CONTROLLERS), f"which controllers to run: any of {', '.join(CONTROLLERS)}"),
     },
     "estimator": {
         "bank_kg": ([0.0, 2.5, 5.0], "the filters' payload hypotheses (kg), absolute or variations"),
@@ -65,6 +66,12 @@ DEFAULTS: dict[str, dict[str, tuple[Any, str]]] = {
         "estimate": ("interpolated", f"one of {', '.join(ESTIMATES)}: how a_hat is formed (absolute reading)"),
         "likelihood_memory_s": (0.3, "memory of the interpolated estimate's log-likelihood sums (s)"),
     },
+}
+DEFAULTS["comparators"] = {
+    "slotine_li_gain": (200.0, "Slotine-Li adaptation gain gamma in a_hat' = -gamma Y_p' s (kg^2 / (N m rad))"),
+    "akf_payload_noise": (10.0, "augmented-state filter: random-walk strength of the payload (kg^2/s)"),
+    "akf_prior_sd_kg": (5.0, "augmented-state filter: standard deviation of the initial payload estimate (kg)"),
+    "imm_stay_probability": (0.99, "IMM: probability of staying in a hypothesis from one sample to the next"),
 }
 TOP_LEVEL = {"model": ("puma560", "arm model: built-in name or parameter file"),
              "description": ("", "free text")}
@@ -223,6 +230,15 @@ def validate(raw: Mapping[str, Any]) -> dict[str, Any]:
         _choice(f"controller.controllers[{i}]", c, CONTROLLERS)
     if len(set(names)) != len(names):
         raise ValidationError("controller.controllers", f"lists a controller twice: {names}")
+
+    cmp_ = s["comparators"]
+    cmp_["slotine_li_gain"] = _num("comparators.slotine_li_gain", cmp_["slotine_li_gain"], 0.0, 1e6)
+    cmp_["akf_payload_noise"] = _num("comparators.akf_payload_noise", cmp_["akf_payload_noise"], 0.0, 1e6)
+    cmp_["akf_prior_sd_kg"] = _num("comparators.akf_prior_sd_kg", cmp_["akf_prior_sd_kg"], 0.0, 1e3, open_low=True)
+    cmp_["imm_stay_probability"] = _num("comparators.imm_stay_probability", cmp_["imm_stay_probability"], 0.0,
+                                        1.0, open_low=True)
+    if cmp_["imm_stay_probability"] >= 1.0:
+        raise ValidationError("comparators.imm_stay_probability", "must be below 1 (1 never lets the mode change)")
 
     est = s["estimator"]
     est["reading"] = _choice("estimator.reading", est["reading"], READINGS)

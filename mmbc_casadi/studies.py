@@ -24,7 +24,7 @@ from .model import Model, load_model
 from .scenario import load_scenario, set_dotted
 from .sweep import CASES_DIR, Case, case_folder, load_sweep, run_sweep
 
-STUDIES = ("fig2", "fig3", "fig4", "trajectories", "estimators")
+STUDIES = ("fig2", "fig3", "fig4", "trajectories", "estimators", "compare")
 
 ESTIMATOR_VARIANTS: dict[str, dict] = {
     "default": {},
@@ -335,8 +335,51 @@ def estimators(out: Path, model: Model, seeds: int, quick: bool, progress: bool)
     return StudyOutput("estimators", table, claims, [_summary(out, "Estimator variants", intro, table, claims)])
 
 
+COMPARED = ("mmbc", "slotine-li", "akf", "imm", "smbc-informed")
+
+
+def compare(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
+    """MMBC against Slotine-Li adaptive control, an augmented-state Kalman filter and IMM."""
+    every = {"controller.controllers": list(COMPARED)}
+    f2 = simulate(load_scenario(load_scenario(scenario_file("fig2.toml")), overrides=every), model=model)
+    f4 = simulate(load_scenario(load_scenario(scenario_file("fig4.toml")), overrides=every), model=model)
+    files = f2.write(out / "fig2") + f4.write(out / "fig4")
+    _, ensemble = load_sweep(scenario_file("fig3.toml"), seeds=min(seeds, 2), quick=quick)
+    rms: dict[str, list[float]] = {c: [] for c in COMPARED}
+    locks: dict[str, list[float | None]] = {c: [] for c in COMPARED}
+    for case in tqdm(ensemble, desc="compare", disable=not progress, leave=False):
+        m = simulate(load_scenario(set_dotted(case.scenario, every)), model=model).metrics()["controllers"]
+        for c in COMPARED:
+            rms[c].append(m[c]["joints"][JOINT]["rms_error_deg"])
+            locks[c].append(m[c]["payload_estimate_kg"]["lock_time_s"])
+    m2, m4 = f2.metrics()["controllers"], f4.metrics()["controllers"]
+    lines = ["| controller | fig. 2 joint-2 RMS / peak (deg) | fig. 2 lock (s) | fig. 4 joint-2 RMS (deg) "
+             "| fig. 4 drop recovery (s) | ensemble joint-2 RMS, mean ± σ (deg) | ensemble: never locked |",
+             "|---|---|---|---|---|---|---|"]
+    for c in COMPARED:
+        j2 = m2[c]["joints"][JOINT]
+        lines.append(f"| {c} | {j2['rms_error_deg']:.4f} / {j2['peak_abs_error_deg']:.4f} "
+                     f"| {_fmt(m2[c]['payload_estimate_kg']['lock_time_s'])} "
+                     f"| {m4[c]['joints'][JOINT]['rms_error_deg']:.4f} "
+                     f"| {_fmt(m4[c]['events'][0]['recovery_time_s'])} | {np.mean(rms[c]):.4f} ± {np.std(rms[c]):.4f} "
+                     f"| {sum(x is None for x in locks[c])} of {len(locks[c])} |")
+    table = "\n".join(lines)
+    files += figures.compare_figure(f2, f4, COMPARED, out / "compare")
+    best = min(COMPARED[:-1], key=lambda c: np.mean(rms[c]))
+    claims = [Claim("compare", "Bayesian multiple-model adaptation beats Lyapunov-based adaptation on short motions",
+                    f"ensemble joint-2 RMS: MMBC {np.mean(rms['mmbc']):.4f} deg, Slotine-Li "
+                    f"{np.mean(rms['slotine-li']):.4f} deg; lowest of the adaptive four: {best}",
+                    bool(np.mean(rms["mmbc"]) < np.mean(rms["slotine-li"])))]
+    intro = ("`mmbc reproduce compare`: figure 2 and figure 4 with every controller (seed 0), and the `fig3.toml` "
+             f"ensemble with {len({c.labels['seed'] for c in ensemble})} seed(s) ({len(ensemble)} runs).  Gains and "
+             "noise strengths: the `[comparators]` defaults (see the README).")
+    files.append(_summary(out, "MMBC against other adaptive schemes", intro, table, claims))
+    return StudyOutput("compare", table, claims, files)
+
+
 RUNNERS: dict[str, Callable[..., StudyOutput]] = {"fig2": fig2, "fig3": fig3, "fig4": fig4,
-                                                  "trajectories": trajectories, "estimators": estimators}
+                                                  "trajectories": trajectories, "estimators": estimators,
+                                                  "compare": compare}
 
 
 def reproduce(which: str, out: Path, seeds: int = 5, quick: bool = False, progress: bool = True) -> list[StudyOutput]:

@@ -1,0 +1,192 @@
+"""Estimators and adaptive controllers to compare MMBC with (issue: beyond the paper).
+
+All run in the Python loop on the compiled kernels, one object per run:
+
+* :class:`SlotineLi`: Lyapunov-based adaptive control of the payload mass only (Slotine &
+  Li 1987): s = de + Lambda e (e = q - q_des), qdot_r = qdot_des - Lambda e,
+  tau = M(q; a) qdd_r + C(q, qdot; a) qdot_r + g(q; a) + friction(qdot_des) - Kv s and
+  a_hat' = -gamma Y_p(q, qdot, qdot_r, qdd_r)' s, projected onto [0, max]; Lambda = Kp / Kv
+  so that the feedback equals the PD gains at s's level.
+* :class:`AugmentedKF`: one Kalman filter on [x; a], the payload a random walk of strength
+  ``payload_noise`` (kg^2/s); exact here since the payload enters linearly through Y_p.
+* :class:`IMM`: the bank's K filters with interacting-multiple-model mixing (a Markov chain
+  that stays in a hypothesis with probability ``stay`` per sample) in place of the floor.
+
+The last two feed eq. (18) like MMBC.  Angles in rad, payload in kg.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .controller import Gains
+from .model import Model
+
+
+class SlotineLi:
+    """Slotine-Li adaptive controller with a payload-mass estimate."""
+
+    def __init__(self, model: Model, gains: Gains, gamma: float, friction: bool, initial_estimate: float,
+                 dt: float) -> None:
+        self.kv, self.lam = np.asarray(gains.kv, float), np.asarray(gains.kp, float) / np.asarray(gains.kv, float)
+        self.gamma, self.dt, self.max_kg = gamma, dt, model.params.payload_max_kg
+        self.estimate = float(initial_estimate)
+        ks = model.kernels
+        self._m = [ks.fresh("mass_matrix"), ks.fresh("mass_matrix")]
+        self._c = [ks.fresh("coriolis_matrix"), ks.fresh("coriolis_matrix")]
+        self._g = [ks.fresh("gravity"), ks.fresh("gravity")]
+        for i, a in enumerate((0.0, 1.0)):
+            self._m[i].inp["payload"][0] = self._c[i].inp["payload"][0] = self._g[i].inp["payload"][0] = a
+        self._f = ks.fresh("friction")
+        self._f.inp["friction_scale"][0] = 1.0 if friction else 0.0
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray, q_des: np.ndarray, qd_des: np.ndarray,
+                 qdd_des: np.ndarray) -> np.ndarray:
+        """Torque for this sample (N m); updates ``estimate`` for the next one."""
+        e, ed = q - q_des, qd - qd_des
+        s = ed + self.lam * e
+        qd_r, qdd_r = qd_des - self.lam * e, qdd_des - self.lam * ed
+        for k in (*self._m, *self._g):
+            k.inp["q"][:] = q
+        for k in self._c:
+            k.inp["q"][:] = q
+            k.inp["qd"][:] = qd
+            k()
+        for k in (*self._m, *self._g):
+            k()
+        self._f.inp["qd"][:] = qd_des
+        self._f()
+        m0, m1 = self._m[0].out["M"], self._m[1].out["M"]
+        c0, c1 = self._c[0].out["C"], self._c[1].out["C"]
+        g0, g1 = self._g[0].out["g"], self._g[1].out["g"]
+        a = self.estimate
+        base = m0 @ qdd_r + c0 @ qd_r + g0
+        regressor = (m1 @ qdd_r + c1 @ qd_r + g1) - base  # d tau / d a at (q, qd, qd_r, qdd_r)
+        tau = base + a * regressor + self._f.out["f"] - self.kv * s
+        self.estimate = min(max(a - self.gamma * self.dt * float(regressor @ s), 0.0), self.max_kg)
+        return tau
+
+
+class AugmentedKF:
+    """A Kalman filter on the tracking error augmented with the payload as a random-walk state."""
+
+    def __init__(self, model: Model, gains: Gains, process_noise: float | list[float], payload_noise: float,
+                 prior_sd: float, dt: float, friction: bool, initial_estimate: float) -> None:
+        n = model.n
+        self.n, self.max_kg, self.dt, self.payload_noise = n, model.params.payload_max_kg, dt, payload_noise
+        self.estimate = float(initial_estimate)
+        self.x = np.zeros(2 * n + 1)
+        self.x[-1] = initial_estimate
+        self.P = np.zeros((2 * n + 1, 2 * n + 1))
+        self.P[-1, -1] = prior_sd**2
+        self.R = np.diag(model.params.quantum**2 / 12.0)
+        ks = model.kernels
+        self._tr = ks.fresh("transition")
+        tr = self._tr.inp
+        tr["kp"][:], tr["kv"][:] = gains.kp, gains.kv
+        tr["qw"][:] = process_noise
+        tr["dt"][0] = dt
+        tr["friction_scale"][0] = 1.0 if friction else 0.0
+        self._yp = ks.fresh("payload_regressor")
+
+    def update(self, z: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, qdd_des: np.ndarray) -> float:
+        """The measurement z = q_meas - q_des and the previous sample's q, qdot, tau, qdd_des -> a_hat."""
+        n = self.n
+        for port, v in (("q", q), ("qd", qd), ("tau", tau)):
+            self._tr.inp[port][:] = v
+        self._tr.inp["payload"][0] = self.estimate
+        self._tr()
+        self._yp.inp["q"][:], self._yp.inp["qd"][:], self._yp.inp["qdd"][:] = q, qd, qdd_des
+        self._yp()
+        phi, qd_mat, gamma = self._tr.out["Phi"], self._tr.out["Qd"], self._tr.out["Gamma"]
+        b = gamma @ self._yp.out["yp"]  # d x+ / d(a - a_hat) = -b
+        f = np.zeros((2 * n + 1, 2 * n + 1))
+        f[: 2 * n, : 2 * n] = phi
+        f[: 2 * n, -1] = -b
+        f[-1, -1] = 1.0
+        u = np.zeros(2 * n + 1)
+        u[: 2 * n] = b * self.estimate
+        q_aug = np.zeros_like(f)
+        q_aug[: 2 * n, : 2 * n] = qd_mat
+        q_aug[-1, -1] = self.payload_noise * self.dt
+        x = f @ self.x + u
+        p = f @ self.P @ f.T + q_aug
+        h = np.zeros((n, 2 * n + 1))
+        h[:, :n] = np.eye(n)
+        a_cov = h @ p @ h.T + self.R
+        k = np.linalg.solve(a_cov, h @ p).T
+        x = x + k @ (z - h @ x)
+        ikh = np.eye(2 * n + 1) - k @ h
+        self.P = ikh @ p @ ikh.T + k @ self.R @ k.T
+        self.P = 0.5 * (self.P + self.P.T)
+        self.x = x
+        self.estimate = min(max(float(x[-1]), 0.0), self.max_kg)
+        return self.estimate
+
+
+class IMM:
+    """Interacting multiple models over the bank's hypotheses (absolute reading, F and G at a_hat)."""
+
+    def __init__(self, model: Model, gains: Gains, bank_kg: list[float], stay: float,
+                 process_noise: float | list[float], dt: float, friction: bool, initial_estimate: float) -> None:
+        n = model.n
+        self.bank = np.array(bank_kg, dtype=float)
+        k = self.K = len(self.bank)
+        self.estimate = float(initial_estimate)
+        self.trans = np.full((k, k), (1.0 - stay) / (k - 1))
+        np.fill_diagonal(self.trans, stay)
+        self.probabilities = np.full(k, 1.0 / k)
+        self.x = np.zeros((k, 2 * n))
+        self.P = np.zeros((k, 2 * n, 2 * n))
+        self._mixed_x = np.zeros((k, 2 * n))
+        self._mixed_p = [np.zeros((2 * n, 2 * n), order="F") for _ in range(k)]
+        self._out_x = np.zeros((k, 2 * n))
+        self._out_p = [np.zeros((2 * n, 2 * n), order="F") for _ in range(k)]
+        self.loglik = np.zeros(k)
+        self._hyp = np.zeros(k)
+        self._mismatch = np.zeros(k)
+        ks = model.kernels
+        self._yp = ks.fresh("payload_regressor")
+        shared = {"z": np.zeros(n), "q": self._yp.inp["q"], "qd": self._yp.inp["qd"], "tau": np.zeros(n),
+                  "yp": self._yp.out["yp"], "kp": np.array(gains.kp, dtype=float),
+                  "kv": np.array(gains.kv, dtype=float),
+                  "qw": np.broadcast_to(np.asarray(process_noise, dtype=float), (n,)).copy(), "dt": np.array([dt]),
+                  "r_var": model.params.quantum**2 / 12.0, "friction_scale": np.array([1.0 if friction else 0.0])}
+        self._z, self._tau = shared["z"], shared["tau"]
+        self._filters = [ks.fresh("filter_step", **shared, xhat=self._mixed_x[j], P=self._mixed_p[j],
+                                  xhat_new=self._out_x[j], P_new=self._out_p[j], payload=self._hyp[j:j + 1],
+                                  mismatch=self._mismatch[j:j + 1], loglik=self.loglik[j:j + 1])
+                         for j in range(k)]
+
+    def update(self, z: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, qdd_des: np.ndarray) -> float:
+        mu = self.probabilities
+        c = self.trans.T @ mu  # predicted mode probabilities
+        w = self.trans * mu[:, None] / np.maximum(c[None, :], 1e-300)  # w[i, j] = P(was i | now j)
+        for j in range(self.K):
+            xj = w[:, j] @ self.x
+            d = self.x - xj
+            self._mixed_x[j] = xj
+            self._mixed_p[j][...] = np.einsum("i,iab->ab", w[:, j], self.P + d[:, :, None] * d[:, None, :])
+        self._yp.inp["q"][:], self._yp.inp["qd"][:], self._yp.inp["qdd"][:] = q, qd, qdd_des
+        self._yp()
+        self._z[:] = z
+        self._tau[:] = tau
+        self._hyp[:] = self.estimate
+        self._mismatch[:] = self.bank - self.estimate
+        for f in self._filters:
+            f()
+        self.x[:] = self._out_x
+        for j in range(self.K):
+            self.P[j] = self._out_p[j]
+        lp = self.loglik + np.log(np.maximum(c, 1e-300))
+        lp -= lp.max()
+        p = np.exp(lp)
+        self.probabilities = p / p.sum()
+        self.estimate = float(self.bank @ self.probabilities)
+        if not math.isfinite(self.estimate):
+            from .errors import SimulationError
+
+            raise SimulationError("imm: the mode probabilities are not finite")
+        return self.estimate
