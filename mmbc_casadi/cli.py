@@ -140,7 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(run=_simulate)
     r = sub.add_parser("reproduce", help="reproduce the paper's studies (figures 2-4, trajectory dependence)")
     r.add_argument("study", nargs="?", default="all",
-                   choices=["fig2", "fig3", "fig4", "trajectories", "estimators", "compare", "all"])
+                   choices=["fig2", "fig3", "fig4", "trajectories", "estimators", "compare", "future", "all"])
     r.add_argument("--out", type=Path, default=Path("results"), help="output folder (default ./results)")
     r.add_argument("--seeds", type=_positive_int, default=5, help="noise seeds per case (default 5)")
     r.add_argument("--quick", action="store_true", help="one seed, first and last value of each axis (smoke test)")

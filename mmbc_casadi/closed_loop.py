@@ -263,13 +263,13 @@ def _python_loop(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t
     if name == "mmbc":
         bank = DeltaMMAE(model, gains, est["bank_kg"], est["probability_floor"], est["reading"], est["direction"],
                          est["forcing"], est["process_noise"], dt, sim["friction"], a0,
-                         est["model_payload"], est["estimate"], est["likelihood_memory_s"])
+                         est["model_payload"], est["estimate"], est["likelihood_memory_s"], est["measured_joints"])
     elif name == "imm":
         bank = IMM(model, gains, est["bank_kg"], cmp_["imm_stay_probability"], est["process_noise"], dt,
-                   sim["friction"], a0)
+                   sim["friction"], a0, est["measured_joints"])
     elif name == "akf":
         bank = AugmentedKF(model, gains, est["process_noise"], cmp_["akf_payload_noise"], cmp_["akf_prior_sd_kg"], dt,
-                           sim["friction"], a0)
+                           sim["friction"], a0, est["measured_joints"])
     elif name == "slotine-li":
         adaptive = SlotineLi(model, gains, cmp_["slotine_li_gain"], sim["friction"], a0, dt)
     probabilities = getattr(bank, "probabilities", None)

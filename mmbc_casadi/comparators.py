@@ -22,6 +22,7 @@ import math
 import numpy as np
 
 from .controller import Gains
+from .estimator import measurement_variance
 from .model import Model
 
 
@@ -73,7 +74,8 @@ class AugmentedKF:
     """A Kalman filter on the tracking error augmented with the payload as a random-walk state."""
 
     def __init__(self, model: Model, gains: Gains, process_noise: float | list[float], payload_noise: float,
-                 prior_sd: float, dt: float, friction: bool, initial_estimate: float) -> None:
+                 prior_sd: float, dt: float, friction: bool, initial_estimate: float,
+                 measured_joints: list[int] | None = None) -> None:
         n = model.n
         self.n, self.max_kg, self.dt, self.payload_noise = n, model.params.payload_max_kg, dt, payload_noise
         self.estimate = float(initial_estimate)
@@ -81,7 +83,7 @@ class AugmentedKF:
         self.x[-1] = initial_estimate
         self.P = np.zeros((2 * n + 1, 2 * n + 1))
         self.P[-1, -1] = prior_sd**2
-        self.R = np.diag(model.params.quantum**2 / 12.0)
+        self.R = np.diag(measurement_variance(model.params, measured_joints))
         ks = model.kernels
         self._tr = ks.fresh("transition")
         tr = self._tr.inp
@@ -130,7 +132,8 @@ class IMM:
     """Interacting multiple models over the bank's hypotheses (absolute reading, F and G at a_hat)."""
 
     def __init__(self, model: Model, gains: Gains, bank_kg: list[float], stay: float,
-                 process_noise: float | list[float], dt: float, friction: bool, initial_estimate: float) -> None:
+                 process_noise: float | list[float], dt: float, friction: bool, initial_estimate: float,
+                 measured_joints: list[int] | None = None) -> None:
         n = model.n
         self.bank = np.array(bank_kg, dtype=float)
         k = self.K = len(self.bank)
@@ -153,7 +156,8 @@ class IMM:
                   "yp": self._yp.out["yp"], "kp": np.array(gains.kp, dtype=float),
                   "kv": np.array(gains.kv, dtype=float),
                   "qw": np.broadcast_to(np.asarray(process_noise, dtype=float), (n,)).copy(), "dt": np.array([dt]),
-                  "r_var": model.params.quantum**2 / 12.0, "friction_scale": np.array([1.0 if friction else 0.0])}
+                  "r_var": measurement_variance(model.params, measured_joints),
+                  "friction_scale": np.array([1.0 if friction else 0.0])}
         self._z, self._tau = shared["z"], shared["tau"]
         self._filters = [ks.fresh("filter_step", **shared, xhat=self._mixed_x[j], P=self._mixed_p[j],
                                   xhat_new=self._out_x[j], P_new=self._out_p[j], payload=self._hyp[j:j + 1],

@@ -40,13 +40,28 @@ import numpy as np
 from .controller import Gains
 from .errors import SimulationError
 from .model import Model
+from .params import ArmParams
+
+UNMEASURED_VARIANCE = 1e6
+"""rad^2: the measurement variance given to a joint the estimator is not fed (it carries no information)."""
+
+
+def measurement_variance(params: ArmParams, measured_joints: list[int] | None = None) -> np.ndarray:
+    """Diagonal of R (rad^2): the encoder's uniform +-1/2-count noise, q^2 / 12, for each measured
+    joint (1-based; all by default), and UNMEASURED_VARIANCE for the others."""
+    r = params.quantum**2 / 12.0
+    if measured_joints is not None:
+        mask = np.ones(params.dof, dtype=bool)
+        mask[np.asarray(measured_joints, dtype=int) - 1] = False
+        r = np.where(mask, UNMEASURED_VARIANCE, r)
+    return r
 
 
 class DeltaMMAE:
     def __init__(self, model: Model, gains: Gains, bank_kg: list[float], probability_floor: float, reading: str,
                  direction: str, forcing: bool, process_noise: float | list[float], dt: float, friction: bool,
                  initial_estimate: float, model_payload: str = "estimate", estimate: str = "mean",
-                 likelihood_memory_s: float = 0.3) -> None:
+                 likelihood_memory_s: float = 0.3, measured_joints: list[int] | None = None) -> None:
         n = model.n
         self.n = n
         self.bank = np.array(bank_kg, dtype=float)
@@ -82,7 +97,7 @@ class DeltaMMAE:
                   "yp": self._yp.out["yp"], "kp": np.array(gains.kp, dtype=float),
                   "kv": np.array(gains.kv, dtype=float),
                   "qw": np.broadcast_to(np.asarray(process_noise, dtype=float), (n,)).copy(),
-                  "dt": np.array([dt]), "r_var": model.params.quantum**2 / 12.0,
+                  "dt": np.array([dt]), "r_var": measurement_variance(model.params, measured_joints),
                   "friction_scale": np.array([1.0 if friction else 0.0])}
         self._z, self._tau = shared["z"], shared["tau"]
         self._hyp_payload = np.zeros(self.K)

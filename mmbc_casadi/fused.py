@@ -18,6 +18,7 @@ import numpy as np
 
 from .controller import Gains
 from .errors import ValidationError
+from .estimator import measurement_variance
 from .kernels import FUSED_BANK_SIZES, PLANT_SUBSTEPS
 from .model import Model
 
@@ -106,7 +107,8 @@ def run_controller(name: str, model: Model, sc: Mapping[str, Any], gains: Gains,
     fit = np.linalg.pinv(np.vander(bank, 3)) if kk >= 3 else np.zeros((3, kk))
     const = {**common, "bank_kg": bank, "fit": np.asfortranarray(fit),
              "qw": np.broadcast_to(np.asarray(est["process_noise"], dtype=float), (n,)).copy(),
-             "r_var": model.params.quantum**2 / 12.0, "floor": np.array([est["probability_floor"]]),
+             "r_var": measurement_variance(model.params, est["measured_joints"]),
+             "floor": np.array([est["probability_floor"]]),
              "memory": np.array([np.exp(-dt / est["likelihood_memory_s"])]),
              "forcing": np.array([1.0 if est["forcing"] else 0.0]),
              "interpolate": np.array([1.0 if est["estimate"] == "interpolated" else 0.0])}

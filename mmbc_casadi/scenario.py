@@ -65,6 +65,8 @@ DEFAULTS: dict[str, dict[str, tuple[Any, str]]] = {
         "model_payload": ("estimate", f"one of {', '.join(MODEL_PAYLOADS)}: where each filter's F and G are evaluated"),
         "estimate": ("interpolated", f"one of {', '.join(ESTIMATES)}: how a_hat is formed (absolute reading)"),
         "likelihood_memory_s": (0.3, "memory of the interpolated estimate's log-likelihood sums (s)"),
+        "measured_joints": ([1, 2, 3], "joints (1-based) whose encoders feed the estimators; [2] is the paper's "
+                                       "single-joint bank"),
     },
 }
 DEFAULTS["comparators"] = {
@@ -265,6 +267,10 @@ def validate(raw: Mapping[str, Any]) -> dict[str, Any]:
     if est["estimate"] == "interpolated" and len(bank) < 3:
         raise ValidationError("estimator.estimate", f"'interpolated' fits a quadratic and needs at least 3 "
                               f"hypotheses, got {len(bank)}; use 'mean'")
+    joints = _list("estimator.measured_joints", est["measured_joints"], min_len=1)
+    est["measured_joints"] = [_int(f"estimator.measured_joints[{i}]", j, 1, n) for i, j in enumerate(joints)]
+    if len(set(est["measured_joints"])) != len(joints):
+        raise ValidationError("estimator.measured_joints", f"lists a joint twice: {joints}")
     est["likelihood_memory_s"] = _num("estimator.likelihood_memory_s", est["likelihood_memory_s"], 0.0,
                                       MAX_DURATION_S, open_low=True)
     qn = est["process_noise"]

@@ -24,7 +24,7 @@ from .model import Model, load_model
 from .scenario import load_scenario, set_dotted
 from .sweep import CASES_DIR, Case, case_folder, load_sweep, run_sweep
 
-STUDIES = ("fig2", "fig3", "fig4", "trajectories", "estimators", "compare")
+STUDIES = ("fig2", "fig3", "fig4", "trajectories", "estimators", "compare", "future")
 
 ESTIMATOR_VARIANTS: dict[str, dict] = {
     "default": {},
@@ -377,9 +377,76 @@ def compare(out: Path, model: Model, seeds: int, quick: bool, progress: bool) ->
     return StudyOutput("compare", table, claims, files)
 
 
+def _step_cost_us(model: Model, scenario: dict) -> float:
+    """Microseconds per MMBC run sample, Python loop: (run time - SMBC run time) / samples + the law."""
+    import time
+
+    def run_ms(name: str) -> float:
+        sc = load_scenario(set_dotted(scenario, {"controller.controllers": [name]}))
+        best = float("inf")
+        for _ in range(3):
+            t0 = time.perf_counter()
+            simulate(sc, model=model, engine="python")
+            best = min(best, time.perf_counter() - t0)
+        return best
+
+    samples = round(scenario["simulation"]["duration_s"] * scenario["simulation"]["sample_rate_hz"]) + 1
+    return 1e6 * (run_ms("mmbc") - run_ms("smbc")) / samples
+
+
+def future(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
+    """The paper's future work (section 3.3): a single-joint bank; bank size and spacing."""
+    fig2_sc, drop_sc = load_scenario(scenario_file("fig2.toml")), load_scenario(scenario_file("fig4.toml"))
+    _, ensemble = load_sweep(scenario_file("fig3.toml"), seeds=min(seeds, 2), quick=quick)
+
+    def measure(over: dict) -> dict:
+        ratio, err = [], []
+        for case in ensemble:
+            m = simulate(load_scenario(set_dotted(case.scenario, over)), model=model).metrics()
+            ratio.append(_j2(m, "mmbc", "rms_error_deg") / _j2(m, "smbc-informed", "rms_error_deg"))
+            final = m["controllers"]["mmbc"]["payload_estimate_kg"]["final"]
+            err.append(abs(final - case.scenario["payload"]["mass_kg"]))
+        f2 = simulate(load_scenario(set_dotted(fig2_sc, over)), model=model).metrics()["controllers"]["mmbc"]
+        f4 = simulate(load_scenario(set_dotted(drop_sc, over)), model=model).metrics()["controllers"]["mmbc"]
+        return {"ratio": float(np.mean(ratio)), "worst": float(np.max(ratio)), "a_err": float(np.mean(err)),
+                "lock": f2["payload_estimate_kg"]["lock_time_s"], "recovery": f4["events"][0]["recovery_time_s"],
+                "cost_us": _step_cost_us(model, load_scenario(set_dotted(fig2_sc, over)))}
+
+    head = ("| MMBC / informed joint-2 RMS, ensemble mean (worst) | final â error (kg) | lock, 2.3 kg (s) "
+            "| drop recovery (s) | estimator cost (µs/sample, Python loop) |")
+    rows = {}
+    lines = ["| joints feeding the bank " + head, "|---|---|---|---|---|---|"]
+    for joints in ([1, 2, 3], [2], [3], [1]):
+        r = rows[f"joints {joints}"] = measure({"estimator.measured_joints": joints})
+        lines.append(f"| {', '.join(map(str, joints))} | {r['ratio']:.2f} ({r['worst']:.2f}) | {r['a_err']:.3f} "
+                     f"| {_fmt(r['lock'])} | {_fmt(r['recovery'])} | {r['cost_us']:.1f} |")
+    single = "\n".join(lines)
+    _, banks = load_sweep(scenario_file("bank_size.toml"), seeds=1, quick=quick)
+    lines = ["| bank (kg) " + head, "|---|---|---|---|---|---|"]
+    for bank in dict.fromkeys(json.dumps(c.labels["estimator.bank_kg"]) for c in banks):
+        r = rows[bank] = measure({"estimator.bank_kg": json.loads(bank)})
+        lines.append(f"| {', '.join(f'{v:g}' for v in json.loads(bank))} | {r['ratio']:.2f} ({r['worst']:.2f}) "
+                     f"| {r['a_err']:.3f} | {_fmt(r['lock'])} | {_fmt(r['recovery'])} | {r['cost_us']:.1f} |")
+    size = "\n".join(lines)
+    table = single + "\n\n" + size
+    j2, j123 = rows["joints [2]"], rows["joints [1, 2, 3]"]
+    claims = [Claim("future", "payload estimation can be accomplished by only monitoring the motion of a single joint",
+                    f"joint 2 alone: RMS ratio {j2['ratio']:.2f} (three joints {j123['ratio']:.2f}), lock "
+                    f"{_fmt(j2['lock'], ' s')} (three joints {_fmt(j123['lock'], ' s')})",
+                    j2["lock"] is not None and j2["ratio"] <= 1.5 * j123["ratio"])]
+    intro = ("`mmbc reproduce future`: the `fig3.toml` ensemble (mean and worst over its runs), the figure-2 lock and "
+             "the figure-4 recovery for each variant; the bank sizes and spacings are the axis of `bank_size.toml`.  "
+             "The cost is the MMBC run time minus the SMBC run time per sample (best of three runs), so it is the "
+             "estimator's share of the Python loop.  A joint not fed to the bank gets a measurement variance of "
+             "1e6 rad^2: it carries no information, but the filters still carry all six states, so the cost does not "
+             "fall.")
+    return StudyOutput("future", table, claims, [_summary(out, "Future work: single-joint bank, bank size and spacing",
+                                                          intro, table, claims)])
+
+
 RUNNERS: dict[str, Callable[..., StudyOutput]] = {"fig2": fig2, "fig3": fig3, "fig4": fig4,
                                                   "trajectories": trajectories, "estimators": estimators,
-                                                  "compare": compare}
+                                                  "compare": compare, "future": future}
 
 
 def reproduce(which: str, out: Path, seeds: int = 5, quick: bool = False, progress: bool = True) -> list[StudyOutput]:

@@ -60,3 +60,28 @@ def test_bad_comparator_options(field, value):
     with pytest.raises(ValidationError) as err:
         mmbc_casadi.load_scenario(overrides={field: value})
     assert err.value.field == field
+
+
+def test_joint_two_alone_estimates_the_payload(model):
+    """The paper's claim: the payload can be estimated from one joint (joint 2); joint 1 cannot see it."""
+    m2 = mmbc_casadi.simulate(estimator__measured_joints=[2], model=model).metrics()["controllers"]
+    m1 = mmbc_casadi.simulate(estimator__measured_joints=[1], model=model).metrics()["controllers"]
+    assert m2["mmbc"]["payload_estimate_kg"]["lock_time_s"] is not None
+    assert abs(m2["mmbc"]["payload_estimate_kg"]["final"] - 2.3) < 0.3
+    assert m2["mmbc"]["joints"][1]["rms_error_deg"] < 1.5 * m2["smbc-informed"]["joints"][1]["rms_error_deg"]
+    assert m1["mmbc"]["payload_estimate_kg"]["lock_time_s"] is None  # the waist does not feel the payload's weight
+
+
+def test_a_finer_bank_estimates_between_the_coarse_hypotheses(model):
+    sc = mmbc_casadi.load_scenario(overrides={"payload.mass_kg": 3.9, "controller.controllers": ["mmbc"],
+                                              "estimator.bank_kg": [0.0, 1.25, 2.5, 3.75, 5.0]})
+    m = mmbc_casadi.simulate(sc, model=model).metrics()["controllers"]["mmbc"]
+    assert abs(m["payload_estimate_kg"]["final"] - 3.9) < 0.3 and m["payload_estimate_kg"]["lock_time_s"] < 0.4
+
+
+def test_measured_joints_are_checked():
+    for bad, field in (([0], "estimator.measured_joints[0]"), ([2, 2], "estimator.measured_joints"),
+                       ([], "estimator.measured_joints")):
+        with pytest.raises(ValidationError) as err:
+            mmbc_casadi.load_scenario(overrides={"estimator.measured_joints": bad})
+        assert err.value.field == field
