@@ -30,7 +30,7 @@ def test_reproduce_quick_writes_every_study(tmp_path):
         folder = out / study
         summary = (folder / "summary.md").read_text()
         assert "| paper's claim | measured | holds |" in summary
-        if study != "estimators":
+        if study not in ("estimators", "future"):  # tables only
             assert (folder / f"{study}.png").stat().st_size > 10_000
             assert (folder / f"{study}.svg").is_file()
     for study in ("fig2", "fig4"):
