@@ -341,6 +341,78 @@ int payload_position_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_i
 #define payload_position_SZ_RES 1
 #define payload_position_SZ_IW 0
 #define payload_position_SZ_W 0
+int payload_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int payload_torque_checkout(void);
+void payload_torque_release(int mem);
+void payload_torque_incref(void);
+void payload_torque_decref(void);
+casadi_int payload_torque_n_in(void);
+casadi_int payload_torque_n_out(void);
+casadi_real payload_torque_default_in(casadi_int i);
+const char* payload_torque_name_in(casadi_int i);
+const char* payload_torque_name_out(casadi_int i);
+const casadi_int* payload_torque_sparsity_in(casadi_int i);
+const casadi_int* payload_torque_sparsity_out(casadi_int i);
+int payload_torque_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int payload_torque_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define payload_torque_SZ_ARG 5
+#define payload_torque_SZ_RES 1
+#define payload_torque_SZ_IW 0
+#define payload_torque_SZ_W 0
+int control_law_offset(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int control_law_offset_checkout(void);
+void control_law_offset_release(int mem);
+void control_law_offset_incref(void);
+void control_law_offset_decref(void);
+casadi_int control_law_offset_n_in(void);
+casadi_int control_law_offset_n_out(void);
+casadi_real control_law_offset_default_in(casadi_int i);
+const char* control_law_offset_name_in(casadi_int i);
+const char* control_law_offset_name_out(casadi_int i);
+const casadi_int* control_law_offset_sparsity_in(casadi_int i);
+const casadi_int* control_law_offset_sparsity_out(casadi_int i);
+int control_law_offset_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int control_law_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define control_law_offset_SZ_ARG 10
+#define control_law_offset_SZ_RES 1
+#define control_law_offset_SZ_IW 0
+#define control_law_offset_SZ_W 0
+int rk4_substep_offset(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int rk4_substep_offset_checkout(void);
+void rk4_substep_offset_release(int mem);
+void rk4_substep_offset_incref(void);
+void rk4_substep_offset_decref(void);
+casadi_int rk4_substep_offset_n_in(void);
+casadi_int rk4_substep_offset_n_out(void);
+casadi_real rk4_substep_offset_default_in(casadi_int i);
+const char* rk4_substep_offset_name_in(casadi_int i);
+const char* rk4_substep_offset_name_out(casadi_int i);
+const casadi_int* rk4_substep_offset_sparsity_in(casadi_int i);
+const casadi_int* rk4_substep_offset_sparsity_out(casadi_int i);
+int rk4_substep_offset_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int rk4_substep_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define rk4_substep_offset_SZ_ARG 6
+#define rk4_substep_offset_SZ_RES 1
+#define rk4_substep_offset_SZ_IW 0
+#define rk4_substep_offset_SZ_W 0
+int plant_step_offset(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int plant_step_offset_checkout(void);
+void plant_step_offset_release(int mem);
+void plant_step_offset_incref(void);
+void plant_step_offset_decref(void);
+casadi_int plant_step_offset_n_in(void);
+casadi_int plant_step_offset_n_out(void);
+casadi_real plant_step_offset_default_in(casadi_int i);
+const char* plant_step_offset_name_in(casadi_int i);
+const char* plant_step_offset_name_out(casadi_int i);
+const casadi_int* plant_step_offset_sparsity_in(casadi_int i);
+const casadi_int* plant_step_offset_sparsity_out(casadi_int i);
+int plant_step_offset_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int plant_step_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define plant_step_offset_SZ_ARG 12
+#define plant_step_offset_SZ_RES 2
+#define plant_step_offset_SZ_IW 0
+#define plant_step_offset_SZ_W 135
 int energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int energy_checkout(void);
 void energy_release(int mem);
@@ -484,7 +556,7 @@ int sample_mmbc_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define sample_mmbc_k1_SZ_ARG 57
 #define sample_mmbc_k1_SZ_RES 21
 #define sample_mmbc_k1_SZ_IW 0
-#define sample_mmbc_k1_SZ_W 350
+#define sample_mmbc_k1_SZ_W 402
 int sample_mmbc_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int sample_mmbc_k3_checkout(void);
 void sample_mmbc_k3_release(int mem);
@@ -502,7 +574,7 @@ int sample_mmbc_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define sample_mmbc_k3_SZ_ARG 57
 #define sample_mmbc_k3_SZ_RES 21
 #define sample_mmbc_k3_SZ_IW 0
-#define sample_mmbc_k3_SZ_W 403
+#define sample_mmbc_k3_SZ_W 454
 int sample_mmbc_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int sample_mmbc_k5_checkout(void);
 void sample_mmbc_k5_release(int mem);
@@ -520,7 +592,7 @@ int sample_mmbc_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define sample_mmbc_k5_SZ_ARG 57
 #define sample_mmbc_k5_SZ_RES 21
 #define sample_mmbc_k5_SZ_IW 0
-#define sample_mmbc_k5_SZ_W 427
+#define sample_mmbc_k5_SZ_W 478
 int sample_mmbc_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int sample_mmbc_k9_checkout(void);
 void sample_mmbc_k9_release(int mem);
@@ -538,7 +610,7 @@ int sample_mmbc_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int
 #define sample_mmbc_k9_SZ_ARG 57
 #define sample_mmbc_k9_SZ_RES 21
 #define sample_mmbc_k9_SZ_IW 0
-#define sample_mmbc_k9_SZ_W 448
+#define sample_mmbc_k9_SZ_W 499
 int sample_mmbc_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int sample_mmbc_k17_checkout(void);
 void sample_mmbc_k17_release(int mem);
@@ -556,7 +628,7 @@ int sample_mmbc_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_in
 #define sample_mmbc_k17_SZ_ARG 57
 #define sample_mmbc_k17_SZ_RES 21
 #define sample_mmbc_k17_SZ_IW 0
-#define sample_mmbc_k17_SZ_W 526
+#define sample_mmbc_k17_SZ_W 571
 void mmbc_puma560_casadi_version(int* major, int* minor, int* patch);
 int mmbc_puma560_casadi_int_size(void);
 int mmbc_puma560_casadi_real_size(void);

@@ -23,7 +23,7 @@ from .codegen import write_atomic
 from .comparators import IMM, AugmentedKF, SlotineLi
 from .controller import ControlLaw, Gains, design_gains
 from .errors import SimulationError, ValidationError
-from .estimator import DeltaMMAE
+from .estimator import CentroidMMAE, DeltaMMAE
 from .model import Model, load_model
 from .plant import Plant, draw_torque_noise
 from .scenario import load_scenario
@@ -52,6 +52,7 @@ class Run:
     payload_estimate: np.ndarray  # kg, the a_hat used by the controller
     probabilities: np.ndarray | None = None  # (samples, K), MMBC only
     saturated: int = 0  # samples with a saturated joint torque
+    offset_estimate: np.ndarray | None = None  # m, the centre-of-mass offset the controller used
 
     @property
     def error(self) -> np.ndarray:
@@ -77,6 +78,8 @@ class Run:
                                     "lock_time_s": _settle_time(self.t, miss)},
             "events": ev_out,
             "saturated_samples": int(self.saturated),
+            **({"offset_estimate_m": {"final": float(self.offset_estimate[-1])}}
+               if self.offset_estimate is not None else {}),
         }
 
 
@@ -224,11 +227,14 @@ def _run_one(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t: np
     n, steps = model.n, len(t) - 1
     x_log, tau_log, a_log = np.zeros((steps + 1, 2 * n)), np.zeros((steps + 1, n)), np.zeros(steps + 1)
     p_log = np.zeros((steps + 1, len(est["bank_kg"]))) if name in ("mmbc", "imm") else None
+    offsets = np.zeros(steps + 1) if name in ("mmbc-centroid", "smbc-informed") else None
     saturated = [0]
 
     def on_sample(k: int, x: np.ndarray, a_hat: float, tau: np.ndarray, probabilities: np.ndarray | None,
-                  sat: bool) -> None:
+                  sat: bool, c_hat: float = 0.0) -> None:
         x_log[k] = x
+        if offsets is not None:
+            offsets[k] = c_hat
         a_log[k] = a_hat
         tau_log[k] = tau
         if p_log is not None:
@@ -244,10 +250,10 @@ def _run_one(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t: np
         saturated[0] = logs["saturated"]
     else:
         plant = Plant(model, q_des[0], dt, sim["substeps"], sim["friction"], sim["torque_noise"],
-                      sim["quantization"], rng, steps)
+                      sim["quantization"], rng, steps, sc["payload"]["offset_m"])
         _python_loop(name, model, sc, gains, t, q_des, qd_des, qdd_des, truth, dt, plant, on_sample)
     check_diverged(name, t, x_log, q_des)
-    return Run(name, t, x_log[:, :n], q_des, tau_log, truth, a_log, p_log, saturated[0])
+    return Run(name, t, x_log[:, :n], q_des, tau_log, truth, a_log, p_log, saturated[0], offsets)
 
 
 def _python_loop(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t: np.ndarray, q_des: np.ndarray,
@@ -256,7 +262,10 @@ def _python_loop(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t
     """The loop in Python, one kernel per part; allocates almost nothing (buffers are swapped)."""
     sim, ctl, est = sc["simulation"], sc["controller"], sc["estimator"]
     n, steps = model.n, len(t) - 1
-    law = ControlLaw(model, gains, sim["friction"])
+    offset_true = sc["payload"]["offset_m"]
+    knows_offset = name in ("smbc-informed", "mmbc-centroid")
+    law = ControlLaw(model, gains, sim["friction"], with_offset=knows_offset)
+    c_hat = offset_true if name == "smbc-informed" else 0.0
     cmp_, a0 = sc["comparators"], ctl["initial_estimate_kg"]
     bank: Any = None  # anything with update(...) -> a_hat, fed to eq. 18
     adaptive = None  # Slotine-Li: its own control law
@@ -270,6 +279,9 @@ def _python_loop(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t
     elif name == "akf":
         bank = AugmentedKF(model, gains, est["process_noise"], cmp_["akf_payload_noise"], cmp_["akf_prior_sd_kg"], dt,
                            sim["friction"], a0, est["measured_joints"])
+    elif name == "mmbc-centroid":
+        bank = CentroidMMAE(model, gains, est["centroid_bank_kg"], est["centroid_bank_m"], est["probability_floor"],
+                            est["process_noise"], dt, sim["friction"], a0, est["measured_joints"])
     elif name == "slotine-li":
         adaptive = SlotineLi(model, gains, cmp_["slotine_li_gain"], sim["friction"], a0, dt)
     probabilities = getattr(bank, "probabilities", None)
@@ -287,9 +299,10 @@ def _python_loop(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t
         if k > 0:
             np.subtract(q_meas, q_prev, out=qd_new)
             qd_new /= dt
-            if isinstance(bank, DeltaMMAE):
+            if isinstance(bank, (DeltaMMAE, CentroidMMAE)):
                 np.subtract(q_meas, q_des[k], out=z)
                 a_hat = bank.update(t[k], z, q_prev, qd_est, tau_prev, qdd_des[k - 1])
+                c_hat = getattr(bank, "offset_estimate", 0.0)
             elif bank is not None:
                 np.subtract(q_meas, q_des[k], out=z)
                 a_hat = bank.update(z, q_prev, qd_est, tau_prev, qdd_des[k - 1])
@@ -302,13 +315,13 @@ def _python_loop(name: str, model: Model, sc: Mapping[str, Any], gains: Gains, t
             a_hat = adaptive.estimate
             tau = adaptive(q_meas, qd_est, q_des[k], qd_des[k], qdd_des[k])
         else:
-            tau = law(q_meas, qd_est, q_des[k], qd_des[k], qdd_des[k], a_hat)
+            tau = law(q_meas, qd_est, q_des[k], qd_des[k], qdd_des[k], a_hat, c_hat)
         sat = any(abs(v) > lim for v, lim in zip(tau.tolist(), limit))
         if k == steps:
             np.clip(tau, -limit_arr, limit_arr, out=applied)
-            on_sample(k, x, a_hat, applied, probabilities, sat)
+            on_sample(k, x, a_hat, applied, probabilities, sat, c_hat)
             break
         plant.step(tau, truth[k])
-        on_sample(k, x, a_hat, plant.applied, probabilities, sat)
+        on_sample(k, x, a_hat, plant.applied, probabilities, sat, c_hat)
         q_prev, q_meas = q_meas, q_prev
         tau_prev[:] = plant.applied

@@ -35,8 +35,9 @@ def design_gains(model: Model, q_path: np.ndarray, natural_frequency: float, dam
 class ControlLaw:
     """Eq. (18) through the compiled ``control_law`` kernel, with preallocated buffers."""
 
-    def __init__(self, model: Model, gains: Gains, friction: bool) -> None:
-        self._k = model.kernels.fresh("control_law")
+    def __init__(self, model: Model, gains: Gains, friction: bool, with_offset: bool = False) -> None:
+        self._k = model.kernels.fresh("control_law_offset" if with_offset else "control_law")
+        self._offset = self._k.inp.get("payload_offset")
         inp = self._k.inp
         inp["kp"][:] = gains.kp
         inp["kv"][:] = gains.kv
@@ -47,13 +48,17 @@ class ControlLaw:
         self._tau = self._k.out["tau"]
 
     def __call__(self, q: np.ndarray, qd: np.ndarray, q_des: np.ndarray, qd_des: np.ndarray,
-                 qdd_des: np.ndarray, payload_estimate: float) -> np.ndarray:
-        """Commanded torque (N m); the returned array is the kernel's buffer (copy to keep it)."""
+                 qdd_des: np.ndarray, payload_estimate: float, offset_estimate: float = 0.0) -> np.ndarray:
+        """Commanded torque (N m); the returned array is the kernel's buffer (copy to keep it).
+
+        ``offset_estimate`` (m) is used only by a law built ``with_offset``."""
         self._q[:] = q
         self._qd[:] = qd
         self._qdes[:] = q_des
         self._qddes[:] = qd_des
         self._qdddes[:] = qdd_des
         self._a[0] = payload_estimate
+        if self._offset is not None:
+            self._offset[0] = offset_estimate
         self._k()
         return self._tau

@@ -205,3 +205,74 @@ class DeltaMMAE:
         if c2 < 0.0:
             return min(max(-c1 / (2.0 * c2), self._bank_min), self._bank_max)
         return mean
+
+
+class CentroidMMAE:
+    """A two-dimensional bank over payload mass and centre-of-mass offset (the paper's section 3.3).
+
+    Filter (i, j) assumes mass a_i and offset c_j along the forearm; its forcing is the
+    torque difference between that payload and the current estimate,
+    -(tau_p(a_i, c_j) - tau_p(a_hat, c_hat)), from the ``payload_torque`` kernel (the offset
+    enters non-linearly, so no single regressor serves).  F and G are evaluated at a_hat with
+    the offset ignored.  Probabilities as in :class:`DeltaMMAE` (log domain, floor); the
+    estimates are the posterior means of mass and offset.
+    """
+
+    def __init__(self, model: Model, gains: Gains, bank_kg: list[float], offsets_m: list[float],
+                 probability_floor: float, process_noise: float | list[float], dt: float, friction: bool,
+                 initial_estimate: float, measured_joints: list[int] | None = None) -> None:
+        n = model.n
+        grid = [(a, c) for a in bank_kg for c in offsets_m]
+        self.K = len(grid)
+        self.mass = np.array([g[0] for g in grid])
+        self.offset = np.array([g[1] for g in grid])
+        self.floor = probability_floor
+        self.estimate, self.offset_estimate = float(initial_estimate), 0.0
+        self.log_p = np.full(self.K, -math.log(self.K))
+        self.probabilities = np.full(self.K, 1.0 / self.K)
+        self.loglik = np.zeros(self.K)
+        self._x = np.zeros((2, self.K, 2 * n))
+        self._p = [[np.zeros((2 * n, 2 * n), order="F") for _ in range(self.K)] for _ in range(2)]
+        self._torque = [model.kernels.fresh("payload_torque") for _ in range(self.K + 1)]  # the last: the estimate
+        self._yp = np.zeros((self.K, n))
+        self._side = 0
+        shared = {"z": np.zeros(n), "q": np.zeros(n), "qd": np.zeros(n), "tau": np.zeros(n),
+                  "kp": np.array(gains.kp, dtype=float), "kv": np.array(gains.kv, dtype=float),
+                  "qw": np.broadcast_to(np.asarray(process_noise, dtype=float), (n,)).copy(), "dt": np.array([dt]),
+                  "r_var": measurement_variance(model.params, measured_joints),
+                  "friction_scale": np.array([1.0 if friction else 0.0]), "mismatch": np.ones(1),
+                  "payload": np.zeros(1)}
+        self._shared = shared
+        self._filters = [[model.kernels.fresh("filter_step", **shared, xhat=self._x[s, j], P=self._p[s][j],
+                                              xhat_new=self._x[1 - s, j], P_new=self._p[1 - s][j], yp=self._yp[j],
+                                              loglik=self.loglik[j:j + 1]) for j in range(self.K)] for s in (0, 1)]
+        for j, t in enumerate(self._torque[:-1]):
+            t.inp["payload"][0], t.inp["payload_offset"][0] = self.mass[j], self.offset[j]
+
+    def update(self, t: float, z: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+               qdd_des: np.ndarray) -> float:
+        """As :meth:`DeltaMMAE.update`; also updates ``offset_estimate`` (m)."""
+        est = self._torque[-1]
+        est.inp["payload"][0], est.inp["payload_offset"][0] = self.estimate, self.offset_estimate
+        for k in self._torque:
+            k.inp["q"][:], k.inp["qd"][:], k.inp["qdd"][:] = q, qd, qdd_des
+            k()
+        for j in range(self.K):
+            np.subtract(self._torque[j].out["tau_p"], est.out["tau_p"], out=self._yp[j])  # u_j = -yp_j
+        s = self._shared
+        s["z"][:], s["q"][:], s["qd"][:], s["tau"][:], s["payload"][0] = z, q, qd, tau, self.estimate
+        for f in self._filters[self._side]:
+            f()
+        self._side = 1 - self._side
+        if not np.all(np.isfinite(self.loglik)):
+            raise SimulationError(f"t = {t:.4f} s: a filter of the mass-and-offset bank gave a non-finite likelihood")
+        lp = self.log_p + self.loglik
+        lp -= lp.max()
+        p = np.exp(lp)
+        p /= p.sum()
+        np.maximum(p, self.floor, out=p)
+        p /= p.sum()
+        self.probabilities = p
+        self.log_p = np.log(p)
+        self.estimate, self.offset_estimate = float(self.mass @ p), float(self.offset @ p)
+        return self.estimate

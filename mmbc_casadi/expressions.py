@@ -12,11 +12,12 @@ from .kernels import FUSED_BANK_SIZES, INPUTS, KERNELS, PLANT_SUBSTEPS, input_sh
 from .symbolic import SymbolicArm
 
 
-def _rk4(arm: SymbolicArm, fd: ca.Function, x: ca.SX, tau: ca.SX, h: ca.SX) -> ca.SX:
+def _rk4(arm: SymbolicArm, fd: ca.Function, x: ca.SX, tau: ca.SX, h: ca.SX, offset: bool = False) -> ca.SX:
     n = arm.n
+    extra = [arm.payload_offset] if offset else []
 
     def rhs(s: ca.SX) -> ca.SX:
-        return ca.vertcat(s[n:], fd(s[:n], s[n:], tau, arm.payload, arm.friction_scale))
+        return ca.vertcat(s[n:], fd(s[:n], s[n:], tau, arm.payload, *extra, arm.friction_scale))
 
     k1 = rhs(x)
     k2 = rhs(x + h / 2 * k1)
@@ -54,7 +55,7 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
     n = arm.n
     sym: dict[str, ca.SX] = {
         "q": arm.q, "qd": arm.qd, "qdd": arm.qdd, "tau": arm.tau, "payload": arm.payload,
-        "friction_scale": arm.friction_scale,
+        "payload_offset": arm.payload_offset, "friction_scale": arm.friction_scale,
     }
     for port, (rows, cols, _) in INPUTS.items():
         if port not in sym and "K" not in (rows, cols):
@@ -63,7 +64,8 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
 
     m = arm.mass_matrix
     fd_expr = arm.forward_dynamics()
-    fd = ca.Function("fd", [arm.q, arm.qd, arm.tau, arm.payload, arm.friction_scale], [fd_expr])
+    fd = ca.Function("fd", [arm.q, arm.qd, arm.tau, arm.payload, arm.friction_scale],
+                     [ca.substitute(fd_expr, arm.payload_offset, ca.SX(0.0))])
     minv = ca.solve(m, ca.SX.eye(n))
     g_noise = ca.vertcat(ca.SX.zeros(n, n), minv)
     # F' through the inverse dynamics: df/dx = -M^-1 dID/dx at qdd = f.
@@ -90,6 +92,8 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
     control = ff + kv * ed + kp * e
 
     x = sym["x"]
+    fd_offset = ca.Function("fd_offset", [arm.q, arm.qd, arm.tau, arm.payload, arm.payload_offset,
+                                          arm.friction_scale], [fd_expr])
     outputs: dict[str, list[ca.SX]] = {
         "mass_matrix": [m],
         "coriolis": [arm.coriolis],
@@ -109,7 +113,14 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
         "rk4_substep": [_rk4(arm, fd, x, arm.tau, sym["h"])],
         "payload_position": [arm.payload_position],
         "energy": list(arm.energy()),
+        "payload_torque": [arm.payload_torque()],
+        "control_law_offset": [control],
+        "rk4_substep_offset": [_rk4(arm, fd_offset, x, arm.tau, sym["h"], offset=True)],
     }
+    # Kernels without a payload_offset input see the payload at the parameter file's position.
+    for k in KERNELS:
+        if k.name in outputs and "payload_offset" not in k.inputs:
+            outputs[k.name] = [ca.substitute(o, arm.payload_offset, ca.SX(0.0)) for o in outputs[k.name]]
     result = {k.name: ([sym[p] for p in k.inputs], outputs[k.name]) for k in KERNELS if k.name in outputs}
 
     def function(name: str) -> ca.Function:
@@ -118,6 +129,7 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
         return ca.Function(name, ins, outs, list(kernel.inputs), [o[0] for o in kernel.outputs])
 
     result["plant_step"] = _plant_step(function("rk4_substep"), n)
+    result["plant_step_offset"] = _plant_step(function("rk4_substep_offset"), n, offset=True)
     plant = function("plant_step")
     for k in FUSED_BANK_SIZES:
         result[f"mmbc_step_k{k}"] = _fused_step(k, n, sym, function("transition"), function("payload_regressor"),
@@ -152,14 +164,14 @@ def _sample(name: str, n: int, k: int | None, plant: ca.Function, controller: ca
     return [s[p] for p in kernel.inputs], outs
 
 
-def _plant_step(substep: ca.Function, n: int) -> tuple[list[ca.MX], list[ca.MX]]:
-    """PLANT_SUBSTEPS calls of the ``rk4_substep`` kernel (MX: its C is emitted once, not inlined)."""
-    ports = ("x", "tau", "payload", "friction_scale", "dt")
-    x, tau, payload, fs, dt = (ca.MX.sym(p, *input_shape(p, n)) for p in ports)
-    xk = x
+def _plant_step(substep: ca.Function, n: int, offset: bool = False) -> tuple[list[ca.MX], list[ca.MX]]:
+    """PLANT_SUBSTEPS calls of an RK4 sub-step kernel (MX: its C is emitted once, not inlined)."""
+    ports = ("x", "tau", "payload", *(("payload_offset",) if offset else ()), "friction_scale", "dt")
+    syms = [ca.MX.sym(p, *input_shape(p, n)) for p in ports]
+    xk = syms[0]
     for _ in range(PLANT_SUBSTEPS):
-        xk = substep(xk, tau, payload, fs, dt / PLANT_SUBSTEPS)
-    return [x, tau, payload, fs, dt], [xk]
+        xk = substep(xk, *syms[1:-1], syms[-1] / PLANT_SUBSTEPS)
+    return syms, [xk]
 
 
 def _first_argmax(values: list[ca.SX]) -> tuple[ca.SX, ca.SX]:

@@ -28,6 +28,8 @@ def unsupported(scenario: Mapping[str, Any]) -> str | None:
     est = scenario["estimator"]
     if scenario["simulation"]["substeps"] != PLANT_SUBSTEPS:
         return f"simulation.substeps must be {PLANT_SUBSTEPS}"
+    if scenario["payload"]["offset_m"]:
+        return "payload.offset_m must be 0"
     others = [c for c in scenario["controller"]["controllers"] if c not in ("mmbc", "smbc", "smbc-informed")]
     if others:
         return f"{', '.join(others)} run in the python engine only"

@@ -24,7 +24,8 @@ def draw_torque_noise(rng: np.random.Generator, steps: int, n: int, strength: fl
 
 class Plant:
     def __init__(self, model: Model, q0: np.ndarray, dt: float, substeps: int, friction: bool,
-                 torque_noise: float, quantization: bool, rng: np.random.Generator, steps: int) -> None:
+                 torque_noise: float, quantization: bool, rng: np.random.Generator, steps: int,
+                 payload_offset: float = 0.0) -> None:
         n = model.n
         self.n = n
         self.limit = model.params.array("torque_limit_nm")
@@ -33,10 +34,15 @@ class Plant:
         self.noise = draw_torque_noise(rng, steps, n, torque_noise, dt)
         self._k_step = 0
         name = "plant_step" if substeps == PLANT_SUBSTEPS else "rk4_substep"
+        if payload_offset:
+            name += "_offset"
         self._k = model.kernels.fresh(name)
-        self._repeat = 1 if substeps == PLANT_SUBSTEPS else substeps
+        if payload_offset:
+            self._k.inp["payload_offset"][0] = payload_offset
+        self._repeat = 1 if substeps == PLANT_SUBSTEPS else substeps  # sub-steps called from here
         inp = self._k.inp
-        inp["dt" if name == "plant_step" else "h"][:] = dt if name == "plant_step" else dt / substeps
+        fused = name.startswith("plant_step")
+        inp["dt" if fused else "h"][:] = dt if fused else dt / substeps
         inp["friction_scale"][:] = 1.0 if friction else 0.0
         self._x, self._tau, self._a = inp["x"], inp["tau"], inp["payload"]
         self._x_next = self._k.out["x_next"]

@@ -20,7 +20,7 @@ from .errors import ValidationError, did_you_mean, reject_unknown
 from .params import BUILTIN_MODELS, load_params
 from .trajectory import PROFILES
 
-CONTROLLERS = ("mmbc", "smbc", "smbc-informed", "slotine-li", "akf", "imm")
+CONTROLLERS = ("mmbc", "smbc", "smbc-informed", "slotine-li", "akf", "imm", "mmbc-centroid")
 PAPER_CONTROLLERS = ("mmbc", "smbc", "smbc-informed")
 READINGS = ("absolute", "incremental")
 DIRECTIONS = ("none", "paper", "score")
@@ -38,6 +38,8 @@ DEFAULTS: dict[str, dict[str, tuple[Any, str]]] = {
     "payload": {
         "mass_kg": (2.3, "payload at t = 0 (kg), a point mass at the wrist centre"),
         "events": ([], "payload changes: a list of {time_s, mass_kg}, in time order"),
+        "offset_m": (0.0, "the payload's centre of mass beyond the wrist centre along the forearm (m); MMBC and "
+                          "the SMBC assume 0, the informed SMBC and mmbc-centroid do not"),
     },
     "simulation": {
         "duration_s": (2.0, "simulated time (s)"),
@@ -65,6 +67,8 @@ DEFAULTS: dict[str, dict[str, tuple[Any, str]]] = {
         "model_payload": ("estimate", f"one of {', '.join(MODEL_PAYLOADS)}: where each filter's F and G are evaluated"),
         "estimate": ("interpolated", f"one of {', '.join(ESTIMATES)}: how a_hat is formed (absolute reading)"),
         "likelihood_memory_s": (0.3, "memory of the interpolated estimate's log-likelihood sums (s)"),
+        "centroid_bank_kg": ([0.0, 1.0, 2.0, 3.0, 4.0, 5.0], "mmbc-centroid: the masses of its two-dimensional bank"),
+        "centroid_bank_m": ([0.0, 0.1, 0.2, 0.3, 0.4], "mmbc-centroid: the centre-of-mass offsets of its bank (m)"),
         "measured_joints": ([1, 2, 3], "joints (1-based) whose encoders feed the estimators; [2] is the paper's "
                                        "single-joint bank"),
     },
@@ -81,6 +85,7 @@ TOP_LEVEL = {"model": ("puma560", "arm model: built-in name or parameter file"),
 MAX_SAMPLE_RATE_HZ = 10_000.0
 MAX_SUBSTEPS = 1000
 MAX_DURATION_S = 600.0
+MAX_OFFSET_M = 0.5
 
 
 def defaults() -> dict[str, Any]:
@@ -201,6 +206,7 @@ def validate(raw: Mapping[str, Any]) -> dict[str, Any]:
 
     pay = s["payload"]
     pay["mass_kg"] = _num("payload.mass_kg", pay["mass_kg"], 0.0, max_kg)
+    pay["offset_m"] = _num("payload.offset_m", pay["offset_m"], 0.0, MAX_OFFSET_M)
     events = []
     last = 0.0
     for i, ev in enumerate(_list("payload.events", pay["events"])):
@@ -267,6 +273,16 @@ def validate(raw: Mapping[str, Any]) -> dict[str, Any]:
     if est["estimate"] == "interpolated" and len(bank) < 3:
         raise ValidationError("estimator.estimate", f"'interpolated' fits a quadratic and needs at least 3 "
                               f"hypotheses, got {len(bank)}; use 'mean'")
+    offsets = [_num(f"estimator.centroid_bank_m[{i}]", v, 0.0, MAX_OFFSET_M)
+               for i, v in enumerate(_list("estimator.centroid_bank_m", est["centroid_bank_m"], min_len=2))]
+    if len(set(offsets)) != len(offsets):
+        raise ValidationError("estimator.centroid_bank_m", f"duplicate hypotheses in {offsets}")
+    est["centroid_bank_m"] = offsets
+    masses = [_num(f"estimator.centroid_bank_kg[{i}]", v, 0.0, max_kg)
+              for i, v in enumerate(_list("estimator.centroid_bank_kg", est["centroid_bank_kg"], min_len=2))]
+    if len(set(masses)) != len(masses):
+        raise ValidationError("estimator.centroid_bank_kg", f"duplicate hypotheses in {masses}")
+    est["centroid_bank_kg"] = masses
     joints = _list("estimator.measured_joints", est["measured_joints"], min_len=1)
     est["measured_joints"] = [_int(f"estimator.measured_joints[{i}]", j, 1, n) for i, j in enumerate(joints)]
     if len(set(est["measured_joints"])) != len(joints):

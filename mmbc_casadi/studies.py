@@ -395,7 +395,7 @@ def _step_cost_us(model: Model, scenario: dict) -> float:
 
 
 def future(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
-    """The paper's future work (section 3.3): a single-joint bank; bank size and spacing."""
+    """The paper's future work (section 3.3): a single-joint bank; bank size and spacing; mass and centroid."""
     fig2_sc, drop_sc = load_scenario(scenario_file("fig2.toml")), load_scenario(scenario_file("fig4.toml"))
     _, ensemble = load_sweep(scenario_file("fig3.toml"), seeds=min(seeds, 2), quick=quick)
 
@@ -428,20 +428,38 @@ def future(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> 
         lines.append(f"| {', '.join(f'{v:g}' for v in json.loads(bank))} | {r['ratio']:.2f} ({r['worst']:.2f}) "
                      f"| {r['a_err']:.3f} | {_fmt(r['lock'])} | {_fmt(r['recovery'])} | {r['cost_us']:.1f} |")
     size = "\n".join(lines)
-    table = single + "\n\n" + size
+    offset_sc = load_scenario(set_dotted(fig2_sc, {"payload.mass_kg": 3.9, "payload.offset_m": 0.3,
+                                                   "controller.controllers": ["mmbc", "mmbc-centroid",
+                                                                              "smbc-informed", "smbc"]}))
+    om = simulate(offset_sc, model=model).metrics()["controllers"]
+    lines = ["| 3.9 kg with its centre of mass 0.3 m beyond the wrist centre | joint-2 RMS (deg) | joint-3 RMS (deg) "
+             "| final mass estimate (kg) | final offset estimate (m) |", "|---|---|---|---|---|"]
+    for c, v in om.items():
+        off = v.get("offset_estimate_m", {}).get("final", 0.0)
+        lines.append(f"| {c} | {v['joints'][1]['rms_error_deg']:.4f} | {v['joints'][2]['rms_error_deg']:.4f} "
+                     f"| {v['payload_estimate_kg']['final']:.3f} | {off:.3f} |")
+    centroid = "\n".join(lines)
+    table = single + "\n\n" + size + "\n\n" + centroid
     j2, j123 = rows["joints [2]"], rows["joints [1, 2, 3]"]
     claims = [Claim("future", "payload estimation can be accomplished by only monitoring the motion of a single joint",
                     f"joint 2 alone: RMS ratio {j2['ratio']:.2f} (three joints {j123['ratio']:.2f}), lock "
                     f"{_fmt(j2['lock'], ' s')} (three joints {_fmt(j123['lock'], ' s')})",
-                    j2["lock"] is not None and j2["ratio"] <= 1.5 * j123["ratio"])]
+                    j2["lock"] is not None and j2["ratio"] <= 1.5 * j123["ratio"]),
+              Claim("future", "payload invariant tracking for manipulators that require payload mass and centroid",
+                    f"3.9 kg at 0.3 m: joint-2 RMS mass-only MMBC {om['mmbc']['joints'][1]['rms_error_deg']:.4f} deg, "
+                    f"mass-and-centroid bank {om['mmbc-centroid']['joints'][1]['rms_error_deg']:.4f} deg, informed "
+                    f"{om['smbc-informed']['joints'][1]['rms_error_deg']:.4f} deg",
+                    om["mmbc-centroid"]["joints"][1]["rms_error_deg"]
+                    <= 1.5 * om["smbc-informed"]["joints"][1]["rms_error_deg"])]
     intro = ("`mmbc reproduce future`: the `fig3.toml` ensemble (mean and worst over its runs), the figure-2 lock and "
              "the figure-4 recovery for each variant; the bank sizes and spacings are the axis of `bank_size.toml`.  "
              "The cost is the MMBC run time minus the SMBC run time per sample (best of three runs), so it is the "
              "estimator's share of the Python loop.  A joint not fed to the bank gets a measurement variance of "
              "1e6 rad^2: it carries no information, but the filters still carry all six states, so the cost does not "
-             "fall.")
-    return StudyOutput("future", table, claims, [_summary(out, "Future work: single-joint bank, bank size and spacing",
-                                                          intro, table, claims)])
+             "fall.  The last table: `mmbc-centroid`, a bank over 6 masses x 5 offsets (`estimator.centroid_bank_kg`, "
+             "`centroid_bank_m`), against mass-only MMBC on a payload whose centre of mass is off the wrist centre.")
+    title = "Future work: single joint, bank size, mass and centroid"
+    return StudyOutput("future", table, claims, [_summary(out, title, intro, table, claims)])
 
 
 RUNNERS: dict[str, Callable[..., StudyOutput]] = {"fig2": fig2, "fig3": fig3, "fig4": fig4,

@@ -53,6 +53,7 @@ class SymbolicArm:
     qdd: ca.SX
     tau: ca.SX
     payload: ca.SX
+    payload_offset: ca.SX  # m, the payload's centre of mass moved along the payload link's z axis
     friction_scale: ca.SX
     frames: list[ca.SX]  # base -> DH frame i, i = 1..n (4x4)
     payload_position: ca.SX  # base frame (m)
@@ -71,7 +72,7 @@ class SymbolicArm:
         thd, thdd = sign * qd, sign * qdd
         z0 = ca.DM([0.0, 0.0, 1.0])
         bodies = [[(j.mass_kg, ca.DM(j.com_m), _inertia(j.inertia_kg_m2))] for j in p.joints]
-        bodies[p.payload_link - 1].append((self.payload, ca.DM(p.payload_offset_m), None))
+        bodies[p.payload_link - 1].append((self.payload, self._payload_r, None))
         w, wd = ca.SX.zeros(3), ca.SX.zeros(3)
         vd = ca.DM([0.0, 0.0, p.gravity_m_s2 if gravity else 0.0])  # base acceleration standing in for gravity
         forces, moments = [], []
@@ -98,6 +99,16 @@ class SymbolicArm:
             tau.insert(0, ca.dot(ni, ca.mtimes(self._rot[i].T, z0)))
             f_next, n_next = fi, ni
         return sign * ca.vertcat(*tau)
+
+    @property
+    def _payload_r(self) -> ca.SX:
+        """The payload's position in its link's DH frame: the parameter file's offset plus payload_offset along z."""
+        return ca.DM(self.params.payload_offset_m) + self.payload_offset * ca.DM([0.0, 0.0, 1.0])
+
+    def payload_torque(self) -> ca.SX:
+        """Joint torque that the payload alone needs at (q, qd, qdd): ID(a, offset) - ID(0)."""
+        with_payload = self.rne(self.qd, self.qdd, gravity=True)
+        return with_payload - self.at_payload(with_payload, 0.0)
 
     @property
     def reflected_inertia(self) -> ca.DM:
@@ -162,6 +173,7 @@ def build(params: ArmParams) -> SymbolicArm:
     n = params.dof
     q, qd, qdd, tau = (ca.SX.sym(s, n) for s in ("q", "qd", "qdd", "tau"))
     payload = ca.SX.sym("payload")
+    payload_offset = ca.SX.sym("payload_offset")
     friction_scale = ca.SX.sym("friction_scale")
     q_dh = ca.DM(params.paper_sign) * q + ca.DM(params.paper_offset)
 
@@ -174,7 +186,8 @@ def build(params: ArmParams) -> SymbolicArm:
         t = ca.mtimes(t, a_i)
         frames.append(t)
     link = params.payload_link - 1
-    p_pay = frames[link][:3, 3] + ca.mtimes(frames[link][:3, :3], ca.DM(params.payload_offset_m))
+    r_pay = ca.DM(params.payload_offset_m) + payload_offset * ca.DM([0.0, 0.0, 1.0])
+    p_pay = frames[link][:3, 3] + ca.mtimes(frames[link][:3, :3], r_pay)
 
     # Friction in the DH direction, mapped to the paper's joints: f = s * f_dh(s * qd).
     fr = []
@@ -188,7 +201,8 @@ def build(params: ArmParams) -> SymbolicArm:
         fr.append(s * (joint.viscous_link * v + coulomb))
 
     return SymbolicArm(
-        params=params, q=q, qd=qd, qdd=qdd, tau=tau, payload=payload, friction_scale=friction_scale,
+        params=params, q=q, qd=qd, qdd=qdd, tau=tau, payload=payload, payload_offset=payload_offset,
+        friction_scale=friction_scale,
         frames=frames, payload_position=p_pay, _rot=rot, _pstar=pstar,
         friction=friction_scale * ca.vertcat(*fr),
     )

@@ -85,3 +85,23 @@ def test_measured_joints_are_checked():
         with pytest.raises(ValidationError) as err:
             mmbc_casadi.load_scenario(overrides={"estimator.measured_joints": bad})
         assert err.value.field == field
+
+
+@pytest.fixture(scope="module")
+def offset_payload(model):
+    """3.9 kg whose centre of mass sits 0.3 m beyond the wrist centre, along the forearm."""
+    sc = mmbc_casadi.load_scenario(overrides={"payload.mass_kg": 3.9, "payload.offset_m": 0.3,
+                                              "controller.controllers": ["mmbc", "mmbc-centroid", "smbc-informed"]})
+    return mmbc_casadi.simulate(sc, model=model).metrics()["controllers"]
+
+
+def test_mass_and_centroid_bank_identifies_both(offset_payload):
+    c = offset_payload["mmbc-centroid"]
+    assert abs(c["payload_estimate_kg"]["final"] - 3.9) < 0.3
+    assert abs(c["offset_estimate_m"]["final"] - 0.3) < 0.05
+
+
+def test_mass_alone_is_not_enough_for_an_offset_payload(offset_payload):
+    rms = {k: v["joints"][1]["rms_error_deg"] for k, v in offset_payload.items()}
+    assert rms["mmbc-centroid"] < 0.5 * rms["mmbc"]
+    assert rms["mmbc-centroid"] < 1.5 * rms["smbc-informed"]

@@ -197,3 +197,23 @@ def test_paper_to_dh_round_trip(model):
     q = np.radians([0.0, -90.0, 90.0])
     np.testing.assert_allclose(model.paper_to_dh(q), np.radians([0.0, 90.0, -90.0]))  # RTB's "qr" ready pose
     np.testing.assert_allclose(model.dh_to_paper(model.paper_to_dh(q)), q)
+
+
+def test_payload_offset_against_the_oracle(model, params, states):
+    """The payload's centre of mass moved along the forearm: the offset kernels against the RNE oracle."""
+    from dataclasses import replace
+
+    off = 0.25
+    moved = replace(params, payload_offset_m=(params.payload_offset_m[0], params.payload_offset_m[1],
+                                              params.payload_offset_m[2] + off))
+    k = model.kernels.fresh("payload_torque")
+    for s in states[:10]:
+        q, qd, qdd, a = s["q"], s["qdot"], s["qddot"], s["payload"]
+        for port, v in (("q", q), ("qd", qd), ("qdd", qdd), ("payload", a), ("payload_offset", off)):
+            k.inp[port][...] = v
+        k()
+        expect = rne(moved, q, qd, qdd, a, motor=False) - rne(moved, q, qd, qdd, 0.0, motor=False)
+        _close(k.out["tau_p"], expect, 1e-10)
+        k.inp["payload_offset"][0] = 0.0
+        k()
+        _close(k.out["tau_p"], a * model.payload_regressor(q, qd, qdd), 1e-10)
