@@ -1,7 +1,8 @@
 """The one declaration of every kernel: its name, inputs and outputs.
 
 The code generator, the runtime loader, the VM fallback and the equivalence tests all
-read :data:`KERNELS`.  Shapes are written in terms of ``n`` (the arm's joints).  Every
+read :data:`KERNELS`.  Shapes are written in terms of ``n`` (the arm's joints) and, for the
+fused bank kernels, ``K`` (the bank's hypotheses).  Every
 input is a dense column vector or matrix in SI units, angles in the paper's convention.
 """
 

@@ -9,6 +9,7 @@ Matrices are column-major (Fortran order), as CasADi stores them.
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import json
 import os
 import tempfile
@@ -220,8 +221,6 @@ def _generated_files(params: ArmParams) -> tuple[bytes, dict]:
                 "generated/ is stale: it was made from another model, parameter file or CasADi version "
                 "than the one installed; run 'python -m mmbc_casadi.codegen' and reinstall"
             )
-        import hashlib
-
         if hashlib.sha256(source).hexdigest() != manifest["files"].get(f"{base}.c"):
             raise KernelError(f"generated/{base}.c does not match its manifest (edited by hand?); "
                               "run 'python -m mmbc_casadi.codegen'")
