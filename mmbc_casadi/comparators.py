@@ -22,7 +22,7 @@ import math
 import numpy as np
 
 from .controller import Gains
-from .estimator import measurement_variance
+from .estimator import filter_constants, measurement_variance
 from .model import Model
 
 
@@ -153,11 +153,8 @@ class IMM:
         ks = model.kernels
         self._yp = ks.fresh("payload_regressor")
         shared = {"z": np.zeros(n), "q": self._yp.inp["q"], "qd": self._yp.inp["qd"], "tau": np.zeros(n),
-                  "yp": self._yp.out["yp"], "kp": np.array(gains.kp, dtype=float),
-                  "kv": np.array(gains.kv, dtype=float),
-                  "qw": np.broadcast_to(np.asarray(process_noise, dtype=float), (n,)).copy(), "dt": np.array([dt]),
-                  "r_var": measurement_variance(model.params, measured_joints),
-                  "friction_scale": np.array([1.0 if friction else 0.0])}
+                  "yp": self._yp.out["yp"],
+                  **filter_constants(model, gains, process_noise, dt, friction, measured_joints)}
         self._z, self._tau = shared["z"], shared["tau"]
         self._filters = [ks.fresh("filter_step", **shared, xhat=self._mixed_x[j], P=self._mixed_p[j],
                                   xhat_new=self._out_x[j], P_new=self._out_p[j], payload=self._hyp[j:j + 1],

@@ -57,6 +57,34 @@ def measurement_variance(params: ArmParams, measured_joints: list[int] | None = 
     return r
 
 
+def filter_constants(model: Model, gains: Gains, process_noise: float | list[float], dt: float, friction: bool,
+                     measured_joints: list[int] | None = None) -> dict[str, np.ndarray]:
+    """The ``filter_step`` inputs that stay fixed over a run: gains, Q, dt, R and the friction switch."""
+    n = model.n
+    return {"kp": np.array(gains.kp, dtype=float), "kv": np.array(gains.kv, dtype=float),
+            "qw": np.broadcast_to(np.asarray(process_noise, dtype=float), (n,)).copy(), "dt": np.array([dt]),
+            "r_var": measurement_variance(model.params, measured_joints),
+            "friction_scale": np.array([1.0 if friction else 0.0])}
+
+
+def floored_posterior(t: float, log_p: list[float], loglik: list[float], floor: float,
+                      names: list[str]) -> list[float]:
+    """Eq. 14 in logarithms: prior log-probabilities plus log-likelihoods, normalised by
+    log-sum-exp, floored at ``floor`` and renormalised.  Returns the probabilities; a
+    non-finite likelihood raises a SimulationError naming the filter (``names[j]``) and ``t``."""
+    if not math.isfinite(sum(loglik)):
+        bad = next(j for j, v in enumerate(loglik) if not math.isfinite(v))
+        raise SimulationError(f"t = {t:.4f} s: filter {bad} ({names[bad]}) gave a non-finite likelihood "
+                              "(its covariance lost positive definiteness)")
+    lp = [a + b for a, b in zip(log_p, loglik)]
+    top = max(lp)
+    e = [math.exp(v - top) for v in lp]
+    total = sum(e)
+    p = [max(v / total, floor) for v in e]
+    total = sum(p)
+    return [v / total for v in p]
+
+
 class DeltaMMAE:
     def __init__(self, model: Model, gains: Gains, bank_kg: list[float], probability_floor: float, reading: str,
                  direction: str, forcing: bool, process_noise: float | list[float], dt: float, friction: bool,
@@ -75,6 +103,7 @@ class DeltaMMAE:
         self.sign = 1.0
         # K is small: the per-step bookkeeping uses plain floats, several times faster than numpy here.
         self._bank = self.bank.tolist()
+        self._names = [f"{a:g} kg" for a in self._bank]
         self._bank_min, self._bank_max = min(self._bank), max(self._bank)
         self._log_p = [-math.log(self.K)] * self.K
         self._support = [0.0] * self.K  # S_j of the interpolated estimate
@@ -94,11 +123,8 @@ class DeltaMMAE:
         ks = model.kernels
         self._yp = ks.fresh("payload_regressor")
         shared = {"z": np.zeros(n), "q": self._yp.inp["q"], "qd": self._yp.inp["qd"], "tau": np.zeros(n),
-                  "yp": self._yp.out["yp"], "kp": np.array(gains.kp, dtype=float),
-                  "kv": np.array(gains.kv, dtype=float),
-                  "qw": np.broadcast_to(np.asarray(process_noise, dtype=float), (n,)).copy(),
-                  "dt": np.array([dt]), "r_var": measurement_variance(model.params, measured_joints),
-                  "friction_scale": np.array([1.0 if friction else 0.0])}
+                  "yp": self._yp.out["yp"],
+                  **filter_constants(model, gains, process_noise, dt, friction, measured_joints)}
         self._z, self._tau = shared["z"], shared["tau"]
         self._hyp_payload = np.zeros(self.K)
         self._mismatch = np.zeros(self.K)
@@ -167,18 +193,7 @@ class DeltaMMAE:
             binding()
         self._side = 1 - self._side
 
-        loglik = self.loglik.tolist()
-        if not math.isfinite(sum(loglik)):
-            bad = next(j for j, v in enumerate(loglik) if not math.isfinite(v))
-            raise SimulationError(f"t = {t:.4f} s: filter {bad} ({self.bank[bad]:g} kg) gave a non-finite likelihood "
-                                  "(its covariance lost positive definiteness)")
-        lp = [a + b for a, b in zip(self._log_p, loglik)]  # eq. 14 in logarithms
-        top = max(lp)
-        e = [math.exp(v - top) for v in lp]
-        total = sum(e)
-        p = [max(v / total, self.floor) for v in e]
-        total = sum(p)
-        p = [v / total for v in p]
+        p = floored_posterior(t, self._log_p, self.loglik.tolist(), self.floor, self._names)
         self._log_p = [math.log(v) for v in p]
         self.probabilities[:] = p
         mean = sum(a * v for a, v in zip(self._bank, p))  # eq. 15
@@ -228,7 +243,8 @@ class CentroidMMAE:
         self.offset = np.array([g[1] for g in grid])
         self.floor = probability_floor
         self.estimate, self.offset_estimate = float(initial_estimate), 0.0
-        self.log_p = np.full(self.K, -math.log(self.K))
+        self._log_p = [-math.log(self.K)] * self.K
+        self._names = [f"{a:g} kg at {c:g} m" for a, c in grid]
         self.probabilities = np.full(self.K, 1.0 / self.K)
         self.loglik = np.zeros(self.K)
         self._x = np.zeros((2, self.K, 2 * n))
@@ -237,11 +253,8 @@ class CentroidMMAE:
         self._yp = np.zeros((self.K, n))
         self._side = 0
         shared = {"z": np.zeros(n), "q": np.zeros(n), "qd": np.zeros(n), "tau": np.zeros(n),
-                  "kp": np.array(gains.kp, dtype=float), "kv": np.array(gains.kv, dtype=float),
-                  "qw": np.broadcast_to(np.asarray(process_noise, dtype=float), (n,)).copy(), "dt": np.array([dt]),
-                  "r_var": measurement_variance(model.params, measured_joints),
-                  "friction_scale": np.array([1.0 if friction else 0.0]), "mismatch": np.ones(1),
-                  "payload": np.zeros(1)}
+                  "mismatch": np.ones(1), "payload": np.zeros(1),
+                  **filter_constants(model, gains, process_noise, dt, friction, measured_joints)}
         self._shared = shared
         self._filters = [[model.kernels.fresh("filter_step", **shared, xhat=self._x[s, j], P=self._p[s][j],
                                               xhat_new=self._x[1 - s, j], P_new=self._p[1 - s][j], yp=self._yp[j],
@@ -264,15 +277,9 @@ class CentroidMMAE:
         for f in self._filters[self._side]:
             f()
         self._side = 1 - self._side
-        if not np.all(np.isfinite(self.loglik)):
-            raise SimulationError(f"t = {t:.4f} s: a filter of the mass-and-offset bank gave a non-finite likelihood")
-        lp = self.log_p + self.loglik
-        lp -= lp.max()
-        p = np.exp(lp)
-        p /= p.sum()
-        np.maximum(p, self.floor, out=p)
-        p /= p.sum()
-        self.probabilities = p
-        self.log_p = np.log(p)
-        self.estimate, self.offset_estimate = float(self.mass @ p), float(self.offset @ p)
+        p = floored_posterior(t, self._log_p, self.loglik.tolist(), self.floor, self._names)
+        self._log_p = [math.log(v) for v in p]
+        self.probabilities[:] = p
+        pr = self.probabilities
+        self.estimate, self.offset_estimate = float(self.mass @ pr), float(self.offset @ pr)
         return self.estimate

@@ -18,7 +18,7 @@ import numpy as np
 
 from .controller import Gains
 from .errors import ValidationError
-from .estimator import measurement_variance
+from .estimator import filter_constants
 from .kernels import FUSED_BANK_SIZES, PLANT_SUBSTEPS
 from .model import Model
 
@@ -108,8 +108,7 @@ def run_controller(name: str, model: Model, sc: Mapping[str, Any], gains: Gains,
     best, best_prev = padded((), -1.0)
     fit = np.linalg.pinv(np.vander(bank, 3)) if kk >= 3 else np.zeros((3, kk))
     const = {**common, "bank_kg": bank, "fit": np.asfortranarray(fit),
-             "qw": np.broadcast_to(np.asarray(est["process_noise"], dtype=float), (n,)).copy(),
-             "r_var": measurement_variance(model.params, est["measured_joints"]),
+             **filter_constants(model, gains, est["process_noise"], dt, sim["friction"], est["measured_joints"]),
              "floor": np.array([est["probability_floor"]]),
              "memory": np.array([np.exp(-dt / est["likelihood_memory_s"])]),
              "forcing": np.array([1.0 if est["forcing"] else 0.0]),

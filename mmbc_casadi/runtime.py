@@ -95,19 +95,6 @@ class CompiledKernel:
         table[i] = array.ctypes.data
         arrays[port] = array
 
-    def aimer(self, port: str, log: np.ndarray) -> Any:
-        """A fast ``f(k)`` that points ``port`` at row ``k`` of the C-contiguous ``log`` (no checks per call)."""
-        if not log.flags.c_contiguous or log.dtype != np.float64:
-            raise KernelError(f"{self.name}.{port}: the log must be a C-contiguous float64 array")
-        table, i, arrays = self._slot[port]
-        arrays[port] = log  # keeps the memory alive
-        base, stride = log.ctypes.data, log.strides[0]
-
-        def aim(k: int) -> None:
-            table[i] = base + k * stride
-
-        return aim
-
     def schedule(self, logs: dict[str, np.ndarray], first: int, last: int) -> None:
         """Call the kernel for k = first..last, each port in ``logs`` aimed at row k of its log.
 
@@ -166,7 +153,7 @@ class VMKernel:
             self()
 
     def aimer(self, port: str, log: np.ndarray) -> Any:
-        """As :meth:`CompiledKernel.aimer`."""
+        """A function ``f(k)`` that points ``port`` at row ``k`` of ``log`` (each row a matrix, column by column)."""
         rows = log.reshape(log.shape[0], -1) if log.ndim > 1 else log.reshape(-1, 1)
         shape = (self.inp if port in self.inp else self.out)[port].shape
 
