@@ -10,7 +10,7 @@ from typing import Any
 __version__ = "0.1.0"
 __all__ = ["Model", "__version__", "load_model", "load_scenario", "simulate"]
 
-_LAZY = {"Model": "model", "load_model": "model", "load_scenario": "scenario", "simulate": "closed_loop"}
+_LAZY = {"Model": "model", "load_model": "model", "load_scenario": "config.scenario", "simulate": "loop.closed_loop"}
 
 
 def __getattr__(name: str) -> Any:  # lazy, so `python -m mmbc_casadi.codegen` imports nothing it does not need

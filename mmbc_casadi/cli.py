@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .errors import MMBCError, ValidationError
+from mmbc_casadi.errors import MMBCError, ValidationError
 
 
 def parse_sets(items: list[str]) -> dict:
@@ -30,8 +30,8 @@ def parse_sets(items: list[str]) -> dict:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from .closed_loop import simulate
-    from .scenario import load_scenario
+    from mmbc_casadi.config.scenario import load_scenario
+    from mmbc_casadi.loop.closed_loop import simulate
 
     scenario = load_scenario(args.scenario, overrides=parse_sets(args.set))
     result = simulate(scenario, engine=args.engine)
@@ -57,7 +57,7 @@ def summary_table(metrics: dict) -> str:
 def _reproduce(args: argparse.Namespace) -> int:
     import time
 
-    from .studies import claims_table, reproduce
+    from mmbc_casadi.studies.reproduce import claims_table, reproduce
 
     t0 = time.perf_counter()
     outputs = reproduce(args.study, args.out, seeds=args.seeds, quick=args.quick, progress=not args.no_progress)
@@ -74,8 +74,8 @@ def _sweep(args: argparse.Namespace) -> int:
     import os
     import time
 
-    from . import figures
-    from .sweep import load_results, load_sweep, run_sweep, summary, write_summary
+    from mmbc_casadi.config.sweep import load_results, load_sweep, run_sweep, summary, write_summary
+    from mmbc_casadi.studies import figures
 
     _, cases = load_sweep(args.sweep, seeds=args.seeds)  # every case validated before anything runs
     axes = [k for k in cases[0].labels if k != "seed"] + ["seed"]
@@ -112,7 +112,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from . import bench
+    from mmbc_casadi.studies import bench
 
     return bench.run(args.what, args.json)
 

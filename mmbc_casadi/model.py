@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ValidationError
-from .params import ArmParams, load_params
-from .runtime import KernelSet, load_kernels
+from mmbc_casadi.arm.params import ArmParams, load_params
+from mmbc_casadi.errors import ValidationError
+from mmbc_casadi.runtime.loader import KernelSet, load_kernels
 
 # Public argument names of kernel ports.
 _API_NAME = {"qd": "qdot", "qdd": "qddot", "friction_scale": "friction"}

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import mmbc_casadi
-from mmbc_casadi.params import load_params
+from mmbc_casadi.arm.params import load_params
 
 
 @pytest.fixture(scope="session")

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import casadi as ca
 
-from mmbc_casadi.params import ArmParams
-from mmbc_casadi.symbolic import _dh, _inertia
+from mmbc_casadi.arm.params import ArmParams
+from mmbc_casadi.arm.symbolic import _dh, _inertia
 
 
 def lagrangian_functions(params: ArmParams) -> ca.Function:

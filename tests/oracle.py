@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mmbc_casadi.params import ArmParams
+from mmbc_casadi.arm.params import ArmParams
 
 
 def _dh(theta: float, d: float, a: float, alpha: float) -> np.ndarray:

@@ -74,7 +74,7 @@ def test_substeps_other_than_the_fused_kernel(model):
 
 
 def test_quantized_measurements_are_whole_counts(model):
-    from mmbc_casadi.plant import Plant
+    from mmbc_casadi.sim.plant import Plant
 
     plant = Plant(model, np.radians([0.0, -135.0, 135.0]) + 1e-5, 1 / 142, 10, True, 0.0, True,
                   np.random.default_rng(0), steps=1)
@@ -141,8 +141,7 @@ def test_fused_engine_refuses_other_estimators(model):
 
 def test_c_closed_loop_example_equals_python(model):
     """codegen/closed_loop_example.c runs the loop in C alone; it must agree with the Python loop."""
-    from mmbc_casadi import bench
-
+    from mmbc_casadi.studies import bench
     out = bench.run_c_example(model)
     m = mmbc_casadi.simulate(bench.example_scenario(), model=model).metrics()["controllers"]["mmbc"]
     assert out["payload_estimate_final"] == pytest.approx(m["payload_estimate_kg"]["final"], abs=1e-9)

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from mmbc_casadi import codegen
-from mmbc_casadi.kernels import KERNELS
-from mmbc_casadi.params import load_params
+from mmbc_casadi.arm.params import load_params
+from mmbc_casadi.kernels import generate as codegen
+from mmbc_casadi.kernels.declaration import KERNELS
 
 REPO_GENERATED = Path(__file__).resolve().parents[1] / "generated"
 

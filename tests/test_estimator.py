@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mmbc_casadi.controller import design_gains
-from mmbc_casadi.estimator import DeltaMMAE
+from mmbc_casadi.estimators.delta_mmae import DeltaMMAE
+from mmbc_casadi.sim.controller import design_gains
 
 Q0 = np.radians([0.0, -135.0, 135.0])
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mmbc_casadi.kernels import INPUTS, KERNELS, KERNELS_BY_NAME, input_shape
+from mmbc_casadi.kernels.declaration import INPUTS, KERNELS, KERNELS_BY_NAME, input_shape
 
 N_DRAWS = 25
 

@@ -7,7 +7,7 @@ import math
 import subprocess
 import sys
 
-from mmbc_casadi.studies import STUDIES
+from mmbc_casadi.studies.reproduce import STUDIES
 
 
 def _finite(obj) -> bool:

@@ -9,8 +9,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mmbc_casadi import cli
+from mmbc_casadi.config.scenario import DEFAULTS, load_scenario
 from mmbc_casadi.errors import ValidationError
-from mmbc_casadi.scenario import DEFAULTS, load_scenario
 
 S = "scenario"
 W = "sweep"

@@ -12,9 +12,9 @@ import textwrap
 import numpy as np
 import pytest
 
-from mmbc_casadi import codegen, runtime
+from mmbc_casadi.arm.params import load_params
 from mmbc_casadi.errors import KernelError
-from mmbc_casadi.params import load_params
+from mmbc_casadi.runtime import loader as runtime
 
 PROBE = textwrap.dedent("""
     import warnings, json, numpy as np
@@ -120,7 +120,7 @@ def test_two_cold_processes_share_one_library(reference, tmp_path):
 
 
 def test_stale_generated_folder_is_detected(monkeypatch):
-    monkeypatch.setattr(codegen, "inputs_hash", lambda params: "0" * 64)
+    monkeypatch.setattr(runtime, "inputs_hash", lambda params: "0" * 64)
     monkeypatch.setattr(runtime, "_CACHE", {})
     with pytest.raises(KernelError, match=r"generated/ is stale.*python -m mmbc_casadi.codegen"):
         runtime.load_kernels(load_params("puma560"), "compiled")

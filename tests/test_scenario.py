@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
+from mmbc_casadi.config.scenario import defaults, load_scenario
 from mmbc_casadi.errors import ValidationError
-from mmbc_casadi.scenario import defaults, load_scenario
 
 BAD = [
     ({"payload": {"mas_kg": 1.0}}, "payload.mas_kg", "did you mean 'mass_kg'"),

@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from mmbc_casadi import sweep
+from mmbc_casadi.config import sweep
 from mmbc_casadi.errors import ValidationError
-from mmbc_casadi.studies import scenario_file
+from mmbc_casadi.studies.reproduce import scenario_file
 
 SWEEP = {
     "base": {"simulation": {"duration_s": 1.0}, "trajectory": {"duration_s": 0.9}},

@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mmbc_casadi.trajectory import PROFILES, Trajectory
+from mmbc_casadi.sim.trajectory import PROFILES, Trajectory
 
 START, END = np.radians([0.0, -135.0, 135.0]), np.radians([90.0, -90.0, 45.0])
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .kernels import FUSED_BANK_SIZES, INPUTS, KERNELS, PLANT_SUBSTEPS, input_shape
-from .symbolic import SymbolicArm
+from mmbc_casadi.arm.symbolic import SymbolicArm
+from mmbc_casadi.kernels.declaration import FUSED_BANK_SIZES, INPUTS, KERNELS, PLANT_SUBSTEPS, dim, input_shape
 
 
 def _rk4(arm: SymbolicArm, fd: ca.Function, x: ca.SX, tau: ca.SX, h: ca.SX, offset: bool = False) -> ca.SX:
@@ -243,3 +243,20 @@ def _fused_step(k: int, n: int, sym: dict[str, ca.SX], transition: ca.Function, 
     return ([s[port] for port in kernel.inputs],
             [ca.horzcat(*xs), p_post, ca.vertcat(*[ca.log(v) for v in p]), support_new, best_new, estimate,
              ca.vertcat(*p), qd_est, tau])
+
+
+def build_functions(arm: SymbolicArm) -> dict[str, ca.Function]:
+    """CasADi Functions of every kernel, named and ported as declared in :data:`KERNELS`."""
+    exprs = build_expressions(arm)
+    funcs: dict[str, ca.Function] = {}
+    for k in KERNELS:
+        ins, outs = exprs[k.name]
+        outs = [ca.densify(o) for o in outs]  # the loader's buffers are dense, column-major
+        funcs[k.name] = ca.Function(
+            k.name, ins, outs, list(k.inputs), [o[0] for o in k.outputs], {"cse": True}
+        )
+        for o, (name, rows, cols) in zip(outs, k.outputs):
+            expect = (dim(rows, arm.n, k.bank_size), dim(cols, arm.n, k.bank_size))
+            if o.shape != expect:
+                raise AssertionError(f"kernel {k.name}: output {name} is {o.shape}, declared {expect}")
+    return funcs

@@ -21,10 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from . import codegen, compiler
-from .errors import KernelError
-from .kernels import KERNELS, KERNELS_BY_NAME, Kernel, dim, input_shape
-from .params import BUILTIN_MODELS, ArmParams
+from mmbc_casadi.arm.params import BUILTIN_MODELS, ArmParams
+from mmbc_casadi.errors import KernelError
+from mmbc_casadi.files import shipped
+from mmbc_casadi.kernels.declaration import KERNELS, KERNELS_BY_NAME, Kernel, dim, input_shape
+from mmbc_casadi.kernels.fingerprint import c_basename, inputs_hash
+from mmbc_casadi.runtime import compiler
 
 BACKENDS = ("auto", "compiled", "vm")
 
@@ -193,10 +195,10 @@ class KernelSet:
 
 def _generated_files(params: ArmParams) -> tuple[bytes, dict]:
     """C source and manifest for ``params``: shipped ones for a built-in model, else generated."""
-    base = codegen.c_basename(params)
-    want = codegen.inputs_hash(params)
+    base = c_basename(params)
+    want = inputs_hash(params)
     if params.name in BUILTIN_MODELS and params.source_text == _builtin_text(params.name):
-        pkg = codegen.shipped("_generated", "generated")
+        pkg = shipped("_generated", "generated")
         try:
             manifest = json.loads(pkg.joinpath("manifest.json").read_text("utf-8"))
             source = pkg.joinpath(f"{base}.c").read_bytes()
@@ -214,12 +216,14 @@ def _generated_files(params: ArmParams) -> tuple[bytes, dict]:
         return source, manifest
     folder = _writable(compiler.cache_dir() / "models") / f"{params.name}-{want[:16]}"
     if not (folder / "manifest.json").is_file():
-        codegen.write(codegen.render(params), folder)
+        from mmbc_casadi.kernels import generate  # a parameter file of the user's: build its model once
+
+        generate.write(generate.render(params), folder)
     return (folder / f"{base}.c").read_bytes(), json.loads((folder / "manifest.json").read_text("utf-8"))
 
 
 def _builtin_text(name: str) -> str:
-    return resources.files("mmbc_casadi.data").joinpath(f"{name}.toml").read_text("utf-8")
+    return resources.files("mmbc_casadi.arm.data").joinpath(f"{name}.toml").read_text("utf-8")
 
 
 def _writable(folder: Path) -> Path:
@@ -238,7 +242,7 @@ def _writable(folder: Path) -> Path:
 
 def _load_compiled(params: ArmParams, source: bytes, manifest: dict, cc: str) -> KernelSet:
     folder = _writable(compiler.cache_dir() / "lib")
-    stem = codegen.c_basename(params)
+    stem = c_basename(params)
     target = compiler.library_path(source, cc, compiler.compiler_flags(), stem, folder)
     if target.parent.exists() and not compiler.is_intact(target):
         warnings.warn(f"cached kernel library {target} is corrupt (checksum mismatch); rebuilding",
@@ -252,8 +256,8 @@ def _load_compiled(params: ArmParams, source: bytes, manifest: dict, cc: str) ->
 
 def load_vm(params: ArmParams, manifest: dict | None = None) -> KernelSet:
     """Kernels evaluated by CasADi's VM from the symbolic model (no compiler involved)."""
-    from .kernels import build_functions
-    from .symbolic import build
+    from mmbc_casadi.arm.symbolic import build
+    from mmbc_casadi.kernels.expressions import build_functions
 
     funcs = build_functions(build(params))
     kernels = {k.name: VMKernel(funcs[k.name], k, params.dof) for k in KERNELS}
@@ -272,7 +276,7 @@ def load_kernels(params: ArmParams, backend: str = "auto") -> KernelSet:
     """
     if backend not in BACKENDS:
         raise KernelError(f"backend: unknown {backend!r}; allowed: {', '.join(BACKENDS)}")
-    key = (codegen.inputs_hash(params), backend)
+    key = (inputs_hash(params), backend)
     if key in _CACHE:
         return _CACHE[key]
     if backend == "vm":

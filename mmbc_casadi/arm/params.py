@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ValidationError, reject_unknown
+from mmbc_casadi.errors import ValidationError, reject_unknown
 
 _JOINT_KEYS = {
     "d_m": "float", "a_m": "float", "alpha_deg": "float", "mass_kg": "nonneg",
@@ -207,7 +207,7 @@ BUILTIN_MODELS = ("puma560",)
 def load_params(name_or_path: str | Path = "puma560") -> ArmParams:
     """Load a shipped model by name (``"puma560"``) or a parameter file by path."""
     if isinstance(name_or_path, str) and name_or_path in BUILTIN_MODELS:
-        text = resources.files("mmbc_casadi.data").joinpath(f"{name_or_path}.toml").read_text("utf-8")
+        text = resources.files("mmbc_casadi.arm.data").joinpath(f"{name_or_path}.toml").read_text("utf-8")
         return parse_params(text, f"{name_or_path}.toml")
     path = Path(name_or_path)
     if not path.suffix == ".toml" or not path.is_file():

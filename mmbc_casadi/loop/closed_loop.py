@@ -18,16 +18,16 @@ from typing import Any
 
 import numpy as np
 
-from . import fused
-from .codegen import write_atomic
-from .comparators import IMM, AugmentedKF, SlotineLi
-from .controller import ControlLaw, Gains, design_gains
-from .errors import SimulationError, ValidationError
-from .estimator import CentroidMMAE, DeltaMMAE
-from .model import Model, load_model
-from .plant import Plant, draw_torque_noise
-from .scenario import load_scenario
-from .trajectory import Trajectory
+from mmbc_casadi.config.scenario import load_scenario
+from mmbc_casadi.errors import SimulationError, ValidationError
+from mmbc_casadi.estimators.comparators import IMM, AugmentedKF, SlotineLi
+from mmbc_casadi.estimators.delta_mmae import CentroidMMAE, DeltaMMAE
+from mmbc_casadi.files import write_atomic
+from mmbc_casadi.loop import fused
+from mmbc_casadi.model import Model, load_model
+from mmbc_casadi.sim.controller import ControlLaw, Gains, design_gains
+from mmbc_casadi.sim.plant import Plant, draw_torque_noise
+from mmbc_casadi.sim.trajectory import Trajectory
 
 LOCK_TOLERANCE_KG = 0.3
 """An estimate within this of the true payload counts as locked (the paper's figure-2 claim)."""

@@ -37,10 +37,10 @@ import math
 
 import numpy as np
 
-from .controller import Gains
-from .errors import SimulationError
-from .model import Model
-from .params import ArmParams
+from mmbc_casadi.arm.params import ArmParams
+from mmbc_casadi.errors import SimulationError
+from mmbc_casadi.model import Model
+from mmbc_casadi.sim.controller import Gains
 
 UNMEASURED_VARIANCE = 1e6
 """rad^2: the measurement variance given to a joint the estimator is not fed (it carries no information)."""

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .errors import ValidationError, reject_unknown
-from .scenario import load_scenario, read_toml, set_dotted
+from mmbc_casadi.config.scenario import load_scenario, read_toml, set_dotted
+from mmbc_casadi.errors import ValidationError, reject_unknown
 
 SWEEP_KEYS = ("base", "seeds", "axes", "description")
 MAX_CASES = 1_000_000
@@ -119,8 +119,8 @@ def case_folder(out: Path, case: Case) -> Path:
 
 def run_case(case: Case, timeseries: bool = False) -> dict[str, Any]:
     """Simulate one case in this process (kernels loaded once per process) and return its metrics."""
-    from .closed_loop import simulate
-    from .model import load_model
+    from mmbc_casadi.loop.closed_loop import simulate
+    from mmbc_casadi.model import load_model
 
     model = load_model(case.scenario["model"])
     result = simulate(case.scenario, model=model)
@@ -131,7 +131,7 @@ def run_case(case: Case, timeseries: bool = False) -> dict[str, Any]:
 
 def _run_and_write(case: Case, out: str, timeseries: bool) -> tuple[str, str | None]:
     """Worker entry point: simulate ``case`` and write its files atomically; (id, error or None)."""
-    from .codegen import write_atomic
+    from mmbc_casadi.files import write_atomic
 
     folder = case_folder(Path(out), case)
     try:
@@ -164,7 +164,7 @@ def run_sweep(cases: list[Case], out: Path, executor: Any = None, progress: bool
     """
     from tqdm import tqdm
 
-    from .codegen import write_atomic
+    from mmbc_casadi.files import write_atomic
 
     out = Path(out)
     todo = [c for c in cases if not is_done(out, c)]
@@ -258,7 +258,7 @@ def write_summary(out: Path, rows: list[dict[str, Any]]) -> list[Path]:
     import csv
     import io
 
-    from .codegen import write_atomic
+    from mmbc_casadi.files import write_atomic
 
     cols = [c for c in SUMMARY_COLUMNS if any(c in r for r in rows)]
     buf = io.StringIO()

@@ -16,11 +16,11 @@ from typing import Any
 
 import numpy as np
 
-from .controller import Gains
-from .errors import ValidationError
-from .estimator import filter_constants
-from .kernels import FUSED_BANK_SIZES, PLANT_SUBSTEPS
-from .model import Model
+from mmbc_casadi.errors import ValidationError
+from mmbc_casadi.estimators.delta_mmae import filter_constants
+from mmbc_casadi.kernels.declaration import FUSED_BANK_SIZES, PLANT_SUBSTEPS
+from mmbc_casadi.model import Model
+from mmbc_casadi.sim.controller import Gains
 
 
 def unsupported(scenario: Mapping[str, Any]) -> str | None:

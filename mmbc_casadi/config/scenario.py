@@ -16,9 +16,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from .errors import ValidationError, did_you_mean, reject_unknown
-from .params import BUILTIN_MODELS, load_params
-from .trajectory import PROFILES
+from mmbc_casadi.arm.params import BUILTIN_MODELS, load_params
+from mmbc_casadi.errors import ValidationError, did_you_mean, reject_unknown
+from mmbc_casadi.sim.trajectory import PROFILES
 
 CONTROLLERS = ("mmbc", "smbc", "smbc-informed", "slotine-li", "akf", "imm", "mmbc-centroid")
 PAPER_CONTROLLERS = ("mmbc", "smbc", "smbc-informed")

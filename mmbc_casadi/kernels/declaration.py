@@ -10,10 +10,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import casadi as ca
-
-from .symbolic import SymbolicArm
-
 FUSED_BANK_SIZES = (1, 3, 5, 9, 17)
 """Bank sizes K for which the fused MMBC step ``mmbc_step_k<K>`` is generated."""
 
@@ -197,22 +193,3 @@ def dim(expr: str, n: int, bank_size: int | None = None) -> int:
 def input_shape(port: str, n: int, bank_size: int | None = None) -> tuple[int, int]:
     rows, cols, _ = INPUTS[port]
     return dim(rows, n, bank_size), dim(cols, n, bank_size)
-
-
-def build_functions(arm: SymbolicArm) -> dict[str, ca.Function]:
-    """CasADi Functions of every kernel, named and ported as declared in :data:`KERNELS`."""
-    from .expressions import build_expressions
-
-    exprs = build_expressions(arm)
-    funcs: dict[str, ca.Function] = {}
-    for k in KERNELS:
-        ins, outs = exprs[k.name]
-        outs = [ca.densify(o) for o in outs]  # the loader's buffers are dense, column-major
-        funcs[k.name] = ca.Function(
-            k.name, ins, outs, list(k.inputs), [o[0] for o in k.outputs], {"cse": True}
-        )
-        for o, (name, rows, cols) in zip(outs, k.outputs):
-            expect = (dim(rows, arm.n, k.bank_size), dim(cols, arm.n, k.bank_size))
-            if o.shape != expect:
-                raise AssertionError(f"kernel {k.name}: output {name} is {o.shape}, declared {expect}")
-    return funcs

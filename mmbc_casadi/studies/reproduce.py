@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from . import figures
-from .closed_loop import LOCK_TOLERANCE_KG, Result, simulate
-from .codegen import write_atomic
-from .errors import SimulationError
-from .model import Model, load_model
-from .scenario import load_scenario, set_dotted
-from .sweep import CASES_DIR, Case, case_folder, load_sweep, run_sweep
+from mmbc_casadi.config.scenario import load_scenario, set_dotted
+from mmbc_casadi.config.sweep import CASES_DIR, Case, case_folder, load_sweep, run_sweep
+from mmbc_casadi.errors import SimulationError
+from mmbc_casadi.files import write_atomic
+from mmbc_casadi.loop.closed_loop import LOCK_TOLERANCE_KG, Result, simulate
+from mmbc_casadi.model import Model, load_model
+from mmbc_casadi.studies import figures
 
 STUDIES = ("fig2", "fig3", "fig4", "trajectories", "estimators", "compare", "future")
 
@@ -59,7 +59,7 @@ class StudyOutput:
 
 
 def scenario_file(name: str) -> Path:
-    return Path(str(resources.files("mmbc_casadi.scenarios").joinpath(name)))
+    return Path(str(resources.files("mmbc_casadi.config.scenarios").joinpath(name)))
 
 
 def _fmt(v: float | None, unit: str = "", digits: int = 3) -> str:

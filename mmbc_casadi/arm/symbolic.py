@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from .params import ArmParams
+from mmbc_casadi.arm.params import ArmParams
 
 
 def _dh(theta: ca.SX, d: float, a: float, alpha: float) -> ca.SX:

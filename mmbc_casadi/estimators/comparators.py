@@ -21,9 +21,9 @@ import math
 
 import numpy as np
 
-from .controller import Gains
-from .estimator import filter_constants, measurement_variance
-from .model import Model
+from mmbc_casadi.estimators.delta_mmae import filter_constants, measurement_variance
+from mmbc_casadi.model import Model
+from mmbc_casadi.sim.controller import Gains
 
 
 class SlotineLi:
@@ -187,7 +187,7 @@ class IMM:
         self.probabilities = p / p.sum()
         self.estimate = float(self.bank @ self.probabilities)
         if not math.isfinite(self.estimate):
-            from .errors import SimulationError
+            from mmbc_casadi.errors import SimulationError
 
             raise SimulationError("imm: the mode probabilities are not finite")
         return self.estimate

@@ -14,8 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .closed_loop import Result, Run
-from .codegen import write_atomic
+from mmbc_casadi.files import write_atomic
+from mmbc_casadi.loop.closed_loop import Result, Run
 
 STYLE = {
     "smbc-informed": {"color": "black", "linestyle": "-", "linewidth": 1.6},

@@ -24,15 +24,18 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from . import codegen, compiler
-from .closed_loop import simulate
-from .controller import ControlLaw, design_gains
-from .estimator import DeltaMMAE
-from .kernels import FUSED_BANK_SIZES, KERNELS
-from .model import Model, load_model
-from .params import load_params
-from .scenario import load_scenario
-from .studies import scenario_file
+from mmbc_casadi.arm.params import load_params
+from mmbc_casadi.config.scenario import load_scenario
+from mmbc_casadi.estimators.delta_mmae import DeltaMMAE
+from mmbc_casadi.files import shipped, write_atomic
+from mmbc_casadi.kernels import generate
+from mmbc_casadi.kernels.declaration import FUSED_BANK_SIZES, KERNELS
+from mmbc_casadi.kernels.fingerprint import c_basename
+from mmbc_casadi.loop.closed_loop import simulate
+from mmbc_casadi.model import Model, load_model
+from mmbc_casadi.runtime import compiler
+from mmbc_casadi.sim.controller import ControlLaw, design_gains
+from mmbc_casadi.studies.reproduce import scenario_file
 
 WHAT = ("kernels", "steps", "runs", "startup", "scaling", "sweep", "all")
 BANK_SIZES = (1, 3, 5, 9, 17)
@@ -71,14 +74,14 @@ def build_c_program(program: str, headers: dict[str, str], folder: Path, opt: st
     if cc is None:
         raise compiler.CompileError("no C compiler found")
     params = load_params("puma560")
-    gen = codegen.shipped("_generated", "generated")
-    base = codegen.c_basename(params)
+    gen = shipped("_generated", "generated")
+    base = c_basename(params)
     (folder / "kernel.c").write_bytes(gen.joinpath(f"{base}.c").read_bytes())
     (folder / "kernel_header.h").write_bytes(gen.joinpath(f"{base}.h").read_bytes())
     for name, text in headers.items():
         (folder / name).write_text(text)
     src = folder / program
-    src.write_bytes(codegen.shipped("_csrc", "codegen").joinpath(program).read_bytes())
+    src.write_bytes(shipped("_csrc", "codegen").joinpath(program).read_bytes())
     exe = folder / Path(program).stem
     flags = [f for f in compiler.compiler_flags() if f not in ("-shared", "-fPIC")] if opt is None else [opt]
     cmd = [*shlex.split(cc), *flags, "-I", str(folder), str(src), str(folder / "kernel.c"), "-o", str(exe), "-lm"]
@@ -103,7 +106,7 @@ def _c_array(values: np.ndarray) -> str:
 
 def example_header(scenario: dict, model: Model) -> str:
     """``example_params.h`` for ``codegen/closed_loop_example.c``, from a resolved scenario."""
-    from .closed_loop import LOCK_TOLERANCE_KG
+    from mmbc_casadi.loop.closed_loop import LOCK_TOLERANCE_KG
 
     sim, ctl, est, tr = scenario["simulation"], scenario["controller"], scenario["estimator"], scenario["trajectory"]
     bank = np.array(est["bank_kg"], dtype=float)
@@ -237,8 +240,8 @@ def startup_figures() -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         env = {**os.environ, "MMBC_CACHE_DIR": tmp}
         t0 = time.perf_counter()
-        files = codegen.render(load_params("puma560"))
-        generate = time.perf_counter() - t0
+        files = generate.render(load_params("puma560"))
+        generate_s = time.perf_counter() - t0
 
         def first_use() -> float:
             proc = subprocess.run([sys.executable, "-c", _STARTUP], capture_output=True, text=True, env=env,
@@ -247,8 +250,8 @@ def startup_figures() -> dict:
 
         cold = first_use()
         warm = statistics.median(first_use() for _ in range(5))
-    return {"generate_s": generate, "cold_import_compile_first_step_s": cold, "warm_import_first_step_s": warm,
-            "generated_c_bytes": len(files[f"{codegen.c_basename(load_params('puma560'))}.c"])}
+    return {"generate_s": generate_s, "cold_import_compile_first_step_s": cold, "warm_import_first_step_s": warm,
+            "generated_c_bytes": len(files[f"{c_basename(load_params('puma560'))}.c"])}
 
 
 def flag_figures(levels: tuple[str, ...] = ("-O1", "-O2", "-O3")) -> dict[str, dict[str, float]]:
@@ -256,7 +259,7 @@ def flag_figures(levels: tuple[str, ...] = ("-O1", "-O2", "-O3")) -> dict[str, d
     cc = compiler.find_compiler()
     if cc is None:
         return {}
-    source = codegen.shipped("_generated", "generated") / f"{codegen.c_basename(load_params('puma560'))}.c"
+    source = shipped("_generated", "generated") / f"{c_basename(load_params('puma560'))}.c"
     out = {}
     for opt in levels:
         with tempfile.TemporaryDirectory() as tmp:
@@ -274,7 +277,7 @@ def sweep_figures(cases_count: int = 64) -> dict:
     """Sweep throughput (cases/s): in-process, process pool and Dask on 1 and 2 workers, startup included."""
     from concurrent.futures import ProcessPoolExecutor
 
-    from .sweep import load_sweep, run_sweep
+    from mmbc_casadi.config.sweep import load_sweep, run_sweep
 
     spec = {"base": str(scenario_file("fig2.toml")), "seeds": cases_count // 4,
             "axes": {"payload.mass_kg": [0.9, 1.9, 2.9, 3.9]}}
@@ -378,7 +381,7 @@ def format_kernel_table(rows: list[dict]) -> str:
 
 def run(what: str, as_json: Path | None) -> int:
     if what not in WHAT:
-        from .errors import ValidationError
+        from mmbc_casadi.errors import ValidationError
 
         raise ValidationError("what", f"got {what!r}; allowed: {', '.join(WHAT)}")
     model = load_model("puma560", backend="compiled")
@@ -462,6 +465,6 @@ def run(what: str, as_json: Path | None) -> int:
             "run_ms.fig2_vm": res.get("run_ms", {}).get("fig2_vm"), "speedup_vs_vm": res.get("speedup_vs_vm")}
     res["summary"] = {k: v for k, v in flat.items() if v is not None}
     if as_json is not None:
-        codegen.write_atomic(as_json, (json.dumps(res, indent=2) + "\n").encode())
+        write_atomic(as_json, (json.dumps(res, indent=2) + "\n").encode())
         print(f"\nwrote {as_json}")
     return 0

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kernels import PLANT_SUBSTEPS
-from .model import Model
+from mmbc_casadi.kernels.declaration import PLANT_SUBSTEPS
+from mmbc_casadi.model import Model
 
 
 def draw_torque_noise(rng: np.random.Generator, steps: int, n: int, strength: float, dt: float) -> np.ndarray | None:

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import Model
+from mmbc_casadi.model import Model
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,1 @@
+"""The arm: parameter files and the symbolic equations of motion (CasADi SX)."""

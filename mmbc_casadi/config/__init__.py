@@ -1,0 +1,1 @@
+"""Configuration: scenario and sweep files, and the shipped ones."""

@@ -1,0 +1,1 @@
+"""Payload estimators: the Delta-MMAE banks and the comparators, behind one interface."""

@@ -1,0 +1,47 @@
+"""What identifies an arm's generated code, computed without building the symbolic model.
+
+The generated C is a function of the CasADi version, the code-generation options, the
+arm's parameter file and the Python source of two folders: ``arm/`` (the symbolic model)
+and ``kernels/`` (the declaration, the expressions and the generator).  Every ``.py`` file
+of those folders is hashed, found by glob, so moving code between them keeps the check whole.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from mmbc_casadi.arm.params import ArmParams
+
+CODEGEN_OPTIONS = {"with_header": True, "casadi_int": "int", "casadi_real": "double"}
+"""CasADi CodeGenerator options; ``casadi_int = int`` matches the ctypes loader."""
+
+MODEL_FOLDERS = ("arm", "kernels")
+"""The package folders whose Python source decides the generated code."""
+
+_PACKAGE = Path(__file__).resolve().parent.parent
+
+
+def model_sources() -> list[Path]:
+    """The hashed source files, in a fixed order (folder, then file name)."""
+    return [p for folder in MODEL_FOLDERS for p in sorted((_PACKAGE / folder).glob("*.py"))]
+
+
+def c_basename(params: ArmParams) -> str:
+    """Stem of the arm's generated files, e.g. ``mmbc_puma560``."""
+    return f"mmbc_{params.name}"
+
+
+def inputs_hash(params: ArmParams) -> str:
+    """SHA-256 (hex) of everything that goes into the generated code (cheap: no symbolic build)."""
+    from casadi import __version__ as casadi_version
+
+    h = hashlib.sha256()
+    h.update(f"casadi {casadi_version}\n".encode())
+    h.update(json.dumps(CODEGEN_OPTIONS, sort_keys=True).encode())
+    h.update(params.source_text.encode())
+    for path in model_sources():
+        h.update(path.relative_to(_PACKAGE).as_posix().encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()

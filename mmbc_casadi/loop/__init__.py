@@ -1,0 +1,1 @@
+"""The closed loop: ``simulate``, its two engines (Python and fused) and its results."""

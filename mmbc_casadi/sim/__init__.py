@@ -1,0 +1,1 @@
+"""The physical pieces of the loop: trajectory, plant, eq.-18 controller."""

@@ -1,0 +1,1 @@
+"""What is built on the loop: ``mmbc reproduce`` (studies, figures) and ``mmbc bench``."""
