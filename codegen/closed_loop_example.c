@@ -1,10 +1,13 @@
 /* The MMBC closed loop in C alone: the generated kernels, no Python.
  *
- * The figure-2 scenario without torque noise: a quintic move, the PUMA-560 integrated by
- * the plant_step kernel (RK4 x 10, torque held and saturated), quantized encoders, the
- * fused mmbc_step_k<K> kernel for the bank, the estimate and eq. 18 at every sample.
- * Built and run by `mmbc bench` (and a test), which writes example_params.h from the
- * shipped parameter file and scenario.  Prints one JSON line.
+ * The figure-2 scenario without torque noise: a quintic move and, at every sample, one call
+ * of sample_mmbc_k<K>, the kernel the fused engine calls: the encoders (measure), the
+ * velocity estimate, the bank with its probabilities and estimate, eq. 18, saturation
+ * (actuate) and the PUMA-560 over the period (plant_step, RK4 x 10).  This file holds no
+ * formula of the loop: only the trajectory, the gain design and the bookkeeping of the
+ * logs.  Built and run by `mmbc bench` (and a test), which writes example_params.h from the
+ * shipped parameter file and scenario.  Prints one JSON line; a non-finite likelihood stops
+ * it with exit status 1 and an error line naming the time.
  */
 #include <math.h>
 #include <stdio.h>
@@ -18,8 +21,8 @@
 #define N N_DOF
 #define CAT(a, b) a##b
 #define XCAT(a, b) CAT(a, b)
-#define STEP XCAT(mmbc_step_k, BANK_K)
-#define STEP_WORK XCAT(STEP, _work)
+#define SAMPLE XCAT(sample_mmbc_k, BANK_K)
+#define SAMPLE_WORK XCAT(SAMPLE, _work)
 
 typedef int (*kernel_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
 typedef int (*work_fn)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
@@ -88,62 +91,54 @@ int main(void) {
     kv[j] = 2 * ZETA * WN * jmin[j];
   }
 
-  /* Estimator state, twice: the step reads one copy and writes the other. */
+  /* Loop state, twice: sample k reads one copy and writes the other (ping-pong). */
+  double x[2][2 * N], qm[2][N], qdest[2][N], applied[2][N];
   double xh[2][2 * N * BANK_K], cov[2][4 * N * N], logp[2][BANK_K], sup[2][BANK_K], best[2], ahat[2];
+  memset(x, 0, sizeof x);
+  memset(qm, 0, sizeof qm);
+  memset(qdest, 0, sizeof qdest);
+  memset(applied, 0, sizeof applied);
   memset(xh, 0, sizeof xh);
   memset(cov, 0, sizeof cov);
   memset(sup, 0, sizeof sup);
   for (int j = 0; j < BANK_K; ++j) logp[0][j] = -log((double)BANK_K);
   best[0] = -1.0;
   ahat[0] = A0;
+  for (int j = 0; j < N; ++j) x[0][j] = qdes[0][j];
   double dt = DT, fr = FRICTION, floor_ = FLOOR, memory = MEMORY, forcing = FORCING, interp = INTERPOLATE;
-  double payload = PAYLOAD;
+  double quantize = QUANTIZE, payload = PAYLOAD, first = 1.0, valid = 1.0, saturated = 0.0;
+  double noise[N] = {0}, prob[BANK_K];
 
-  double x[2 * N] = {0}, xn[2 * N], qm[N], qprev[N], qdprev[N] = {0}, qdest[N], tau[N], applied[N] = {0};
-  double prob[BANK_K];
-  for (int j = 0; j < N; ++j) x[j] = qdes[0][j];
-
-  binding step = bind(STEP, STEP_WORK), law = bind(control_law, control_law_work);
-  binding plant = bind(plant_step, plant_step_work);
-  plant.arg[0] = x; plant.arg[1] = applied; plant.arg[2] = &payload; plant.arg[3] = &fr; plant.arg[4] = &dt;
-  plant.res[0] = xn;
-
+  binding step = bind(SAMPLE, SAMPLE_WORK);
   double sum_e2 = 0.0, lock = -1.0, step_time = 0.0;
   int side = 0;
   for (int k = 0; k <= STEPS; ++k) {
-    for (int j = 0; j < N; ++j) qm[j] = round(x[j] / QUANTUM[j]) * QUANTUM[j];
-    if (k == 0) {
-      double a0 = A0;
-      const casadi_real *in[] = {qm, qdprev, qdes[0], vdes[0], ades[0], &a0, &fr, kp, kv};
-      memcpy(law.arg, in, sizeof in);
-      law.res[0] = tau;
-      call(&law);
-    } else {
-      const casadi_real *in[] = {qm, qprev, qdprev, applied, ades[k - 1], qdes[k], vdes[k], ades[k],
-                                 xh[side], cov[side], logp[side], sup[side], &best[side], &ahat[side], BANK, FIT,
-                                 kp, kv, QW, &dt, RVAR, &fr, &floor_, &memory, &forcing, &interp};
-      casadi_real *out[] = {xh[1 - side], cov[1 - side], logp[1 - side], sup[1 - side], &best[1 - side],
-                            &ahat[1 - side], prob, qdest, tau};
-      memcpy(step.arg, in, sizeof in);
-      memcpy(step.res, out, sizeof out);
-      double t0 = now_s();
-      call(&step);
-      step_time += now_s() - t0;
-      side = 1 - side;
-      memcpy(qdprev, qdest, sizeof qdest);
+    int o = 1 - side;
+    const double *qdd_prev = ades[k > 0 ? k - 1 : 0];
+    const casadi_real *in[] = {x[side], qm[side], qdest[side], applied[side], qdd_prev, qdes[k], vdes[k], ades[k],
+                               xh[side], cov[side], logp[side], sup[side], &best[side], &ahat[side], BANK, FIT,
+                               kp, kv, QW, &dt, RVAR, &fr, &floor_, &memory, &forcing, &interp, &first,
+                               &payload, noise, QUANTUM, &quantize, LIMIT};
+    casadi_real *out[] = {xh[o], cov[o], logp[o], sup[o], &best[o], &ahat[o], prob, qdest[o], &valid,
+                          x[o], qm[o], applied[o], &saturated};
+    memcpy(step.arg, in, sizeof in);
+    memcpy(step.res, out, sizeof out);
+    double t0 = now_s();
+    call(&step);
+    step_time += now_s() - t0;
+    if (valid != 1.0) {
+      fprintf(stderr, "error: t = %.4f s: a filter gave a non-finite likelihood\n", k * DT);
+      return 1;
     }
-    double e2 = qdes[k][1] - x[1];
+    double e2 = qdes[k][1] - x[side][1];
     sum_e2 += e2 * e2;
-    if (fabs(ahat[side] - payload) > LOCK_TOLERANCE) lock = -1.0;
+    if (fabs(ahat[o] - payload) > LOCK_TOLERANCE) lock = -1.0;
     else if (lock < 0) lock = k * DT;
-    if (k == STEPS) break;
-    for (int j = 0; j < N; ++j) applied[j] = fmax(-LIMIT[j], fmin(LIMIT[j], tau[j]));
-    call(&plant);
-    memcpy(x, xn, sizeof x);
-    memcpy(qprev, qm, sizeof qm);
+    first = 0.0;
+    side = o;
   }
   printf("{\"payload_estimate_final\": %.17g, \"lock_time_s\": %.17g, \"rms_e2_deg\": %.17g, "
-         "\"fused_step_ns\": %.1f}\n",
-         ahat[side], lock, sqrt(sum_e2 / (STEPS + 1)) * 180.0 / M_PI, 1e9 * step_time / STEPS);
+         "\"sample_ns\": %.1f}\n",
+         ahat[side], lock, sqrt(sum_e2 / (STEPS + 1)) * 180.0 / M_PI, 1e9 * step_time / (STEPS + 1));
   return 0;
 }

@@ -76,8 +76,7 @@ def test_substeps_other_than_the_fused_kernel(model):
 def test_quantized_measurements_are_whole_counts(model):
     from mmbc_casadi.sim.plant import Plant
 
-    plant = Plant(model, np.radians([0.0, -135.0, 135.0]) + 1e-5, 1 / 142, 10, True, 0.0, True,
-                  np.random.default_rng(0), steps=1)
+    plant = Plant(model, np.radians([0.0, -135.0, 135.0]) + 1e-5, 1 / 142, 10, True, True, np.zeros((1, 3)))
     counts = plant.measure() / model.params.quantum
     np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)
     assert np.all(np.abs(plant.measure() - plant.q) <= model.params.quantum / 2 + 1e-15)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mmbc_casadi.estimators import Sample
 from mmbc_casadi.estimators.delta_mmae import DeltaMMAE
 from mmbc_casadi.sim.controller import design_gains
 
@@ -17,7 +18,12 @@ def make_bank(model, **kw):
             "forcing": True, "process_noise": 0.5, "dt": 1 / 142, "friction": True, "initial_estimate": 0.0,
             "model_payload": "estimate", "estimate": "mean"}
     args.update(kw)
-    return DeltaMMAE(model, gains, **args)
+    return DeltaMMAE(model=model, gains=gains, **args)
+
+
+def sample(t, z, tau):
+    """A sample at ``t`` with error ``z``, the arm at rest at Q0 under ``tau`` over the last period."""
+    return Sample(t=t, z=np.asarray(z, dtype=float), q=Q0, qd=np.zeros(3), tau=tau, qdd_des=np.zeros(3))
 
 
 @pytest.mark.parametrize("estimate", ["mean", "interpolated"])
@@ -27,7 +33,7 @@ def test_probabilities_survive_extreme_residuals(model, estimate):
     tau = model.gravity(Q0, 2.3)
     for i in range(10_000):
         z = rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(-6, 1, 3)  # up to 10 rad of "error"
-        a = bank.update(i / 142, z, Q0, np.zeros(3), tau, np.zeros(3))
+        a = bank.update(sample(i / 142, z, tau))
         p = bank.probabilities
         assert np.all(np.isfinite(p)) and np.isfinite(a)
         assert abs(p.sum() - 1.0) < 1e-12
@@ -38,7 +44,7 @@ def test_probabilities_survive_extreme_residuals(model, estimate):
 
 def test_bank_size_is_not_fixed(model):
     bank = make_bank(model, bank_kg=[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0], probability_floor=1e-4)
-    bank.update(0.0, np.zeros(3), Q0, np.zeros(3), model.gravity(Q0), np.zeros(3))
+    bank.update(sample(0.0, np.zeros(3), model.gravity(Q0)))
     assert bank.probabilities.shape == (7,)
 
 

@@ -79,7 +79,7 @@ def test_compiled_equals_symbolic(name, model, vm_model, params):
     assert model.backend == "compiled" and vm_model.backend == "vm"
     k = KERNELS_BY_NAME[name].bank_size
     for _ in range(N_DRAWS):
-        bank = np.sort(rng.choice(np.arange(0.0, 10.5, 0.5), size=k, replace=False)) if k else None
+        bank = np.sort(rng.choice(np.arange(0.0, 20.0, 0.25), size=k, replace=False)) if k else None
         for port in KERNELS_BY_NAME[name].inputs:
             value = random_input(port, params.dof, params, rng, k, bank)
             c.inp[port][...] = value.reshape(c.inp[port].shape)

@@ -21,15 +21,42 @@ import math
 
 import numpy as np
 
+from mmbc_casadi.errors import SimulationError
+from mmbc_casadi.estimators.base import Estimator, Sample, Setup, register
 from mmbc_casadi.estimators.delta_mmae import filter_constants, measurement_variance
 from mmbc_casadi.model import Model
 from mmbc_casadi.sim.controller import Gains
 
 
-class SlotineLi:
-    """Slotine-Li adaptive controller with a payload-mass estimate."""
+@register("slotine-li")
+class SlotineLi(Estimator):
+    """Slotine-Li adaptive controller with a payload-mass estimate (its own torque law).
 
-    def __init__(self, model: Model, gains: Gains, gamma: float, friction: bool, initial_estimate: float,
+    Parameters
+    ----------
+    model : Model
+        The arm and its kernels.
+    gains : Gains
+        The PD gains; Lambda = Kp / Kv and the feedback -Kv s.
+    gamma : float
+        Adaptation gain (kg^2 / (N m rad)).
+    friction : bool
+        Compensate friction at the desired velocity.
+    initial_estimate : float
+        a_hat at t0 (kg).
+    dt : float
+        Control period (s): the adaptation law is integrated by Euler steps.
+    """
+
+    @classmethod
+    def from_setup(cls, setup: Setup) -> SlotineLi:
+        """Gain ``comparators.slotine_li_gain``."""
+        sc = setup.scenario
+        return cls(model=setup.model, gains=setup.gains, gamma=sc["comparators"]["slotine_li_gain"],
+                   friction=sc["simulation"]["friction"], initial_estimate=sc["controller"]["initial_estimate_kg"],
+                   dt=setup.dt)
+
+    def __init__(self, *, model: Model, gains: Gains, gamma: float, friction: bool, initial_estimate: float,
                  dt: float) -> None:
         self.kv, self.lam = np.asarray(gains.kv, float), np.asarray(gains.kp, float) / np.asarray(gains.kv, float)
         self.gamma, self.dt, self.max_kg = gamma, dt, model.params.payload_max_kg
@@ -43,8 +70,12 @@ class SlotineLi:
         self._f = ks.fresh("friction")
         self._f.inp["friction_scale"][0] = 1.0 if friction else 0.0
 
-    def __call__(self, q: np.ndarray, qd: np.ndarray, q_des: np.ndarray, qd_des: np.ndarray,
-                 qdd_des: np.ndarray) -> np.ndarray:
+    def update(self, sample: Sample) -> float:
+        """The estimate adapts inside :meth:`torque`; return it (kg)."""
+        return self.estimate
+
+    def torque(self, q: np.ndarray, qd: np.ndarray, q_des: np.ndarray, qd_des: np.ndarray,
+               qdd_des: np.ndarray) -> np.ndarray:
         """Torque for this sample (N m); updates ``estimate`` for the next one."""
         e, ed = q - q_des, qd - qd_des
         s = ed + self.lam * e
@@ -70,10 +101,43 @@ class SlotineLi:
         return tau
 
 
-class AugmentedKF:
-    """A Kalman filter on the tracking error augmented with the payload as a random-walk state."""
+@register("akf")
+class AugmentedKF(Estimator):
+    """A Kalman filter on the tracking error augmented with the payload as a random-walk state.
 
-    def __init__(self, model: Model, gains: Gains, process_noise: float | list[float], payload_noise: float,
+    Parameters
+    ----------
+    model : Model
+        The arm and its kernels.
+    gains : Gains
+        The PD gains of eq. (18).
+    process_noise : float or list of float
+        Torque-noise strength Q (N^2 m^2 s).
+    payload_noise : float
+        Random-walk strength of the payload (kg^2/s).
+    prior_sd : float
+        Standard deviation of the initial payload estimate (kg).
+    dt : float
+        Control period (s).
+    friction : bool
+        Whether the model has friction.
+    initial_estimate : float
+        a_hat at t0 (kg).
+    measured_joints : list of int, optional
+        Joints (1-based) whose encoders feed the filter.
+    """
+
+    @classmethod
+    def from_setup(cls, setup: Setup) -> AugmentedKF:
+        """``estimator.process_noise`` and the ``comparators.akf_*`` fields."""
+        sc = setup.scenario
+        cmp_, est = sc["comparators"], sc["estimator"]
+        return cls(model=setup.model, gains=setup.gains, process_noise=est["process_noise"],
+                   payload_noise=cmp_["akf_payload_noise"], prior_sd=cmp_["akf_prior_sd_kg"], dt=setup.dt,
+                   friction=sc["simulation"]["friction"], initial_estimate=sc["controller"]["initial_estimate_kg"],
+                   measured_joints=est["measured_joints"])
+
+    def __init__(self, *, model: Model, gains: Gains, process_noise: float | list[float], payload_noise: float,
                  prior_sd: float, dt: float, friction: bool, initial_estimate: float,
                  measured_joints: list[int] | None = None) -> None:
         n = model.n
@@ -93,9 +157,10 @@ class AugmentedKF:
         tr["friction_scale"][0] = 1.0 if friction else 0.0
         self._yp = ks.fresh("payload_regressor")
 
-    def update(self, z: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, qdd_des: np.ndarray) -> float:
-        """The measurement z = q_meas - q_des and the previous sample's q, qdot, tau, qdd_des -> a_hat."""
+    def update(self, sample: Sample) -> float:
+        """One predict-update of the augmented filter (see :meth:`Estimator.update`)."""
         n = self.n
+        z, q, qd, tau, qdd_des = sample.z, sample.q, sample.qd, sample.tau, sample.qdd_des
         for port, v in (("q", q), ("qd", qd), ("tau", tau)):
             self._tr.inp[port][:] = v
         self._tr.inp["payload"][0] = self.estimate
@@ -128,10 +193,43 @@ class AugmentedKF:
         return self.estimate
 
 
-class IMM:
-    """Interacting multiple models over the bank's hypotheses (absolute reading, F and G at a_hat)."""
+@register("imm")
+class IMM(Estimator):
+    """Interacting multiple models over the bank's hypotheses (absolute reading, F and G at a_hat).
 
-    def __init__(self, model: Model, gains: Gains, bank_kg: list[float], stay: float,
+    Parameters
+    ----------
+    model : Model
+        The arm and its kernels.
+    gains : Gains
+        The PD gains of eq. (18).
+    bank_kg : list of float
+        The hypotheses (kg).
+    stay : float
+        Probability of staying in a hypothesis from one sample to the next.
+    process_noise : float or list of float
+        Torque-noise strength Q (N^2 m^2 s).
+    dt : float
+        Control period (s).
+    friction : bool
+        Whether the model has friction.
+    initial_estimate : float
+        a_hat at t0 (kg).
+    measured_joints : list of int, optional
+        Joints (1-based) whose encoders feed the bank.
+    """
+
+    @classmethod
+    def from_setup(cls, setup: Setup) -> IMM:
+        """``estimator.bank_kg`` and ``comparators.imm_stay_probability``."""
+        sc = setup.scenario
+        est = sc["estimator"]
+        return cls(model=setup.model, gains=setup.gains, bank_kg=est["bank_kg"],
+                   stay=sc["comparators"]["imm_stay_probability"], process_noise=est["process_noise"], dt=setup.dt,
+                   friction=sc["simulation"]["friction"], initial_estimate=sc["controller"]["initial_estimate_kg"],
+                   measured_joints=est["measured_joints"])
+
+    def __init__(self, *, model: Model, gains: Gains, bank_kg: list[float], stay: float,
                  process_noise: float | list[float], dt: float, friction: bool, initial_estimate: float,
                  measured_joints: list[int] | None = None) -> None:
         n = model.n
@@ -161,7 +259,9 @@ class IMM:
                                   mismatch=self._mismatch[j:j + 1], loglik=self.loglik[j:j + 1])
                          for j in range(k)]
 
-    def update(self, z: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, qdd_des: np.ndarray) -> float:
+    def update(self, sample: Sample) -> float:
+        """Mix, filter and re-weight the K models (see :meth:`Estimator.update`)."""
+        z, q, qd, tau, qdd_des = sample.z, sample.q, sample.qd, sample.tau, sample.qdd_des
         mu = self.probabilities
         c = self.trans.T @ mu  # predicted mode probabilities
         w = self.trans * mu[:, None] / np.maximum(c[None, :], 1e-300)  # w[i, j] = P(was i | now j)
@@ -187,7 +287,5 @@ class IMM:
         self.probabilities = p / p.sum()
         self.estimate = float(self.bank @ self.probabilities)
         if not math.isfinite(self.estimate):
-            from mmbc_casadi.errors import SimulationError
-
             raise SimulationError("imm: the mode probabilities are not finite")
         return self.estimate

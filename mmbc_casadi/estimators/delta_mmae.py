@@ -7,7 +7,9 @@ R = diag(quantum^2 / 12), x(t0) = 0, P(t0) = 0 (eqs. 8-12), all inside the compi
 payload hypothesis drives, Gamma u with u = -(a_j - a_hat) Y_p(q, qdot, qdd_des).
 
 Hypothesis probabilities (eqs. 13-14) are kept as logarithms, normalised by log-sum-exp,
-then floored at ``probability_floor`` and renormalised, so no hypothesis is ever locked out.
+then floored at ``probability_floor`` and renormalised, so no hypothesis is ever locked out;
+this and the estimate are the compiled ``bank_update_k<K>`` kernel (:class:`BankPosterior`),
+the same expressions the fused engine's ``mmbc_step_k<K>`` inlines.
 
 ``model_payload``: ``hypothesis`` evaluates each filter's F and G at its own payload a_j
 (the paper); ``estimate`` evaluates every filter's F and G at the controller's a_hat, so
@@ -33,17 +35,22 @@ Readings of the hypotheses:
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from mmbc_casadi.arm.params import ArmParams
-from mmbc_casadi.errors import SimulationError
+from mmbc_casadi.errors import SimulationError, ValidationError
+from mmbc_casadi.estimators.base import Estimator, Sample, Setup, register
+from mmbc_casadi.kernels.declaration import MAX_BANK_SIZE
 from mmbc_casadi.model import Model
 from mmbc_casadi.sim.controller import Gains
 
 UNMEASURED_VARIANCE = 1e6
 """rad^2: the measurement variance given to a joint the estimator is not fed (it carries no information)."""
+
+READINGS = ("absolute", "incremental")
+DIRECTIONS = ("none", "paper", "score")
+MODEL_PAYLOADS = ("estimate", "hypothesis")
+ESTIMATES = ("interpolated", "mean")
 
 
 def measurement_variance(params: ArmParams, measured_joints: list[int] | None = None) -> np.ndarray:
@@ -57,65 +64,200 @@ def measurement_variance(params: ArmParams, measured_joints: list[int] | None = 
     return r
 
 
-def filter_constants(model: Model, gains: Gains, process_noise: float | list[float], dt: float, friction: bool,
-                     measured_joints: list[int] | None = None) -> dict[str, np.ndarray]:
-    """The ``filter_step`` inputs that stay fixed over a run: gains, Q, dt, R and the friction switch."""
+def filter_constants(model: Model, gains: Gains | None, process_noise: float | list[float], dt: float,
+                     friction: bool, measured_joints: list[int] | None = None) -> dict[str, np.ndarray]:
+    """The ``filter_step`` inputs that stay fixed over a run: gains (unless None), Q, dt, R and the friction switch."""
     n = model.n
-    return {"kp": np.array(gains.kp, dtype=float), "kv": np.array(gains.kv, dtype=float),
-            "qw": np.broadcast_to(np.asarray(process_noise, dtype=float), (n,)).copy(), "dt": np.array([dt]),
-            "r_var": measurement_variance(model.params, measured_joints),
+    gain_ports = {} if gains is None else {"kp": np.array(gains.kp, dtype=float), "kv": np.array(gains.kv, dtype=float)}
+    return {**gain_ports, "qw": np.broadcast_to(np.asarray(process_noise, dtype=float), (n,)).copy(),
+            "dt": np.array([dt]), "r_var": measurement_variance(model.params, measured_joints),
             "friction_scale": np.array([1.0 if friction else 0.0])}
 
 
-def floored_posterior(t: float, log_p: list[float], loglik: list[float], floor: float,
-                      names: list[str]) -> list[float]:
-    """Eq. 14 in logarithms: prior log-probabilities plus log-likelihoods, normalised by
-    log-sum-exp, floored at ``floor`` and renormalised.  Returns the probabilities; a
-    non-finite likelihood raises a SimulationError naming the filter (``names[j]``) and ``t``."""
-    if not math.isfinite(sum(loglik)):
-        bad = next(j for j, v in enumerate(loglik) if not math.isfinite(v))
-        raise SimulationError(f"t = {t:.4f} s: filter {bad} ({names[bad]}) gave a non-finite likelihood "
-                              "(its covariance lost positive definiteness)")
-    lp = [a + b for a, b in zip(log_p, loglik)]
-    top = max(lp)
-    e = [math.exp(v - top) for v in lp]
-    total = sum(e)
-    p = [max(v / total, floor) for v in e]
-    total = sum(p)
-    return [v / total for v in p]
+def bank_constants(bank_kg: np.ndarray, probability_floor: float, likelihood_memory_s: float, dt: float,
+                   interpolate: bool) -> dict[str, np.ndarray]:
+    """The ``bank_update_k<K>`` inputs that stay fixed over a run (also the fused step's).
+
+    ``fit`` is the least-squares quadratic through the hypotheses (coefficients = fit @ S), zero for K < 3.
+    """
+    bank = np.asarray(bank_kg, dtype=float)
+    fit = np.linalg.pinv(np.vander(bank, 3)) if len(bank) >= 3 else np.zeros((3, len(bank)))
+    return {"bank_kg": bank.copy(), "fit": np.asfortranarray(fit), "floor": np.array([probability_floor]),
+            "memory": np.array([np.exp(-dt / likelihood_memory_s)]),
+            "interpolate": np.array([1.0 if interpolate else 0.0])}
 
 
-class DeltaMMAE:
-    def __init__(self, model: Model, gains: Gains, bank_kg: list[float], probability_floor: float, reading: str,
-                 direction: str, forcing: bool, process_noise: float | list[float], dt: float, friction: bool,
-                 initial_estimate: float, model_payload: str = "estimate", estimate: str = "mean",
-                 likelihood_memory_s: float = 0.3, measured_joints: list[int] | None = None) -> None:
-        n = model.n
-        self.n = n
+def initial_bank_state(k: int) -> dict[str, np.ndarray]:
+    """The bank's state at t0: uniform probabilities (as logarithms), no likelihood sums, no best hypothesis."""
+    return {"log_p": np.full(k, -np.log(k)), "support": np.zeros(k), "best": np.array([-1.0])}
+
+
+class BankPosterior:
+    """The bank's probabilities and estimate through the ``bank_update_k<K>`` kernel.
+
+    Parameters
+    ----------
+    model : Model
+        The arm (its kernels).
+    bank_kg : array_like, shape (K,)
+        The value each filter assumes (kg): the estimate is their posterior mean or interpolation.
+    probability_floor : float
+        Lower bound of every probability, in (0, 1/K).
+    likelihood_memory_s : float
+        Memory of the interpolated estimate's log-likelihood sums (s).
+    dt : float
+        Control period (s).
+    interpolate : bool
+        Interpolated estimate (K >= 3) rather than the eq.-15 mean.
+    names : list of str
+        A name per filter, for error messages.
+
+    Attributes
+    ----------
+    loglik, mahalanobis : ndarray, shape (K,)
+        Inputs: each filter's log-likelihood and r' A^-1 r of the sample, written by the filters.
+    probabilities : ndarray, shape (K,)
+        The posterior probabilities after the last :meth:`update`.
+    """
+
+    def __init__(self, model: Model, bank_kg: np.ndarray, probability_floor: float, likelihood_memory_s: float,
+                 dt: float, interpolate: bool, names: list[str]) -> None:
+        k = len(bank_kg)
+        if k > MAX_BANK_SIZE:
+            raise ValidationError("estimator", f"a bank of {k} hypotheses is more than the {MAX_BANK_SIZE} the "
+                                               "generated bank_update kernels serve")
+        self.names = names
+        self.loglik, self.mahalanobis = np.zeros(k), np.zeros(k)
+        self.probabilities = np.full(k, 1.0 / k)
+        self._estimate, self._mean, self._valid = np.zeros(1), np.zeros(1), np.ones(1)
+        start = initial_bank_state(k)
+        self._state = [{p: v.copy() for p, v in start.items()}, {p: np.zeros_like(v) for p, v in start.items()}]
+        const = bank_constants(bank_kg, probability_floor, likelihood_memory_s, dt, interpolate)
+        self._bindings = [model.kernels.fresh(
+            f"bank_update_k{k}", **const, loglik=self.loglik, mahalanobis=self.mahalanobis,
+            probabilities=self.probabilities, payload_new=self._estimate, mean=self._mean, valid=self._valid,
+            **self._state[side], **{f"{p}_new": v for p, v in self._state[1 - side].items()}) for side in (0, 1)]
+        self._side = 0
+
+    @property
+    def log_p(self) -> np.ndarray:
+        """Log hypothesis probabilities after the last update."""
+        return self._state[self._side]["log_p"]
+
+    def update(self, t: float) -> tuple[float, float]:
+        """Fold this sample's ``loglik`` and ``mahalanobis`` in.
+
+        Parameters
+        ----------
+        t : float
+            The sample's time (s), for error messages.
+
+        Returns
+        -------
+        (float, float)
+            The estimate (interpolated or mean) and the eq.-15 mean, in the bank's unit.
+
+        Raises
+        ------
+        SimulationError
+            A filter's likelihood is not finite; the message names the filter and ``t``.
+        """
+        self._bindings[self._side]()
+        if self._valid[0] != 1.0:
+            bad = int(np.flatnonzero(~np.isfinite(self.loglik))[0])
+            raise SimulationError(f"t = {t:.4f} s: filter {bad} ({self.names[bad]}) gave a non-finite likelihood "
+                                  "(a non-finite measurement, or its covariance lost positive definiteness)")
+        self._side = 1 - self._side
+        return float(self._estimate[0]), float(self._mean[0])
+
+
+@register("mmbc")
+class DeltaMMAE(Estimator):
+    """The Delta-MMAE bank of the paper (see the module docstring for the readings).
+
+    Parameters
+    ----------
+    model : Model
+        The arm and its kernels.
+    gains : Gains
+        The PD gains of eq. (18), which the filters' closed-loop model includes.
+    bank_kg : list of float
+        The hypotheses (kg): payloads (absolute reading) or variations about a_hat (incremental).
+    dt : float
+        Control period (s).
+    initial_estimate : float
+        a_hat at t0 (kg).
+    probability_floor : float
+        Lower bound of every probability, in (0, 1/K).
+    process_noise : float or list of float
+        The filters' torque-noise strength Q (N^2 m^2 s), scalar or per joint.
+    friction : bool
+        Whether the model (and the plant) has friction.
+    reading : {"absolute", "incremental"}
+        How the hypotheses are read.
+    direction : {"none", "paper", "score"}
+        The sign rule f(r) of eq. 16 (incremental reading only).
+    forcing : bool
+        Filters include their hypothesis' payload forcing term.
+    model_payload : {"estimate", "hypothesis"}
+        Where each filter's F and G are evaluated: at a_hat, or at its own a_j (the paper).
+    estimate : {"interpolated", "mean"}
+        How a_hat is formed (absolute reading).
+    likelihood_memory_s : float
+        Memory of the interpolated estimate's log-likelihood sums (s).
+    measured_joints : list of int, optional
+        Joints (1-based) whose encoders feed the bank; all by default.
+
+    Attributes
+    ----------
+    estimate : float
+        a_hat (kg) after the last update.
+    probabilities : ndarray, shape (K,)
+        Hypothesis probabilities after the last update.
+    loglik, mahalanobis : ndarray, shape (K,)
+        Each filter's log-likelihood and r' A^-1 r at the last update.
+    residuals : ndarray, shape (K, n)
+        Each filter's residual z - H x- (rad) at the last update.
+    """
+
+    fused_kernel = "mmbc"
+
+    @classmethod
+    def from_setup(cls, setup: Setup) -> DeltaMMAE:
+        """The bank the scenario's ``estimator`` table describes (see :meth:`Estimator.from_setup`)."""
+        est, sc = setup.scenario["estimator"], setup.scenario
+        return cls(model=setup.model, gains=setup.gains, bank_kg=est["bank_kg"], dt=setup.dt,
+                   initial_estimate=sc["controller"]["initial_estimate_kg"],
+                   probability_floor=est["probability_floor"], process_noise=est["process_noise"],
+                   friction=sc["simulation"]["friction"], reading=est["reading"], direction=est["direction"],
+                   forcing=est["forcing"], model_payload=est["model_payload"], estimate=est["estimate"],
+                   likelihood_memory_s=est["likelihood_memory_s"], measured_joints=est["measured_joints"])
+
+    def __init__(self, *, model: Model, gains: Gains, bank_kg: list[float], dt: float, initial_estimate: float = 0.0,
+                 probability_floor: float = 1e-3, process_noise: float | list[float] = 0.5, friction: bool = True,
+                 reading: str = "absolute", direction: str = "none", forcing: bool = True,
+                 model_payload: str = "estimate", estimate: str = "interpolated", likelihood_memory_s: float = 0.3,
+                 measured_joints: list[int] | None = None) -> None:
+        for name, value, allowed in (("reading", reading, READINGS), ("direction", direction, DIRECTIONS),
+                                     ("model_payload", model_payload, MODEL_PAYLOADS),
+                                     ("estimate", estimate, ESTIMATES)):
+            if value not in allowed:
+                raise ValidationError(f"estimator.{name}", f"got {value!r}; allowed: {', '.join(allowed)}")
+        n = self.n = model.n
         self.bank = np.array(bank_kg, dtype=float)
         self.K = len(self.bank)
-        self.floor = probability_floor
         self.reading, self.direction, self.forcing = reading, direction, forcing
-        self.model_payload, self.estimate_rule = model_payload, estimate
-        self.memory = float(np.exp(-dt / likelihood_memory_s))
+        self.model_payload = model_payload
         self.max_kg = model.params.payload_max_kg
         self.estimate = float(initial_estimate)
         self.sign = 1.0
-        # K is small: the per-step bookkeeping uses plain floats, several times faster than numpy here.
-        self._bank = self.bank.tolist()
-        self._names = [f"{a:g} kg" for a in self._bank]
-        self._bank_min, self._bank_max = min(self._bank), max(self._bank)
-        self._log_p = [-math.log(self.K)] * self.K
-        self._support = [0.0] * self.K  # S_j of the interpolated estimate
-        self._map = -1
-        # least-squares quadratic through the K points: coefficients = _fit @ S
-        self._fit = np.linalg.pinv(np.vander(self.bank, 3)).tolist() if self.K >= 3 else []
         self._middle = self.K // 2
         self._nearest_zero = int(np.argmin(np.abs(self.bank)))
-        # Per-filter outputs, written in place by the kernels.
-        self.probabilities = np.full(self.K, 1.0 / self.K)
-        self.loglik = np.zeros(self.K)
-        self.mahalanobis = np.zeros(self.K)
+        interpolate = reading == "absolute" and estimate == "interpolated"
+        self._posterior = BankPosterior(model, self.bank, probability_floor, likelihood_memory_s, dt, interpolate,
+                                        [f"{a:g} kg" for a in self.bank.tolist()])
+        self.probabilities = self._posterior.probabilities
+        self.loglik, self.mahalanobis = self._posterior.loglik, self._posterior.mahalanobis
         self.residuals = np.zeros((self.K, n))
         self._score = np.zeros(self.K)
 
@@ -157,7 +299,7 @@ class DeltaMMAE:
     @property
     def log_p(self) -> np.ndarray:
         """Log hypothesis probabilities after the last update."""
-        return np.array(self._log_p)
+        return self._posterior.log_p.copy()
 
     def hypotheses(self) -> tuple[np.ndarray, np.ndarray]:
         """(payload each filter assumes, its mismatch against a_hat used for the forcing) in kg."""
@@ -168,118 +310,28 @@ class DeltaMMAE:
         mismatch = pay - self.estimate if self.forcing else np.zeros(self.K)
         return pay, mismatch
 
-    def update(self, t: float, z: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
-               qdd_des: np.ndarray) -> float:
-        """Process the measurement ``z = q_meas - q_des`` at ``t``.
-
-        ``q, qd, tau, qdd_des`` are the previous sample's measured position, estimated
-        velocity, applied torque and desired acceleration (the model over the period).
-        Returns the new payload estimate a_hat (kg).
-        """
+    def update(self, sample: Sample) -> float:
+        """Run the K filters on ``sample`` and update the probabilities and a_hat (see :meth:`Estimator.update`)."""
         yk = self._yp
-        yk.inp["q"][:] = q
-        yk.inp["qd"][:] = qd
-        yk.inp["qdd"][:] = qdd_des
+        yk.inp["q"][:] = sample.q
+        yk.inp["qd"][:] = sample.qd
+        yk.inp["qdd"][:] = sample.qdd_des
         yk()
-        self._z[:] = z
-        self._tau[:] = tau
-        pay, mismatch = self.hypotheses() if self.reading != "absolute" else (self.bank, None)
+        self._z[:] = sample.z
+        self._tau[:] = sample.tau
+        pay, mismatch = self.hypotheses()
         self._hyp_payload[:] = self.estimate if self.model_payload == "estimate" else pay
-        if mismatch is not None:
-            self._mismatch[:] = mismatch
-        elif self.forcing:
-            self._mismatch[:] = [a - self.estimate for a in self._bank]
+        self._mismatch[:] = mismatch
         for binding in self._bindings[self._side]:
             binding()
         self._side = 1 - self._side
-
-        p = floored_posterior(t, self._log_p, self.loglik.tolist(), self.floor, self._names)
-        self._log_p = [math.log(v) for v in p]
-        self.probabilities[:] = p
-        mean = sum(a * v for a, v in zip(self._bank, p))  # eq. 15
+        estimate, mean = self._posterior.update(sample.t)
         if self.reading == "absolute":
-            self.estimate = self._interpolated(p, mean) if self.estimate_rule == "interpolated" else mean
+            self.estimate = estimate
         else:
             f = {"paper": -self.residuals[self._middle, 1 if self.n > 1 else 0],
                  "score": self._score[self._nearest_zero], "none": 1.0}[self.direction]
             if f != 0.0:
                 self.sign = 1.0 if f > 0 else -1.0
             self.estimate = min(max(self.estimate + self.sign * mean, 0.0), self.max_kg)  # eq. 16
-        return self.estimate
-
-    def _interpolated(self, p: list[float], mean: float) -> float:
-        best = p.index(max(p))
-        support = self._support
-        if best != self._map:  # the most probable hypothesis changed: forget the old evidence
-            support[:] = [0.0] * self.K
-            self._map = best
-        for j, m in enumerate(self.mahalanobis.tolist()):
-            support[j] = self.memory * support[j] - 0.5 * m
-        c2 = sum(f * v for f, v in zip(self._fit[0], support))
-        c1 = sum(f * v for f, v in zip(self._fit[1], support))
-        if c2 < 0.0:
-            return min(max(-c1 / (2.0 * c2), self._bank_min), self._bank_max)
-        return mean
-
-
-class CentroidMMAE:
-    """A two-dimensional bank over payload mass and centre-of-mass offset (the paper's section 3.3).
-
-    Filter (i, j) assumes mass a_i and offset c_j along the forearm; its forcing is the
-    torque difference between that payload and the current estimate,
-    -(tau_p(a_i, c_j) - tau_p(a_hat, c_hat)), from the ``payload_torque`` kernel (the offset
-    enters non-linearly, so no single regressor serves).  F and G are evaluated at a_hat with
-    the offset ignored.  Probabilities as in :class:`DeltaMMAE` (log domain, floor); the
-    estimates are the posterior means of mass and offset.
-    """
-
-    def __init__(self, model: Model, gains: Gains, bank_kg: list[float], offsets_m: list[float],
-                 probability_floor: float, process_noise: float | list[float], dt: float, friction: bool,
-                 initial_estimate: float, measured_joints: list[int] | None = None) -> None:
-        n = model.n
-        grid = [(a, c) for a in bank_kg for c in offsets_m]
-        self.K = len(grid)
-        self.mass = np.array([g[0] for g in grid])
-        self.offset = np.array([g[1] for g in grid])
-        self.floor = probability_floor
-        self.estimate, self.offset_estimate = float(initial_estimate), 0.0
-        self._log_p = [-math.log(self.K)] * self.K
-        self._names = [f"{a:g} kg at {c:g} m" for a, c in grid]
-        self.probabilities = np.full(self.K, 1.0 / self.K)
-        self.loglik = np.zeros(self.K)
-        self._x = np.zeros((2, self.K, 2 * n))
-        self._p = [[np.zeros((2 * n, 2 * n), order="F") for _ in range(self.K)] for _ in range(2)]
-        self._torque = [model.kernels.fresh("payload_torque") for _ in range(self.K + 1)]  # the last: the estimate
-        self._yp = np.zeros((self.K, n))
-        self._side = 0
-        shared = {"z": np.zeros(n), "q": np.zeros(n), "qd": np.zeros(n), "tau": np.zeros(n),
-                  "mismatch": np.ones(1), "payload": np.zeros(1),
-                  **filter_constants(model, gains, process_noise, dt, friction, measured_joints)}
-        self._shared = shared
-        self._filters = [[model.kernels.fresh("filter_step", **shared, xhat=self._x[s, j], P=self._p[s][j],
-                                              xhat_new=self._x[1 - s, j], P_new=self._p[1 - s][j], yp=self._yp[j],
-                                              loglik=self.loglik[j:j + 1]) for j in range(self.K)] for s in (0, 1)]
-        for j, t in enumerate(self._torque[:-1]):
-            t.inp["payload"][0], t.inp["payload_offset"][0] = self.mass[j], self.offset[j]
-
-    def update(self, t: float, z: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
-               qdd_des: np.ndarray) -> float:
-        """As :meth:`DeltaMMAE.update`; also updates ``offset_estimate`` (m)."""
-        est = self._torque[-1]
-        est.inp["payload"][0], est.inp["payload_offset"][0] = self.estimate, self.offset_estimate
-        for k in self._torque:
-            k.inp["q"][:], k.inp["qd"][:], k.inp["qdd"][:] = q, qd, qdd_des
-            k()
-        for j in range(self.K):
-            np.subtract(self._torque[j].out["tau_p"], est.out["tau_p"], out=self._yp[j])  # u_j = -yp_j
-        s = self._shared
-        s["z"][:], s["q"][:], s["qd"][:], s["tau"][:], s["payload"][0] = z, q, qd, tau, self.estimate
-        for f in self._filters[self._side]:
-            f()
-        self._side = 1 - self._side
-        p = floored_posterior(t, self._log_p, self.loglik.tolist(), self.floor, self._names)
-        self._log_p = [math.log(v) for v in p]
-        self.probabilities[:] = p
-        pr = self.probabilities
-        self.estimate, self.offset_estimate = float(self.mass @ pr), float(self.offset @ pr)
         return self.estimate

@@ -16,6 +16,12 @@ FUSED_BANK_SIZES = (1, 3, 5, 9, 17)
 PLANT_SUBSTEPS = 10
 """RK4 sub-steps per control period fused into the ``plant_step`` kernel."""
 
+MAX_BANK_SIZE = 32
+"""The largest bank (hypotheses K) of the Python engine: ``bank_update_k<K>`` exists for K = 1..32."""
+
+BANK_SIZES = tuple(range(1, MAX_BANK_SIZE + 1))
+"""Bank sizes K for which ``bank_update_k<K>`` (probabilities and estimate) is generated."""
+
 # Every input port, its shape and meaning.  Shapes: "n" joints, "2n" state, "1" scalar.
 INPUTS: dict[str, tuple[str, str, str]] = {
     "q": ("n", "1", "joint angles, paper convention (rad)"),
@@ -56,8 +62,10 @@ INPUTS: dict[str, tuple[str, str, str]] = {
     "memory": ("1", "1", "exp(-dt / likelihood memory)"),
     "forcing": ("1", "1", "1 = the filters include their payload forcing, 0 = not"),
     "interpolate": ("1", "1", "1 = interpolated estimate, 0 = eq. 15 mean"),
+    "loglik": ("K", "1", "each filter's Gaussian log-likelihood of this sample's residual"),
+    "mahalanobis": ("K", "1", "each filter's r' A^-1 r of this sample"),
     # whole control samples: measurement, controller, saturation, noise and plant period
-    "first": ("1", "1", "1 at the first sample (no velocity estimate yet), else 0"),
+    "first": ("1", "1", "1 at the first sample (no velocity estimate, no bank update yet), else 0"),
     "payload_true": ("1", "1", "the plant's payload over this period (kg)"),
     "noise": ("n", "1", "torque noise added over this period (N m)"),
     "quantum": ("n", "1", "encoder resolution (rad)"),
@@ -144,22 +152,41 @@ KERNELS: tuple[Kernel, ...] = (
            ("x", "tau", "payload", "payload_offset", "friction_scale", "dt"), (("x_next", "2n", "1"),)),
     Kernel("energy", "kinetic and potential energy, J (motor inertia included; potential zero at the base)",
            ("q", "qd", "payload"), (("kinetic", "1", "1"), ("potential", "1", "1"))),
+    Kernel("measure", "encoder reading: q rounded to whole counts, floor(q / quantum + 1/2) quantum, or q exactly;"
+           " and the measured position error z = q_meas - q_des",
+           ("x", "q_des", "quantum", "quantize"), (("q_meas", "n", "1"), ("z", "n", "1"))),
+    Kernel("velocity_estimate", "backward difference (q_meas - q_prev) / dt; 0 at the first sample",
+           ("q_meas", "q_prev", "dt", "first"), (("qd_est", "n", "1"),)),
+    Kernel("actuate", "saturation at the torque limits, then the period's torque noise: the torque the plant sees",
+           ("tau", "noise", "limit"), (("tau_applied", "n", "1"), ("tau_plant", "n", "1"), ("saturated", "1", "1"))),
+    *(Kernel(
+        f"bank_update_k{k}",
+        f"the bank's probabilities and estimate, K = {k}: eq. 14 in logarithms (log-sum-exp), floor and"
+        " renormalisation; the interpolated estimate (vertex of the quadratic through the decaying"
+        " log-likelihood sums, restarted when the most probable hypothesis changes) or the eq.-15 mean;"
+        " valid = 0 where a likelihood is not finite",
+        ("log_p", "loglik", "mahalanobis", "support", "best", "bank_kg", "fit", "floor", "memory", "interpolate"),
+        (("log_p_new", "K", "1"), ("probabilities", "K", "1"), ("support_new", "K", "1"), ("best_new", "1", "1"),
+         ("payload_new", "1", "1"), ("mean", "1", "1"), ("valid", "1", "1")),
+        bank_size=k,
+    ) for k in BANK_SIZES),
     *(Kernel(
         f"mmbc_step_k{k}",
-        f"one whole MMBC control sample, K = {k}: velocity estimate, the bank (absolute reading, F and G at"
-        " a_hat, shared covariance), probabilities with floor, the estimate, and the eq.-18 torque",
-        ("q_meas", "q_prev", "qd_prev", "tau_prev", "qdd_des_prev", "q_des", "qd_des", "qdd_des", "bank_xhat", "P",
-         "log_p", "support", "best", "payload", "bank_kg", "fit", "kp", "kv", "qw", "dt", "r_var", "friction_scale",
-         "floor", "memory", "forcing", "interpolate"),
+        f"the controller's side of one MMBC sample, K = {k}: velocity_estimate, the bank (absolute reading,"
+        f" F and G at a_hat, shared covariance), bank_update_k{k} and the eq.-18 torque; at the first sample"
+        " the bank keeps its state and eq. 18 uses the given a_hat",
+        ("q_meas", "z", "q_prev", "qd_prev", "tau_prev", "qdd_des_prev", "q_des", "qd_des", "qdd_des", "bank_xhat",
+         "P", "log_p", "support", "best", "payload", "bank_kg", "fit", "kp", "kv", "qw", "dt", "r_var",
+         "friction_scale", "floor", "memory", "forcing", "interpolate", "first"),
         (("bank_xhat_new", "2n", "K"), ("P_new", "2n", "2n"), ("log_p_new", "K", "1"), ("support_new", "K", "1"),
          ("best_new", "1", "1"), ("payload_new", "1", "1"), ("probabilities", "K", "1"), ("qd_est", "n", "1"),
-         ("tau", "n", "1")),
+         ("tau", "n", "1"), ("valid", "1", "1")),
         bank_size=k,
     ) for k in FUSED_BANK_SIZES),
     Kernel(
         "sample_smbc",
-        "one control sample of an SMBC: quantized measurement, velocity estimate, eq. 18 with a fixed a_hat,"
-        " saturation, then the plant over the period with the torque noise added",
+        "one control sample of an SMBC: measure, velocity_estimate, eq. 18 with a fixed a_hat, actuate"
+        " (saturation, torque noise), then plant_step over the period",
         ("x", "q_prev", "first", "q_des", "qd_des", "qdd_des", "payload", "payload_true", "noise", "kp", "kv",
          "friction_scale", "dt", "quantum", "quantize", "limit"),
         (("x_next", "2n", "1"), ("q_meas", "n", "1"), ("qd_est", "n", "1"), ("tau_applied", "n", "1"),
@@ -167,13 +194,14 @@ KERNELS: tuple[Kernel, ...] = (
     ),
     *(Kernel(
         f"sample_mmbc_k{k}",
-        f"one control sample of MMBC, K = {k}: measurement, mmbc_step_k{k}, saturation, noise and plant",
+        f"one control sample of MMBC, K = {k}: measure, mmbc_step_k{k}, actuate and plant_step",
         ("x", "q_prev", "qd_prev", "tau_prev", "qdd_des_prev", "q_des", "qd_des", "qdd_des", "bank_xhat", "P",
          "log_p", "support", "best", "payload", "bank_kg", "fit", "kp", "kv", "qw", "dt", "r_var", "friction_scale",
-         "floor", "memory", "forcing", "interpolate", "payload_true", "noise", "quantum", "quantize", "limit"),
+         "floor", "memory", "forcing", "interpolate", "first", "payload_true", "noise", "quantum", "quantize", "limit"),
         (("bank_xhat_new", "2n", "K"), ("P_new", "2n", "2n"), ("log_p_new", "K", "1"), ("support_new", "K", "1"),
          ("best_new", "1", "1"), ("payload_new", "1", "1"), ("probabilities", "K", "1"), ("qd_est", "n", "1"),
-         ("x_next", "2n", "1"), ("q_meas", "n", "1"), ("tau_applied", "n", "1"), ("saturated", "1", "1")),
+         ("valid", "1", "1"), ("x_next", "2n", "1"), ("q_meas", "n", "1"), ("tau_applied", "n", "1"),
+         ("saturated", "1", "1")),
         bank_size=k,
     ) for k in FUSED_BANK_SIZES),
 )

@@ -9,7 +9,16 @@ from __future__ import annotations
 import casadi as ca
 
 from mmbc_casadi.arm.symbolic import SymbolicArm
-from mmbc_casadi.kernels.declaration import FUSED_BANK_SIZES, INPUTS, KERNELS, PLANT_SUBSTEPS, dim, input_shape
+from mmbc_casadi.kernels.declaration import (
+    BANK_SIZES,
+    FUSED_BANK_SIZES,
+    INPUTS,
+    KERNELS,
+    KERNELS_BY_NAME,
+    PLANT_SUBSTEPS,
+    dim,
+    input_shape,
+)
 
 
 def _rk4(arm: SymbolicArm, fd: ca.Function, x: ca.SX, tau: ca.SX, h: ca.SX, offset: bool = False) -> ca.SX:
@@ -130,38 +139,21 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
 
     result["plant_step"] = _plant_step(function("rk4_substep"), n)
     result["plant_step_offset"] = _plant_step(function("rk4_substep_offset"), n, offset=True)
-    plant = function("plant_step")
+    for name, build_piece in (("measure", _measure), ("velocity_estimate", _velocity_estimate), ("actuate", _actuate)):
+        result[name] = _ports(name, n, None, build_piece)
+    for k in BANK_SIZES:
+        result[f"bank_update_k{k}"] = _ports(f"bank_update_k{k}", n, k, lambda s, k=k: _bank_update(s, k))
+    pieces = {name: function(name) for name in ("measure", "velocity_estimate", "actuate", "plant_step",
+                                                  "transition", "payload_regressor", "control_law")}
     for k in FUSED_BANK_SIZES:
-        result[f"mmbc_step_k{k}"] = _fused_step(k, n, sym, function("transition"), function("payload_regressor"),
-                                                function("control_law"))
-        result[f"sample_mmbc_k{k}"] = _sample(f"sample_mmbc_k{k}", n, k, plant, function(f"mmbc_step_k{k}"))
-    result["sample_smbc"] = _sample("sample_smbc", n, None, plant, function("control_law"))
+        pieces[f"bank_update_k{k}"] = function(f"bank_update_k{k}")
+        result[f"mmbc_step_k{k}"] = _ports(f"mmbc_step_k{k}", n, k, lambda s, k=k: _mmbc_step(s, k, n, pieces))
+        pieces[f"mmbc_step_k{k}"] = function(f"mmbc_step_k{k}")
+        result[f"sample_mmbc_k{k}"] = _ports(f"sample_mmbc_k{k}", n, k,
+                                             lambda s, k=k: _sample(s, pieces[f"mmbc_step_k{k}"], pieces), ca.MX)
+    result["sample_smbc"] = _ports("sample_smbc", n, None, lambda s: _sample(s, pieces["control_law"], pieces),
+                                   ca.MX)
     return result
-
-
-def _sample(name: str, n: int, k: int | None, plant: ca.Function, controller: ca.Function) -> tuple[list, list]:
-    """A whole control sample (MX, calling the controller's and the plant's kernels)."""
-    kernel = next(kk for kk in KERNELS if kk.name == name)
-    s = {p: ca.MX.sym(p, *input_shape(p, n, k)) for p in kernel.inputs}
-    x, dt = s["x"], s["dt"]
-    exact = x[:n]
-    q_meas = ca.if_else(s["quantize"] > 0.5, ca.floor(exact / s["quantum"] + 0.5) * s["quantum"], exact)
-    if k is None:  # SMBC: eq. 18 with the given a_hat
-        qd_est = ca.if_else(s["first"] > 0.5, ca.MX.zeros(n), (q_meas - s["q_prev"]) / dt)
-        tau = controller(q_meas, qd_est, s["q_des"], s["qd_des"], s["qdd_des"], s["payload"], s["friction_scale"],
-                         s["kp"], s["kv"])
-        bank_out: list = []
-    else:  # MMBC: the fused step (the bank, the estimate, eq. 18)
-        ins = [q_meas if p == "q_meas" else s[p] for p in controller.name_in()]
-        bank_out = list(controller(*ins))
-        tau, qd_est = bank_out[8], bank_out[7]
-        bank_out = bank_out[:8]
-    applied = ca.fmin(ca.fmax(tau, -s["limit"]), s["limit"])
-    saturated = ca.mmax(ca.fabs(tau) - s["limit"]) > 0
-    x_next = plant(x, applied + s["noise"], s["payload_true"], s["friction_scale"], dt)
-    outs = [x_next, q_meas, qd_est, applied, saturated] if k is None else [*bank_out, x_next, q_meas, applied,
-                                                                             saturated]
-    return [s[p] for p in kernel.inputs], outs
 
 
 def _plant_step(substep: ca.Function, n: int, offset: bool = False) -> tuple[list[ca.MX], list[ca.MX]]:
@@ -174,9 +166,43 @@ def _plant_step(substep: ca.Function, n: int, offset: bool = False) -> tuple[lis
     return syms, [xk]
 
 
-def _first_argmax(values: list[ca.SX]) -> tuple[ca.SX, ca.SX]:
+def _ports(name: str, n: int, k: int | None, build_outputs, kind=ca.SX) -> tuple[list, list]:
+    """(input symbols, outputs) of kernel ``name``: a symbol per declared input, the outputs built from them."""
+    kernel = KERNELS_BY_NAME[name]
+    s = {p: kind.sym(p, *input_shape(p, n, k)) for p in kernel.inputs}
+    return [s[p] for p in kernel.inputs], list(build_outputs(s))
+
+
+def _measure(s: dict) -> list:
+    """(encoder reading: whole counts, floor(q / quantum + 1/2) quantum, rounding half up, or q exactly;
+    the measured position error z = q_meas - q_des)."""
+    exact = s["x"][: s["quantum"].shape[0]]
+    q_meas = ca.if_else(s["quantize"] > 0.5, ca.floor(exact / s["quantum"] + 0.5) * s["quantum"], exact)
+    return [q_meas, q_meas - s["q_des"]]
+
+
+def _velocity_estimate(s: dict) -> list:
+    """Backward difference of the measured positions over one period; zero at the first sample."""
+    return [ca.if_else(s["first"] > 0.5, ca.SX.zeros(s["q_meas"].shape), (s["q_meas"] - s["q_prev"]) / s["dt"])]
+
+
+def _actuate(s: dict) -> list:
+    """(applied = tau clipped to +-limit, what the plant sees = applied + noise, 1 if any joint saturated)."""
+    applied = ca.fmin(ca.fmax(s["tau"], -s["limit"]), s["limit"])
+    return [applied, applied + s["noise"], ca.mmax(ca.fabs(s["tau"]) - s["limit"]) > 0]
+
+
+def _is_finite(v: ca.SX) -> ca.SX:
+    """1 where |v| is at most the largest double (false for inf and NaN), elementwise."""
+    return ca.fabs(v) <= _DBL_MAX
+
+
+_DBL_MAX = 1.7976931348623157e308
+
+
+def _first_argmax(values: list) -> tuple:
     """(index, value) of the first largest entry, as numpy's argmax picks it."""
-    best, top = ca.SX(0), values[0]
+    best, top = 0, values[0]
     for j, v in enumerate(values[1:], start=1):
         better = v > top
         best = ca.if_else(better, j, best)
@@ -184,33 +210,16 @@ def _first_argmax(values: list[ca.SX]) -> tuple[ca.SX, ca.SX]:
     return best, top
 
 
-def _fused_step(k: int, n: int, sym: dict[str, ca.SX], transition: ca.Function, regressor: ca.Function,
-                control: ca.Function) -> tuple[list[ca.SX], list[ca.SX]]:
-    """One MMBC sample with a K-filter bank, mirroring ``DeltaMMAE.update`` + ``ControlLaw``.
+def _bank_update(s: dict, k: int) -> list:
+    """Eqs. 13-15 and the interpolated estimate, for a bank of K filters.
 
-    The default estimator configuration: absolute reading, every filter's F and G at a_hat
-    (so the filters share one covariance and gain), the forcing switchable, and the
-    interpolated or eq.-15 estimate.
+    Probabilities: log p_j + loglik_j normalised by log-sum-exp, floored at ``floor`` and
+    renormalised.  Estimate: the eq.-15 mean, or (``interpolate``, K >= 3) the vertex of the
+    least-squares quadratic through (a_j, S_j), S_j = memory S_j - r_j' A_j^-1 r_j / 2 summed since the
+    most probable hypothesis last changed, clipped to the bank's range (the mean while it is not concave).
     """
-    s = dict(sym)
-    for port, (rows, cols, _) in INPUTS.items():
-        if "K" in (rows, cols):
-            s[port] = ca.SX.sym(port, *input_shape(port, n, k))
-    dt, a_hat = s["dt"], s["payload"]
-    qd_est = (s["q_meas"] - s["q_prev"]) / dt
-    z = s["q_meas"] - s["q_des"]
-    yp = regressor(s["q_prev"], s["qd_prev"], s["qdd_des_prev"])
-    phi, q_d, gamma = transition(s["q_prev"], s["qd_prev"], s["tau_prev"], a_hat, s["friction_scale"], s["kp"],
-                                 s["kv"], s["qw"], dt)
-    p_post, k_gain, a_cov = _kalman_covariance(phi, q_d, s["P"], s["r_var"], n)
-    xs, mahas, lls = [], [], []
-    for j in range(k):
-        u = -s["forcing"] * (s["bank_kg"][j] - a_hat) * yp
-        x_post, _, _, maha, ll = _kalman_mean(phi, gamma, s["bank_xhat"][:, j], u, z, k_gain, a_cov, n)
-        xs.append(x_post)
-        mahas.append(maha)
-        lls.append(ll)
-    lp = [s["log_p"][j] + lls[j] for j in range(k)]
+    bank, log_p, loglik, maha = s["bank_kg"], s["log_p"], s["loglik"], s["mahalanobis"]
+    lp = [log_p[j] + loglik[j] for j in range(k)]
     top = lp[0]
     for v in lp[1:]:
         top = ca.fmax(top, v)
@@ -219,30 +228,76 @@ def _fused_step(k: int, n: int, sym: dict[str, ca.SX], transition: ca.Function, 
     p = [ca.fmax(v / total, s["floor"]) for v in e]
     total = sum(p)
     p = [v / total for v in p]
-    mean = sum(s["bank_kg"][j] * p[j] for j in range(k))
-    best, _ = _first_argmax(p)
+    mean = sum(bank[j] * p[j] for j in range(k))
     if k >= 3:
+        best, _ = _first_argmax(p)
         changed = best != s["best"]
-        support = [s["memory"] * ca.if_else(changed, 0, s["support"][j]) - 0.5 * mahas[j] for j in range(k)]
+        support = [s["memory"] * ca.if_else(changed, 0, s["support"][j]) - 0.5 * maha[j] for j in range(k)]
         c2 = sum(s["fit"][0, j] * support[j] for j in range(k))
         c1 = sum(s["fit"][1, j] * support[j] for j in range(k))
-        lo, hi = s["bank_kg"][0], s["bank_kg"][0]
+        lo, hi = bank[0], bank[0]
         for j in range(1, k):
-            lo, hi = ca.fmin(lo, s["bank_kg"][j]), ca.fmax(hi, s["bank_kg"][j])
+            lo, hi = ca.fmin(lo, bank[j]), ca.fmax(hi, bank[j])
         vertex = ca.fmin(ca.fmax(-c1 / (2 * ca.if_else(c2 < 0, c2, -1)), lo), hi)
-        interpolated = ca.if_else(c2 < 0, vertex, mean)
         use = s["interpolate"] > 0.5
-        estimate = ca.if_else(use, interpolated, mean)
+        estimate = ca.if_else(use, ca.if_else(c2 < 0, vertex, mean), mean)
         support_new = ca.vertcat(*[ca.if_else(use, v, s["support"][j]) for j, v in enumerate(support)])
         best_new = ca.if_else(use, best, s["best"])
     else:
         estimate, support_new, best_new = mean, s["support"], s["best"]
-    tau = control(s["q_meas"], qd_est, s["q_des"], s["qd_des"], s["qdd_des"], estimate, s["friction_scale"], s["kp"],
-                  s["kv"])
-    kernel = next(kk for kk in KERNELS if kk.name == f"mmbc_step_k{k}")
-    return ([s[port] for port in kernel.inputs],
-            [ca.horzcat(*xs), p_post, ca.vertcat(*[ca.log(v) for v in p]), support_new, best_new, estimate,
-             ca.vertcat(*p), qd_est, tau])
+    valid = _is_finite(sum(loglik[j] for j in range(k)))
+    return [ca.vertcat(*[ca.log(v) for v in p]), ca.vertcat(*p), support_new, best_new, estimate, mean, valid]
+
+
+def _mmbc_step(s: dict, k: int, n: int, f: dict[str, ca.Function]) -> list:
+    """The controller's side of one MMBC sample (the fused engine's bank: absolute reading, F and G at
+    a_hat so the filters share one covariance and gain): velocity_estimate, K Kalman filters,
+    bank_update_k<K>, eq. 18.  At the first sample the bank's state passes through and eq. 18 uses
+    ``payload``."""
+    first = s["first"] > 0.5
+    dt, a_hat = s["dt"], s["payload"]
+    qd_est = f["velocity_estimate"](s["q_meas"], s["q_prev"], dt, s["first"])
+    z = s["z"]
+    yp = f["payload_regressor"](s["q_prev"], s["qd_prev"], s["qdd_des_prev"])
+    phi, q_d, gamma = f["transition"](s["q_prev"], s["qd_prev"], s["tau_prev"], a_hat, s["friction_scale"], s["kp"],
+                                      s["kv"], s["qw"], dt)
+    p_post, k_gain, a_cov = _kalman_covariance(phi, q_d, s["P"], s["r_var"], n)
+    xs, mahas, lls = [], [], []
+    for j in range(k):
+        u = -s["forcing"] * (s["bank_kg"][j] - a_hat) * yp
+        x_post, _, _, maha, ll = _kalman_mean(phi, gamma, s["bank_xhat"][:, j], u, z, k_gain, a_cov, n)
+        xs.append(x_post)
+        mahas.append(maha)
+        lls.append(ll)
+    log_p, prob, support, best, estimate, _, valid = f[f"bank_update_k{k}"](
+        s["log_p"], ca.vertcat(*lls), ca.vertcat(*mahas), s["support"], s["best"], s["bank_kg"], s["fit"],
+        s["floor"], s["memory"], s["interpolate"])
+    estimate = ca.if_else(first, a_hat, estimate)
+    tau = f["control_law"](s["q_meas"], qd_est, s["q_des"], s["qd_des"], s["qdd_des"], estimate, s["friction_scale"],
+                           s["kp"], s["kv"])
+    keep = [(ca.horzcat(*xs), s["bank_xhat"]), (p_post, s["P"]), (log_p, s["log_p"]), (support, s["support"]),
+            (best, s["best"])]
+    kept = [ca.if_else(first, old, new) for new, old in keep]
+    return [*kept, estimate, ca.if_else(first, ca.exp(s["log_p"]), prob), qd_est, tau, ca.if_else(first, 1, valid)]
+
+
+def _sample(s: dict, controller: ca.Function, f: dict[str, ca.Function]) -> list:
+    """A whole control sample (MX, calling the pieces' kernels): measure, the controller, actuate, plant_step."""
+    q_meas, z = f["measure"](s["x"], s["q_des"], s["quantum"], s["quantize"])
+    if controller.name() == "control_law":  # SMBC: eq. 18 with the given a_hat
+        qd_est = f["velocity_estimate"](q_meas, s["q_prev"], s["dt"], s["first"])
+        tau = controller(q_meas, qd_est, s["q_des"], s["qd_des"], s["qdd_des"], s["payload"], s["friction_scale"],
+                         s["kp"], s["kv"])
+        bank_out: list = [qd_est]
+    else:  # MMBC: the bank, the estimate, eq. 18
+        given = {"q_meas": q_meas, "z": z}
+        bank_out = list(controller(*[given[p] if p in given else s[p] for p in controller.name_in()]))
+        tau = bank_out.pop(8)
+    applied, tau_plant, saturated = f["actuate"](tau, s["noise"], s["limit"])
+    x_next = f["plant_step"](s["x"], tau_plant, s["payload_true"], s["friction_scale"], s["dt"])
+    if controller.name() == "control_law":
+        return [x_next, q_meas, bank_out[0], applied, saturated]
+    return [*bank_out, x_next, q_meas, applied, saturated]
 
 
 def build_functions(arm: SymbolicArm) -> dict[str, ca.Function]:

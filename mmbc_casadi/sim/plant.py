@@ -1,83 +1,184 @@
 """The simulated arm: eq. (1) integrated by RK4 with the torque held over each period.
 
 Torque is saturated at the joint limits, then white Gaussian torque noise of strength Q
-(N^2 m^2 s) is added as a piecewise-constant sample of variance Q / dt.  Positions are
-measured through encoders: rounded to whole counts (the paper's uniform +-1/2-count noise).
+(N^2 m^2 s) is added as a piecewise-constant sample of variance Q / dt (the ``actuate``
+kernel).  Positions are measured through encoders: rounded to whole counts, the paper's
+uniform +-1/2-count noise (the ``measure`` kernel).  Every formula is a compiled kernel, the
+same ones the fused engine's sample kernels call.
 """
 
 from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
 from mmbc_casadi.kernels.declaration import PLANT_SUBSTEPS
 from mmbc_casadi.model import Model
 
+EVENT_TIME_TOLERANCE_S = 1e-12
+"""A payload event applies from the first sample at or after its time, less this (s)."""
 
-def draw_torque_noise(rng: np.random.Generator, steps: int, n: int, strength: float, dt: float) -> np.ndarray | None:
-    """The whole run's torque noise (N m), one row per period: white noise of strength Q held
-    over each period, i.e. variance Q / dt; drawn at once, the same numbers as one draw per
-    period.  None when Q = 0."""
+
+def draw_torque_noise(rng: np.random.Generator, steps: int, n: int, strength: float, dt: float) -> np.ndarray:
+    """The whole run's torque noise (N m), one row per period.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The run's generator.
+    steps : int
+        Control periods.
+    n : int
+        Joints.
+    strength : float
+        Q (N^2 m^2 s); white noise held over each period has variance Q / dt.
+    dt : float
+        Control period (s).
+
+    Returns
+    -------
+    ndarray, shape (steps, n)
+        Drawn at once, the same numbers as one draw per period; zeros when Q = 0.
+    """
     if strength <= 0:
-        return None
+        return np.zeros((steps, n))
     return np.sqrt(strength / dt) * rng.standard_normal((steps, n))
 
 
+def payload_schedule(payload: Mapping[str, Any], t: np.ndarray) -> np.ndarray:
+    """True payload (kg) at each time of ``t``.
+
+    Parameters
+    ----------
+    payload : Mapping
+        The scenario's ``payload`` table: ``mass_kg`` at t0, then each of ``events`` ({time_s, mass_kg}).
+    t : ndarray
+        Sample times (s).
+
+    Returns
+    -------
+    ndarray
+        The mass carried at each time (kg).
+    """
+    mass = np.full(len(t), payload["mass_kg"], dtype=float)
+    for ev in payload["events"]:
+        mass[t >= ev["time_s"] - EVENT_TIME_TOLERANCE_S] = ev["mass_kg"]
+    return mass
+
+
 class Plant:
-    def __init__(self, model: Model, q0: np.ndarray, dt: float, substeps: int, friction: bool,
-                 torque_noise: float, quantization: bool, rng: np.random.Generator, steps: int,
-                 payload_offset: float = 0.0) -> None:
-        n = model.n
-        self.n = n
-        self.limit = model.params.array("torque_limit_nm")
-        self.quantum = model.params.quantum
-        self.quantization = quantization
-        self.noise = draw_torque_noise(rng, steps, n, torque_noise, dt)
-        self._k_step = 0
+    """The arm over a run: encoders, actuators (saturation and noise), RK4 integration.
+
+    Parameters
+    ----------
+    model : Model
+        The arm and its kernels.
+    q0 : ndarray, shape (n,)
+        Initial position (rad), at rest.
+    dt : float
+        Control period (s).
+    substeps : int
+        RK4 sub-steps per period (``plant_step`` fuses PLANT_SUBSTEPS of them).
+    friction : bool
+        Viscous and Coulomb friction in the arm.
+    quantization : bool
+        Measure whole encoder counts (else the exact position).
+    noise : ndarray, shape (steps, n)
+        Torque noise of each period (N m), e.g. from :func:`draw_torque_noise`.
+    payload_offset : float
+        The payload's centre-of-mass offset beyond the wrist centre (m).
+
+    Attributes
+    ----------
+    x : ndarray, shape (2n,)
+        State [q; qdot] (rad, rad/s).
+    applied : ndarray, shape (n,)
+        The torque applied over the current period, after saturation, before noise (N m).
+    """
+
+    def __init__(self, model: Model, q0: np.ndarray, dt: float, substeps: int, friction: bool, quantization: bool,
+                 noise: np.ndarray, payload_offset: float = 0.0) -> None:
+        n = self.n = model.n
+        ks = model.kernels
+        self.x = np.concatenate([np.asarray(q0, dtype=float), np.zeros(n)])
+        self._noise = np.vstack([np.asarray(noise, dtype=float).reshape(-1, n), np.zeros((1, n))])
+        self._measure = ks.fresh("measure", x=self.x, quantum=model.params.quantum.copy(),
+                                 quantize=np.array([1.0 if quantization else 0.0]))
+        self._actuate = ks.fresh("actuate", limit=model.params.array("torque_limit_nm"), noise=self._noise[0])
+        self.applied = self._actuate.out["tau_applied"]
         name = "plant_step" if substeps == PLANT_SUBSTEPS else "rk4_substep"
         if payload_offset:
             name += "_offset"
-        self._k = model.kernels.fresh(name)
+        fused = name.startswith("plant_step")
+        self._k = ks.fresh(name, tau=self._actuate.out["tau_plant"])
         if payload_offset:
             self._k.inp["payload_offset"][0] = payload_offset
-        self._repeat = 1 if substeps == PLANT_SUBSTEPS else substeps  # sub-steps called from here
-        inp = self._k.inp
-        fused = name.startswith("plant_step")
-        inp["dt" if fused else "h"][:] = dt if fused else dt / substeps
-        inp["friction_scale"][:] = 1.0 if friction else 0.0
-        self._x, self._tau, self._a = inp["x"], inp["tau"], inp["payload"]
-        self._x_next = self._k.out["x_next"]
-        self.x = np.concatenate([q0, np.zeros(n)])
-        self.applied = np.zeros(n)
+        self._repeat = 1 if fused else substeps  # sub-steps called from here
+        self._k.inp["dt" if fused else "h"][:] = dt if fused else dt / substeps
+        self._k.inp["friction_scale"][:] = 1.0 if friction else 0.0
+        self._period = 0
 
     @property
     def q(self) -> np.ndarray:
+        """Joint positions (rad)."""
         return self.x[: self.n]
 
     @property
     def qd(self) -> np.ndarray:
+        """Joint velocities (rad/s)."""
         return self.x[self.n:]
 
-    def measure(self, out: np.ndarray | None = None) -> np.ndarray:
-        """Encoder reading of the joint positions (rad), into ``out`` if given."""
-        out = np.empty(self.n) if out is None else out
-        if not self.quantization:
-            out[:] = self.q
-            return out
-        np.divide(self.q, self.quantum, out=out)
-        np.round(out, out=out)
-        out *= self.quantum
-        return out
+    def measure(self, q_des: np.ndarray | None = None) -> np.ndarray:
+        """Encoder reading of the joint positions (rad); also sets ``z`` = reading - ``q_des``.
 
-    def step(self, tau_command: np.ndarray, payload: float) -> None:
-        """Apply ``tau_command`` (saturated, plus this period's noise) for one control period."""
-        np.clip(tau_command, -self.limit, self.limit, out=self.applied)
-        self._tau[:] = self.applied
-        if self.noise is not None:
-            self._tau += self.noise[self._k_step]
-        self._k_step += 1
-        self._a[0] = payload
-        self._x[:] = self.x
+        Parameters
+        ----------
+        q_des : ndarray, shape (n,), optional
+            The desired position now (rad); the last one given is kept.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            The kernel's output buffer, overwritten by the next call (copy it to keep it).
+        """
+        if q_des is not None:
+            self._measure.inp["q_des"][:] = q_des
+        self._measure()
+        return self._measure.out["q_meas"]
+
+    @property
+    def z(self) -> np.ndarray:
+        """The last measurement's position error, reading - q_des (rad); the kernel's buffer."""
+        return self._measure.out["z"]
+
+    def actuate(self, tau_command: np.ndarray) -> bool:
+        """Saturate ``tau_command`` (N m) into ``applied`` and add this period's noise.
+
+        Returns
+        -------
+        bool
+            Whether any joint's command exceeded its limit.
+        """
+        self._actuate.inp["tau"][:] = tau_command
+        self._actuate.point("noise", self._noise[self._period])
+        self._actuate()
+        return bool(self._actuate.out["saturated"][0])
+
+    def integrate(self, payload: float) -> None:
+        """Integrate one control period with the actuated torque held and ``payload`` (kg) carried."""
+        k = self._k
+        k.inp["payload"][0] = payload
+        k.inp["x"][:] = self.x
         for _ in range(self._repeat):
-            self._k()
-            self._x[:] = self._x_next
-        self.x[:] = self._x_next
+            k()
+            k.inp["x"][:] = k.out["x_next"]
+        self.x[:] = k.out["x_next"]
+        self._period += 1
+
+    def step(self, tau_command: np.ndarray, payload: float) -> bool:
+        """:meth:`actuate` then :meth:`integrate`: one control period.  Returns whether it saturated."""
+        saturated = self.actuate(tau_command)
+        self.integrate(payload)
+        return saturated

@@ -26,7 +26,8 @@ import numpy as np
 
 from mmbc_casadi.arm.params import load_params
 from mmbc_casadi.config.scenario import load_scenario
-from mmbc_casadi.estimators.delta_mmae import DeltaMMAE
+from mmbc_casadi.estimators.base import Sample
+from mmbc_casadi.estimators.delta_mmae import DeltaMMAE, bank_constants, filter_constants, initial_bank_state
 from mmbc_casadi.files import shipped, write_atomic
 from mmbc_casadi.kernels import generate
 from mmbc_casadi.kernels.declaration import FUSED_BANK_SIZES, KERNELS
@@ -111,19 +112,20 @@ def example_header(scenario: dict, model: Model) -> str:
     sim, ctl, est, tr = scenario["simulation"], scenario["controller"], scenario["estimator"], scenario["trajectory"]
     bank = np.array(est["bank_kg"], dtype=float)
     dt = 1.0 / sim["sample_rate_hz"]
+    const = bank_constants(bank, est["probability_floor"], est["likelihood_memory_s"], dt,
+                           est["estimate"] == "interpolated")
+    filt = filter_constants(model, None, est["process_noise"], dt, sim["friction"], est["measured_joints"])
     defs = {
         "N_DOF": model.n, "BANK_K": len(bank), "DT": repr(dt),
         "STEPS": round(sim["duration_s"] * sim["sample_rate_hz"]),
         "START": _c_array(np.radians(tr["start_deg"])), "END": _c_array(np.radians(tr["end_deg"])),
         "DURATION": repr(tr["duration_s"]), "WN": repr(ctl["natural_frequency_rad_s"]),
         "ZETA": repr(ctl["damping_ratio"]), "LIMIT": _c_array(model.params.array("torque_limit_nm")),
-        "QUANTUM": _c_array(model.params.quantum), "BANK": _c_array(bank),
-        "FIT": _c_array(np.linalg.pinv(np.vander(bank, 3)) if len(bank) >= 3 else np.zeros((3, len(bank)))),
-        "FLOOR": repr(est["probability_floor"]), "MEMORY": repr(float(np.exp(-dt / est["likelihood_memory_s"]))),
-        "QW": _c_array(np.broadcast_to(np.asarray(est["process_noise"], dtype=float), (model.n,))),
-        "RVAR": _c_array(model.params.quantum**2 / 12.0), "FRICTION": "1.0" if sim["friction"] else "0.0",
+        "QUANTUM": _c_array(model.params.quantum), "QUANTIZE": "1.0" if sim["quantization"] else "0.0",
+        "BANK": _c_array(const["bank_kg"]), "FIT": _c_array(const["fit"]), "FLOOR": repr(float(const["floor"][0])),
+        "MEMORY": repr(float(const["memory"][0])), "INTERPOLATE": repr(float(const["interpolate"][0])),
+        "QW": _c_array(filt["qw"]), "RVAR": _c_array(filt["r_var"]), "FRICTION": repr(float(filt["friction_scale"][0])),
         "FORCING": "1.0" if est["forcing"] else "0.0",
-        "INTERPOLATE": "1.0" if est["estimate"] == "interpolated" else "0.0",
         "PAYLOAD": repr(scenario["payload"]["mass_kg"]), "A0": repr(ctl["initial_estimate_kg"]),
         "LOCK_TOLERANCE": repr(LOCK_TOLERANCE_KG),
     }
@@ -168,31 +170,32 @@ def step_figures(model: Model, bank_sizes: tuple[int, ...] = (3,)) -> dict:
         bank = list(np.linspace(0.0, 5.0, k)) if k > 1 else [2.5]
         est = {**sc["estimator"], "bank_kg": bank, "estimate": "interpolated" if k >= 3 else "mean",
                "probability_floor": min(sc["estimator"]["probability_floor"], 0.5 / k)}
-        filt = DeltaMMAE(model, gains, est["bank_kg"], est["probability_floor"], "absolute", "none", True,
-                         est["process_noise"], dt, True, 0.0, "estimate", est["estimate"], est["likelihood_memory_s"])
+        filt = DeltaMMAE(model=model, gains=gains, bank_kg=est["bank_kg"], dt=dt,
+                         probability_floor=est["probability_floor"], process_noise=est["process_noise"],
+                         estimate=est["estimate"], likelihood_memory_s=est["likelihood_memory_s"])
         law = ControlLaw(model, gains, True)
-        fused = model.kernels.fresh(f"mmbc_step_k{k}")
-        fused.inp["bank_kg"][:] = bank
-        if k >= 3:
-            fused.inp["fit"][:] = np.linalg.pinv(np.vander(np.array(bank), 3))
-        for port, value in (("kp", gains.kp), ("kv", gains.kv), ("qw", est["process_noise"]), ("dt", dt),
-                            ("r_var", model.params.quantum**2 / 12), ("friction_scale", 1.0),
-                            ("floor", est["probability_floor"]), ("memory", np.exp(-dt / est["likelihood_memory_s"])),
-                            ("forcing", 1.0), ("interpolate", 1.0 if k >= 3 else 0.0), ("best", -1.0),
-                            ("log_p", -np.log(k))):
+        fused = model.kernels.fresh(f"mmbc_step_k{k}", **bank_constants(
+            np.array(bank), est["probability_floor"], est["likelihood_memory_s"], dt, k >= 3),
+            **filter_constants(model, gains, est["process_noise"], dt, True), **initial_bank_state(k),
+            forcing=np.ones(1))
+        for port, value in (("kp", gains.kp), ("kv", gains.kv)):
             fused.inp[port][...] = value
+        zero = np.zeros(model.n)
+        sample = Sample(t=0.0, z=np.zeros(model.n), q=zero, qd=zero, tau=np.zeros(model.n), qdd_des=zero)
         i = [1]
 
-        def python_step(filt=filt, law=law, i=i) -> None:
+        def python_step(filt=filt, law=law, i=i, sample=sample, zero=zero) -> None:
             j = i[0] = i[0] % (n_samples - 1) + 1
-            a = filt.update(run.t[j], run.q[j] - run.q_des[j], run.q[j - 1], run.q[j - 1] * 0.0, run.tau[j - 1],
-                            run.q_des[j - 1] * 0.0)
-            law(run.q[j], run.q[j] * 0.0, run.q_des[j], run.q_des[j] * 0.0, run.q_des[j] * 0.0, a)
+            sample.t, sample.q, sample.tau = run.t[j], run.q[j - 1], run.tau[j - 1]
+            np.subtract(run.q[j], run.q_des[j], out=sample.z)
+            a = filt.update(sample)
+            law(run.q[j], zero, run.q_des[j], zero, zero, a)
 
         def fused_step(fused=fused, i=i) -> None:  # the sample's inputs copied in, one call, as a loop would
             j = i[0] = i[0] % (n_samples - 1) + 1
             f = fused.inp
             f["q_meas"][:] = run.q[j]
+            np.subtract(run.q[j], run.q_des[j], out=f["z"])
             f["q_prev"][:] = run.q[j - 1]
             f["tau_prev"][:] = run.tau[j - 1]
             f["q_des"][:] = run.q_des[j]
@@ -401,13 +404,15 @@ def run(what: str, as_json: Path | None) -> int:
         steps = step_figures(model)
         example = run_c_example(model)
         res["step_us"] = {"python": steps["python"][3], "fused_python": steps["fused_python"][3],
-                          "fused_c": c_ns["mmbc_step_k3"] / 1e3, "fused_c_in_loop": example["fused_step_ns"] / 1e3}
+                          "fused_c": c_ns["mmbc_step_k3"] / 1e3, "sample_c": c_ns["sample_mmbc_k3"] / 1e3,
+                          "sample_c_in_loop": example["sample_ns"] / 1e3}
         res["c_example"] = example
         s = res["step_us"]
         print("| one MMBC control step, K = 3 (controller + bank) | us |\n|---|---:|")
         print(f"| Python loop (kernels per filter) | {s['python']:.1f} |\n| fused kernel called from Python "
               f"| {s['fused_python']:.2f} |\n| fused kernel from C (bench driver) | {s['fused_c']:.2f} |\n"
-              f"| fused kernel inside the C closed-loop example | {s['fused_c_in_loop']:.2f} |")
+              f"| whole sample (sample_mmbc_k3: + measurement, saturation, plant) from C | {s['sample_c']:.2f} |\n"
+              f"| whole sample inside the C closed-loop example | {s['sample_c_in_loop']:.2f} |")
         print("\nC closed-loop example (figure 2, no torque noise): final a_hat "
               f"{example['payload_estimate_final']:.4f} kg, lock {example['lock_time_s']:.3f} s, "
               f"joint-2 RMS {example['rms_e2_deg']:.4f} deg\n")
