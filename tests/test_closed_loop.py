@@ -122,11 +122,12 @@ def test_fused_engine_equals_the_python_loop(model, overrides):
     fused = mmbc_casadi.simulate(sc, model=model, engine="fused")
     for name, a in python.runs.items():
         b = fused.runs[name]
-        np.testing.assert_allclose(b.payload_estimate, a.payload_estimate, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(b.error, a.error, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(b.tau, a.tau, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(b.payload_estimate, a.payload_estimate, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b.error, a.error, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b.tau, a.tau, rtol=0, atol=1e-12)
         assert a.saturated == b.saturated
-    np.testing.assert_allclose(fused.runs["mmbc"].probabilities, python.runs["mmbc"].probabilities, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fused.runs["mmbc"].probabilities, python.runs["mmbc"].probabilities, rtol=0,
+                               atol=1e-12)
 
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from importlib import metadata
 from pathlib import Path
 
 from mmbc_casadi.arm.params import ArmParams
@@ -28,6 +29,11 @@ def model_sources() -> list[Path]:
     return [p for folder in MODEL_FOLDERS for p in sorted((_PACKAGE / folder).glob("*.py"))]
 
 
+def casadi_version() -> str:
+    """The installed CasADi's version, read from its metadata (no import of CasADi itself)."""
+    return metadata.version("casadi")
+
+
 def c_basename(params: ArmParams) -> str:
     """Stem of the arm's generated files, e.g. ``mmbc_puma560``."""
     return f"mmbc_{params.name}"
@@ -35,10 +41,8 @@ def c_basename(params: ArmParams) -> str:
 
 def inputs_hash(params: ArmParams) -> str:
     """SHA-256 (hex) of everything that goes into the generated code (cheap: no symbolic build)."""
-    from casadi import __version__ as casadi_version
-
     h = hashlib.sha256()
-    h.update(f"casadi {casadi_version}\n".encode())
+    h.update(f"casadi {casadi_version()}\n".encode())
     h.update(json.dumps(CODEGEN_OPTIONS, sort_keys=True).encode())
     h.update(params.source_text.encode())
     for path in model_sources():

@@ -1,0 +1,78 @@
+"""The two engines share every formula: on random scenarios their time series agree to 1e-12."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import mmbc_casadi
+from mmbc_casadi.errors import SimulationError, ValidationError
+from mmbc_casadi.estimators import lookup
+
+SCENARIOS = 12
+
+
+def random_scenario(rng: np.random.Generator, params) -> dict:
+    """A feasible random scenario: a move in the workspace, payloads 0-5 kg, a drop or pick-up or none."""
+    lim = np.degrees(params.joint_limits)
+    while True:
+        start, end = (rng.uniform(lim[:, 0] + 10, lim[:, 1] - 10) for _ in range(2))
+        mass = float(rng.uniform(0.0, 5.0))
+        change = rng.integers(3)  # 0 static, 1 drop, 2 pick-up
+        events = [] if change == 0 else [{"time_s": float(rng.uniform(0.2, 1.2)),
+                                          "mass_kg": float(rng.uniform(0.0, mass) if change == 1
+                                                           else rng.uniform(mass, 5.0))}]
+        k = int(rng.choice([3, 5]))
+        overrides = {
+            "trajectory.start_deg": start.tolist(), "trajectory.end_deg": end.tolist(),
+            "trajectory.duration_s": float(rng.uniform(1.0, 1.5)), "simulation.duration_s": 1.5,
+            "simulation.seed": int(rng.integers(1000)), "simulation.friction": bool(rng.integers(2)),
+            "payload.mass_kg": mass, "payload.events": events,
+            "controller.initial_estimate_kg": float(rng.uniform(0.0, 5.0)),
+            "controller.fixed_estimate_kg": float(rng.uniform(0.0, 5.0)),
+            "estimator.bank_kg": np.linspace(0.0, 5.0, k).tolist(),
+            "estimator.estimate": str(rng.choice(["interpolated", "mean"])),
+            "estimator.forcing": bool(rng.random() < 0.8),
+        }
+        try:
+            sc = mmbc_casadi.load_scenario(overrides=overrides)
+            return sc, mmbc_casadi.simulate(sc, engine="python")
+        except (ValidationError, SimulationError):  # infeasible or unstable draw: draw again
+            continue
+
+
+@pytest.mark.parametrize("index", range(SCENARIOS))
+def test_engines_agree_on_random_scenarios(model, params, index):
+    rng = np.random.default_rng(1000 + index)
+    sc, python = random_scenario(rng, params)
+    fused = mmbc_casadi.simulate(sc, model=model, engine="fused")
+    for name, a in python.runs.items():
+        b = fused.runs[name]
+        for series in ("q", "tau", "payload_estimate", "probabilities", "offset_estimate"):
+            x, y = getattr(a, series), getattr(b, series)
+            assert (x is None) == (y is None), (name, series)
+            if x is not None:
+                np.testing.assert_allclose(y, x, rtol=0, atol=1e-12, err_msg=f"{name}.{series}")
+        assert a.saturated == b.saturated
+
+
+@pytest.mark.parametrize("engine", ["python", "fused"])
+def test_a_nan_measurement_stops_the_run(model, engine, monkeypatch):
+    """A NaN reaches the encoders; both engines stop naming the time, rather than returning an estimate."""
+    from mmbc_casadi.loop import closed_loop
+
+    def nan_noise(rng, steps, n, strength, dt):
+        noise = np.zeros((steps, n))
+        noise[0, 1] = math.nan  # the first period's torque: the state, then the reading, go NaN
+        return noise
+
+    monkeypatch.setattr(closed_loop, "draw_torque_noise", nan_noise)
+    with pytest.raises(SimulationError, match=r"t = 0\.0070 s.*non-finite likelihood"):
+        mmbc_casadi.simulate(model=model, engine=engine, controller__controllers=["mmbc"])
+
+
+def test_unknown_controller_is_named():
+    with pytest.raises(ValidationError, match=r"controller\.controllers: unknown controller 'mmcb' \(did you mean"):
+        lookup("mmcb")
