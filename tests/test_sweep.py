@@ -14,8 +14,11 @@ from pathlib import Path
 
 import pytest
 
+from mmbc_casadi import cli
 from mmbc_casadi.config import sweep
+from mmbc_casadi.config.scenario import load_scenario
 from mmbc_casadi.errors import ValidationError
+from mmbc_casadi.loop.closed_loop import simulate
 from mmbc_casadi.studies.reproduce import scenario_file
 
 SWEEP = {
@@ -152,3 +155,112 @@ def test_cli_bad_sweep_exits_2_and_writes_nothing(tmp_path):
                          capture_output=True, text=True, cwd=tempfile.gettempdir(), timeout=120)
     assert res.returncode == 2 and "estimator.bank_kg" in res.stderr and "Traceback" not in res.stderr
     assert not out.exists()
+
+
+# --- an axis over the seed, repeated values, ranges of numbers only ---------------------------
+
+SHORT = SWEEP["base"]
+
+
+def test_an_axis_over_the_seed_runs_each_seed(tmp_path):
+    _, cases = sweep.load_sweep({"base": SHORT, "axes": {"simulation.seed": [0, 5, 9]}})
+    assert [c.labels for c in cases] == [{"seed": 0}, {"seed": 5}, {"seed": 9}]
+    assert [c.scenario["simulation"]["seed"] for c in cases] == [0, 5, 9]
+    assert len({c.id for c in cases}) == 3
+    assert sweep.run_sweep(cases, tmp_path, None, progress=False)["done"] == 3
+    got = {c.id: m for c, m in sweep.load_results(tmp_path, cases)}
+    for case in cases:
+        m = got[case.id]
+        assert m["scenario"]["simulation"]["seed"] == case.labels["seed"] == m["case"]["labels"]["seed"]
+    direct = simulate(load_scenario(SHORT, overrides={"simulation.seed": 5}))
+    assert json.loads(json.dumps(direct.metrics()["controllers"])) == got[cases[1].id]["controllers"]
+    assert got[cases[0].id]["controllers"] != got[cases[1].id]["controllers"]
+
+
+def test_a_seed_range_gives_integer_seeds():
+    _, cases = sweep.load_sweep({"axes": {"simulation.seed": {"start": 3, "stop": 7, "step": 2},
+                                          "payload.mass_kg": [1.0, 2.0]}})
+    assert [c.labels["seed"] for c in cases] == [3, 3, 5, 5, 7, 7]
+    assert all(isinstance(c.labels["seed"], int) for c in cases)
+    assert list(cases[0].labels) == ["payload.mass_kg", "seed"]
+
+
+@pytest.mark.parametrize(("spec", "seeds"), [
+    ({"seeds": 3, "axes": {"simulation.seed": [0, 1]}}, None),
+    ({"axes": {"simulation.seed": [0, 1]}}, 2),  # the --seeds override
+    ({"seeds": 2, "axes": {"simulation": [{"seed": 4}, {"seed": 8}]}}, None),
+])
+def test_seeds_and_an_axis_over_the_seed_are_refused(spec, seeds):
+    with pytest.raises(ValidationError) as err:
+        sweep.load_sweep(spec, seeds=seeds)
+    assert err.value.field == "seeds"
+    assert "give either seeds = N or an axis over simulation.seed, not both" in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_seeds_1_with_an_axis_over_the_seed_is_accepted():
+    _, cases = sweep.load_sweep({"seeds": 1, "axes": {"simulation.seed": [2, 4]}})
+    assert [c.scenario["simulation"]["seed"] for c in cases] == [2, 4]
+
+
+@pytest.mark.parametrize(("axes", "field", "needle"), [
+    ({"payload.mass_kg": [1.0, 1.0, 1.0]}, "axes.payload.mass_kg", "the value 1.0 is repeated"),
+    ({"payload.mass_kg": [1, 1.0]}, "axes.payload.mass_kg", "the values 1 and 1.0"),
+    ({"payload.mass_kg": [0.5, 2.0], "simulation.seed": [3, 3]}, "axes.simulation.seed", "the value 3 is repeated"),
+    ({"estimator.bank_kg": [[0, 2.5, 5], [0.0, 2.5, 5.0]]}, "axes.estimator.bank_kg",
+     "[0, 2.5, 5] and [0.0, 2.5, 5.0]"),
+    ({"trajectory": [{"duration_s": 1.5}, {"duration_s": 1.5, "profile": "quintic"}]}, "axes.trajectory",
+     "give the same scenario"),
+])
+def test_repeated_axis_values_are_refused(axes, field, needle):
+    with pytest.raises(ValidationError) as err:
+        sweep.load_sweep({"axes": axes})
+    assert err.value.field == field, str(err.value)
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_overlapping_axes_are_refused():
+    with pytest.raises(ValidationError) as err:
+        sweep.load_sweep({"axes": {"trajectory": [{"duration_s": 1.0}], "trajectory.duration_s": [1.2]}})
+    assert err.value.field == "axes.trajectory.duration_s"
+
+
+@pytest.mark.parametrize(("rng", "field"), [
+    ({"start": "0", "stop": "1", "step": "0.5"}, "axes.payload.mass_kg.start"),
+    ({"start": 0.0, "stop": "1", "step": 0.5}, "axes.payload.mass_kg.stop"),
+    ({"start": 0.0, "stop": 1.0, "step": True}, "axes.payload.mass_kg.step"),
+])
+def test_ranges_of_strings_are_refused(rng, field):
+    with pytest.raises(ValidationError) as err:
+        sweep.load_sweep({"axes": {"payload.mass_kg": rng}})
+    assert err.value.field == field and "expected a number" in str(err.value)
+
+
+CLI_REFUSED = [
+    ('seeds = 3\n[axes]\n"simulation.seed" = [0, 5, 9]\n', "seeds: give either seeds = N or an axis over "
+     "simulation.seed, not both"),
+    ('[axes]\n"payload.mass_kg" = [1.0, 1.0, 1.0]\n', "axes.payload.mass_kg: the value 1.0 is repeated"),
+    ('[axes]\n"payload.mass_kg" = [1, 1.0]\n', "axes.payload.mass_kg: the values 1 and 1.0"),
+    ('[axes]\n"payload.mass_kg" = {start = "0", stop = "1", step = "0.5"}\n', "axes.payload.mass_kg.start"),
+]
+
+
+@pytest.mark.parametrize(("content", "needle"), CLI_REFUSED)
+def test_cli_refuses_seed_conflicts_repeats_and_string_ranges(content, needle, tmp_path, capsys):
+    spec = tmp_path / "bad.toml"
+    spec.write_text(content)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(spec), "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"mmbc: error: {needle}"), err
+    assert not out.exists()
+
+
+def test_cli_seed_conflict_in_a_subprocess(tmp_path):
+    spec = tmp_path / "bad.toml"
+    spec.write_text(CLI_REFUSED[0][0])
+    out = tmp_path / "out"
+    res = subprocess.run([sys.executable, "-m", "mmbc_casadi", "sweep", str(spec), "--out", str(out)],
+                         capture_output=True, text=True, cwd=tempfile.gettempdir(), timeout=120)
+    assert res.returncode == 2 and res.stderr.count("\n") == 1, res.stderr
+    assert res.stderr.startswith(f"mmbc: error: {CLI_REFUSED[0][1]}") and not out.exists()

@@ -3,9 +3,11 @@
 A sweep file (TOML) has ``base`` (a scenario file, relative to the sweep file) or an inline
 ``[base]`` table, ``seeds = N`` (each case runs with seeds s, s+1, ..., s+N-1, s the base
 scenario's seed), and ``[axes]``: scenario fields by dotted name, each a list of values or a
-range ``{start, stop, step}`` (stop included).  The cases are the cartesian product of the
-axes times the seeds; each has a stable id, a hash of its resolved scenario.  Every case is
-validated before anything runs, and an error names the field.
+range ``{start, stop, step}`` of numbers (stop included; integers if all three are).  The
+cases are the cartesian product of the axes times the seeds; each has a stable id, a hash of
+its resolved scenario.  An axis over ``simulation.seed`` gives each case its seed (then
+``seeds`` must be 1 or absent).  Every case is validated before anything runs, two cases may
+not resolve to the same scenario (a repeated axis value), and an error names the field.
 """
 
 from __future__ import annotations
@@ -24,12 +26,19 @@ from mmbc_casadi.errors import ValidationError, reject_unknown
 
 SWEEP_KEYS = ("base", "seeds", "axes", "description")
 MAX_CASES = 1_000_000
+SEED_FIELD = "simulation.seed"
 
 
 @dataclass(frozen=True)
 class Case:
+    """One case of a sweep: its id, its labels and its resolved scenario.
+
+    ``labels`` maps each axis name to the case's value, and ``"seed"`` to its noise seed (an
+    axis over ``simulation.seed`` is labelled ``"seed"`` only).
+    """
+
     id: str
-    labels: dict[str, Any]  # axis name -> value, and "seed"
+    labels: dict[str, Any]
     scenario: dict[str, Any]
 
 
@@ -38,18 +47,28 @@ def case_id(scenario: Mapping[str, Any]) -> str:
     return hashlib.sha256(json.dumps(scenario, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
 def _axis_values(name: str, spec: Any) -> list[Any]:
     field = f"axes.{name}"
     if isinstance(spec, Mapping):
         reject_unknown(field, spec, ("start", "stop", "step"))
-        try:
-            start, stop, step = (float(spec[k]) for k in ("start", "stop", "step"))
-        except KeyError as exc:
-            raise ValidationError(f"{field}.{exc.args[0]}", "missing (a range needs start, stop, step)") from None
-        except (TypeError, ValueError):
-            raise ValidationError(field, "start, stop and step must be numbers") from None
+        for key in ("start", "stop", "step"):
+            if key not in spec:
+                raise ValidationError(f"{field}.{key}", "missing (a range needs start, stop, step)")
+            if not _is_number(spec[key]):
+                raise ValidationError(f"{field}.{key}", f"expected a number, got {type(spec[key]).__name__} "
+                                      f"{spec[key]!r}")
+        start, stop, step = (spec[k] for k in ("start", "stop", "step"))
         if not all(math.isfinite(v) for v in (start, stop, step)) or step <= 0 or stop < start:
             raise ValidationError(field, f"need finite start <= stop and step > 0, got {dict(spec)}")
+        if all(isinstance(v, int) for v in (start, stop, step)):
+            count = (stop - start) // step + 1
+            if count > MAX_CASES:
+                raise ValidationError(field, f"{count} values is too many")
+            return [start + i * step for i in range(count)]
         count = math.floor((stop - start) / step + 1e-9) + 1
         if count > MAX_CASES:
             raise ValidationError(field, f"{count} values is too many")
@@ -59,11 +78,60 @@ def _axis_values(name: str, spec: Any) -> list[Any]:
     return list(spec)
 
 
+def _sets_seed(name: str, values: list[Any]) -> bool:
+    """Whether the axis ``name`` sets the noise seed (``simulation.seed``, or ``simulation`` tables with a seed)."""
+    return name == SEED_FIELD or (name == "simulation" and any(isinstance(v, Mapping) and "seed" in v
+                                                                for v in values))
+
+
+def _check_overlap(names: list[str]) -> None:
+    for a in names:
+        for b in names:
+            if b.startswith(a + "."):
+                raise ValidationError(f"axes.{b}", f"overlaps the axis {a!r} (both set {b}); give one of them")
+
+
+def _duplicate(names: list[str], first: tuple[dict, tuple], second: tuple[dict, tuple]) -> ValidationError:
+    """The error for two combinations of axis values that resolve to the same scenario."""
+    (la, ia), (lb, ib) = first, second
+    k = next(n for n, (i, j) in enumerate(zip(ia, ib)) if i != j)
+    axis, a, b = names[k], la[names[k]], lb[names[k]]
+    where = f"entries {ia[k] + 1} and {ib[k] + 1}"
+    if json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True):
+        what = f"the value {json.dumps(a, sort_keys=True)} is repeated ({where})"
+    else:
+        what = f"the values {json.dumps(a, sort_keys=True)} and {json.dumps(b, sort_keys=True)} ({where}) give the " \
+               "same scenario"
+    return ValidationError(f"axes.{axis}", f"{what}: the sweep would run the same case twice; give each value once")
+
+
 def load_sweep(source: str | Path | Mapping[str, Any], seeds: int | None = None,
                quick: bool = False) -> tuple[dict[str, Any], list[Case]]:
-    """Read a sweep; return (its base scenario, its cases).  ``seeds`` overrides the file's.
+    """Read and validate a sweep file: its base scenario and every case, before anything runs.
 
-    ``quick`` keeps one seed and the first and last value of each axis (smoke tests).
+    Parameters
+    ----------
+    source : str, Path or mapping
+        A sweep TOML file, or its content as a dict (``base`` is then relative to the
+        current folder).
+    seeds : int, optional
+        Overrides the file's ``seeds``.
+    quick : bool
+        Keep one seed and the first and last value of each axis (smoke tests).
+
+    Returns
+    -------
+    base : dict
+        The resolved base scenario.
+    cases : list of Case
+        In sweep order: the cartesian product of the axes, each value times the seeds.
+
+    Raises
+    ------
+    ValidationError
+        Naming the field: an unknown key, a bad axis or range, a case that does not
+        validate, ``seeds > 1`` together with an axis over ``simulation.seed``, overlapping
+        axes, or two cases that resolve to the same scenario (a repeated value).
     """
     if isinstance(source, Mapping):
         raw, folder = dict(source), Path.cwd()
@@ -84,6 +152,12 @@ def load_sweep(source: str | Path | Mapping[str, Any], seeds: int | None = None,
     if not isinstance(axes_raw, Mapping):
         raise ValidationError("axes", "expected a table of field = values")
     axes = {name: _axis_values(name, spec) for name, spec in axes_raw.items()}
+    names = list(axes)
+    _check_overlap(names)
+    seed_axes = [k for k in names if _sets_seed(k, axes[k])]
+    if seed_axes and n_seeds != 1:
+        raise ValidationError("seeds", f"give either seeds = N or an axis over {SEED_FIELD}, not both (seeds = "
+                              f"{n_seeds} and the axis {seed_axes[0]!r})")
     if quick:
         n_seeds = 1
         axes = {k: [v[i] for i in sorted({0, len(v) - 1})] for k, v in axes.items()}
@@ -91,20 +165,26 @@ def load_sweep(source: str | Path | Mapping[str, Any], seeds: int | None = None,
     if total > MAX_CASES:
         raise ValidationError("axes", f"{total} cases is more than {MAX_CASES}")
     cases = []
-    names = list(axes)
-    for combo in itertools.product(*(axes[k] for k in names)):
-        labels = dict(zip(names, combo))
+    seen: dict[str, tuple[dict, tuple]] = {}
+    for index in itertools.product(*(range(len(axes[k])) for k in names)):
+        labels = {k: axes[k][i] for k, i in zip(names, index)}
         try:
             scenario = set_dotted(base, labels)
         except ValidationError as exc:
             raise ValidationError(f"axes.{exc.field}", str(exc).split(": ", 1)[1]) from None
         for s in range(n_seeds):
-            seeded = set_dotted(scenario, {"simulation.seed": base["simulation"]["seed"] + s})
+            # the seed is the axis' (or the base's) unless the file asks for several seeds per case
+            seeded = scenario if n_seeds == 1 else set_dotted(scenario, {SEED_FIELD: base["simulation"]["seed"] + s})
             try:
                 resolved = load_scenario(seeded)
             except ValidationError as exc:
                 raise ValidationError(exc.field, f"{str(exc).split(': ', 1)[1]} (in the case {labels})") from None
-            cases.append(Case(case_id(resolved), {**labels, "seed": resolved["simulation"]["seed"]}, resolved))
+            cid = case_id(resolved)
+            if cid in seen:
+                raise _duplicate(names, seen[cid], (labels, index))
+            seen[cid] = (labels, index)
+            shown = {k: v for k, v in labels.items() if k != SEED_FIELD}
+            cases.append(Case(cid, {**shown, "seed": resolved["simulation"]["seed"]}, resolved))
     return base, cases
 
 
