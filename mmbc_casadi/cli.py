@@ -74,8 +74,9 @@ def _sweep(args: argparse.Namespace) -> int:
     import os
     import time
 
-    from mmbc_casadi.config.sweep import load_results, load_sweep, run_sweep, summary, write_summary
+    from mmbc_casadi.config.sweep import load_sweep
     from mmbc_casadi.studies import figures
+    from mmbc_casadi.studies.sweeps import load_results, run_sweep, summary, write_summary
 
     _, cases = load_sweep(args.sweep, seeds=args.seeds)  # every case validated before anything runs
     axes = [k for k in cases[0].labels if k != "seed"] + ["seed"]

@@ -1,4 +1,5 @@
-"""Sweeps: expansion, executors (serial, process pool, Dask), resume, failures, bad files."""
+"""Sweeps: expansion (config.sweep), executors (serial, process pool, Dask), resume, failures, bad files
+(studies.sweeps)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from mmbc_casadi.config import sweep
 from mmbc_casadi.config.scenario import load_scenario
 from mmbc_casadi.errors import ValidationError
 from mmbc_casadi.loop.closed_loop import simulate
+from mmbc_casadi.studies import sweeps
 from mmbc_casadi.studies.reproduce import scenario_file
 
 SWEEP = {
@@ -29,7 +31,7 @@ SWEEP = {
 
 
 def metrics_of(out: Path, cases) -> dict[str, dict]:
-    return {c.id: m["controllers"] for c, m in sweep.load_results(out, cases)}
+    return {c.id: m["controllers"] for c, m in sweeps.load_results(out, cases)}
 
 
 def test_expansion_and_stable_ids():
@@ -51,7 +53,7 @@ def test_shipped_fig3_sweep():
 def serial(tmp_path_factory):
     out = tmp_path_factory.mktemp("serial")
     _, cases = sweep.load_sweep(SWEEP)
-    res = sweep.run_sweep(cases, out, None, progress=False)
+    res = sweeps.run_sweep(cases, out, None, progress=False)
     assert res == {"done": len(cases), "skipped": 0, "failed": {}}
     return cases, metrics_of(out, cases)
 
@@ -59,7 +61,7 @@ def serial(tmp_path_factory):
 def test_process_pool_equals_serial(serial, tmp_path):
     cases, expect = serial
     with ProcessPoolExecutor(max_workers=2) as pool:
-        sweep.run_sweep(cases, tmp_path, pool, progress=False)
+        sweeps.run_sweep(cases, tmp_path, pool, progress=False)
     assert metrics_of(tmp_path, cases) == expect
 
 
@@ -68,13 +70,13 @@ def test_dask_local_cluster_equals_serial(serial, tmp_path):
     cases, expect = serial
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as lc, \
             distributed.Client(lc) as client:
-        sweep.run_sweep(cases, tmp_path, client.get_executor(), progress=False)
+        sweeps.run_sweep(cases, tmp_path, client.get_executor(), progress=False)
     assert metrics_of(tmp_path, cases) == expect
 
 
 def test_interrupted_sweep_resumes_without_loss_or_duplicates(serial, tmp_path, monkeypatch):
     cases, expect = serial
-    real = sweep._run_and_write
+    real = sweeps._run_and_write
     calls = []
 
     def flaky(case, out, timeseries):
@@ -83,12 +85,12 @@ def test_interrupted_sweep_resumes_without_loss_or_duplicates(serial, tmp_path, 
         calls.append(case.id)
         return real(case, out, timeseries)
 
-    monkeypatch.setattr(sweep, "_run_and_write", flaky)
+    monkeypatch.setattr(sweeps, "_run_and_write", flaky)
     with pytest.raises(KeyboardInterrupt):
-        sweep.run_sweep(cases, tmp_path, None, progress=False)
-    assert len(sweep.load_results(tmp_path, cases)) == 3
-    monkeypatch.setattr(sweep, "_run_and_write", real)
-    res = sweep.run_sweep(cases, tmp_path, None, progress=False)
+        sweeps.run_sweep(cases, tmp_path, None, progress=False)
+    assert len(sweeps.load_results(tmp_path, cases)) == 3
+    monkeypatch.setattr(sweeps, "_run_and_write", real)
+    res = sweeps.run_sweep(cases, tmp_path, None, progress=False)
     assert res["skipped"] == 3 and res["done"] == len(cases) - 3
     assert metrics_of(tmp_path, cases) == expect
     assert sorted(p.name for p in (tmp_path / "cases").iterdir()) == sorted(c.id for c in cases)
@@ -111,7 +113,7 @@ def test_terminated_process_resumes(tmp_path):
     res = subprocess.run(cmd, cwd=tempfile.gettempdir(), capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     _, cases = sweep.load_sweep(spec)
-    assert len(sweep.load_results(out, cases)) == len(cases) == 8
+    assert len(sweeps.load_results(out, cases)) == len(cases) == 8
     assert not list(out.rglob("*.tmp"))
     assert f"{len(cases) - partial} run, {partial} already done" in res.stdout or partial == len(cases)
 
@@ -119,7 +121,7 @@ def test_terminated_process_resumes(tmp_path):
 def test_a_failing_case_is_recorded_and_counted(tmp_path):
     spec = {"base": {}, "axes": {"simulation.sample_rate_hz": [142.0, 5.0]}}  # 5 Hz diverges at run time
     _, cases = sweep.load_sweep(spec)
-    res = sweep.run_sweep(cases, tmp_path, None, progress=False)
+    res = sweeps.run_sweep(cases, tmp_path, None, progress=False)
     assert res["done"] == 1 and len(res["failed"]) == 1
     err = json.loads(next(tmp_path.glob("cases/*/error.json")).read_text())
     assert "diverged" in err["error"] and err["labels"]["simulation.sample_rate_hz"] == 5.0
@@ -167,8 +169,8 @@ def test_an_axis_over_the_seed_runs_each_seed(tmp_path):
     assert [c.labels for c in cases] == [{"seed": 0}, {"seed": 5}, {"seed": 9}]
     assert [c.scenario["simulation"]["seed"] for c in cases] == [0, 5, 9]
     assert len({c.id for c in cases}) == 3
-    assert sweep.run_sweep(cases, tmp_path, None, progress=False)["done"] == 3
-    got = {c.id: m for c, m in sweep.load_results(tmp_path, cases)}
+    assert sweeps.run_sweep(cases, tmp_path, None, progress=False)["done"] == 3
+    got = {c.id: m for c, m in sweeps.load_results(tmp_path, cases)}
     for case in cases:
         m = got[case.id]
         assert m["scenario"]["simulation"]["seed"] == case.labels["seed"] == m["case"]["labels"]["seed"]
@@ -264,3 +266,10 @@ def test_cli_seed_conflict_in_a_subprocess(tmp_path):
                          capture_output=True, text=True, cwd=tempfile.gettempdir(), timeout=120)
     assert res.returncode == 2 and res.stderr.count("\n") == 1, res.stderr
     assert res.stderr.startswith(f"mmbc: error: {CLI_REFUSED[0][1]}") and not out.exists()
+
+
+def test_loading_sweep_files_imports_nothing_of_the_loop_or_the_studies():
+    code = ("import sys, mmbc_casadi.config.sweep as s; s.load_sweep({'axes': {'payload.mass_kg': [1.0, 2.0]}}); "
+            "print(sorted(m for m in sys.modules if m.startswith(('mmbc_casadi.loop', 'mmbc_casadi.studies'))))")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert res.stdout.strip() == "[]"

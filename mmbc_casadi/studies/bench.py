@@ -277,7 +277,8 @@ def sweep_figures(cases_count: int = 64) -> dict:
     """Sweep throughput (cases/s): in-process, process pool and Dask on 1 and 2 workers, startup included."""
     from concurrent.futures import ProcessPoolExecutor
 
-    from mmbc_casadi.config.sweep import load_sweep, run_sweep
+    from mmbc_casadi.config.sweep import load_sweep
+    from mmbc_casadi.studies.sweeps import run_sweep
 
     spec = {"base": str(scenario_file("fig2.toml")), "seeds": cases_count // 4,
             "axes": {"payload.mass_kg": [0.9, 1.9, 2.9, 3.9]}}

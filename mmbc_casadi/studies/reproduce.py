@@ -17,12 +17,13 @@ import numpy as np
 from tqdm import tqdm
 
 from mmbc_casadi.config.scenario import load_scenario, set_dotted
-from mmbc_casadi.config.sweep import CASES_DIR, Case, case_folder, load_sweep, run_sweep
+from mmbc_casadi.config.sweep import Case, load_sweep
 from mmbc_casadi.errors import SimulationError
 from mmbc_casadi.files import write_atomic
 from mmbc_casadi.loop.closed_loop import LOCK_TOLERANCE_KG, Result, simulate
 from mmbc_casadi.model import Model, load_model
 from mmbc_casadi.studies import figures
+from mmbc_casadi.studies.sweeps import CASES_DIR, case_folder, run_sweep
 
 STUDIES = ("fig2", "fig3", "fig4", "trajectories", "estimators", "compare", "future")
 

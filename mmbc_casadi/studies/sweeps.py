@@ -1,0 +1,251 @@
+"""Running sweeps: ``mmbc sweep``, resumable, on any executor; the summaries of their results.
+
+The cases come from :func:`mmbc_casadi.config.sweep.load_sweep`.  Each case writes
+``OUT/cases/<id>/metrics.json`` (and ``timeseries.csv`` when asked) through a temporary file
+and a rename as it finishes, ``metrics.json`` last, so its presence marks the case done and a
+killed sweep resumes with nothing lost or duplicated.  A case that raises writes
+``error.json`` instead and the sweep goes on.  ``OUT/index.json`` lists the cases.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from concurrent.futures import Executor, as_completed
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from mmbc_casadi.config.sweep import Case
+from mmbc_casadi.files import write_atomic
+from mmbc_casadi.loop.closed_loop import simulate
+from mmbc_casadi.model import load_model
+
+CASES_DIR = "cases"
+
+
+def case_folder(out: str | Path, case: Case) -> Path:
+    """The folder of ``case``'s files in the sweep folder ``out``: ``out/cases/<id>``."""
+    return Path(out) / CASES_DIR / case.id
+
+
+def run_case(case: Case, timeseries: bool = False) -> dict[str, Any]:
+    """Simulate one case in this process (kernels loaded once per process).
+
+    Parameters
+    ----------
+    case : Case
+        The case to run.
+    timeseries : bool
+        Also return the run's ``timeseries.csv`` text.
+
+    Returns
+    -------
+    dict
+        ``{"metrics": the Result's metrics with "case": {"id", "labels"}, "timeseries": str or None}``.
+    """
+    model = load_model(case.scenario["model"])
+    result = simulate(case.scenario, model=model)
+    metrics = result.metrics()
+    metrics["case"] = {"id": case.id, "labels": case.labels}
+    return {"metrics": metrics, "timeseries": result.timeseries_csv() if timeseries else None}
+
+
+def _run_and_write(case: Case, out: str, timeseries: bool) -> tuple[str, str | None]:
+    """Worker entry point: simulate ``case`` and write its files atomically; (id, error or None)."""
+    folder = case_folder(out, case)
+    try:
+        res = run_case(case, timeseries)
+    except Exception as exc:  # recorded, and the sweep goes on
+        msg = f"{type(exc).__name__}: {exc}"
+        write_atomic(folder / "error.json", (json.dumps({"id": case.id, "labels": case.labels, "error": msg},
+                                                        indent=2) + "\n").encode())
+        return case.id, msg
+    if res["timeseries"] is not None:
+        write_atomic(folder / "timeseries.csv", res["timeseries"].encode())
+    # metrics.json last: its presence marks the case done
+    write_atomic(folder / "metrics.json", (json.dumps(res["metrics"], indent=2) + "\n").encode())
+    (folder / "error.json").unlink(missing_ok=True)
+    return case.id, None
+
+
+def is_done(out: str | Path, case: Case) -> bool:
+    """Whether ``case`` has finished in the sweep folder ``out`` (its ``metrics.json`` exists)."""
+    return (case_folder(out, case) / "metrics.json").is_file()
+
+
+def run_sweep(cases: list[Case], out: str | Path, executor: Executor | None = None, progress: bool = True,
+              timeseries: bool = False) -> dict[str, Any]:
+    """Run every case not done yet in ``out``.
+
+    Each case's files are written as it finishes (temporary file + rename), so a killed
+    sweep resumes where it stopped, with nothing lost and nothing duplicated.
+
+    Parameters
+    ----------
+    cases : list of Case
+        From :func:`mmbc_casadi.config.sweep.load_sweep`.
+    out : str or Path
+        The sweep folder; rerun with the same one to resume.
+    executor : concurrent.futures.Executor, optional
+        A process pool, a Dask client's executor, ...; None runs the cases here, one after
+        another.
+    progress : bool
+        Show a progress bar.
+    timeseries : bool
+        Also write each case's ``timeseries.csv``.
+
+    Returns
+    -------
+    dict
+        ``{"done": cases run now, "skipped": cases already done, "failed": {id: error}}``.
+        The metrics are in the files: :func:`load_results`.
+    """
+    out = Path(out)
+    todo = [c for c in cases if not is_done(out, c)]
+    failed: dict[str, str] = {}
+    bar = tqdm(total=len(cases), initial=len(cases) - len(todo), desc="cases", unit="case", disable=not progress,
+               smoothing=0.1)
+    write_atomic(out / "index.json", (json.dumps([{"id": c.id, **_plain(c.labels)} for c in cases], indent=2)
+                                      + "\n").encode())
+    try:
+        if executor is None:
+            for case in todo:
+                _, err = _run_and_write(case, str(out), timeseries)
+                if err:
+                    failed[case.id] = err
+                bar.update()
+        else:
+            futures = [executor.submit(_run_and_write, c, str(out), timeseries) for c in todo]
+            for fut in as_completed(futures):
+                cid, err = fut.result()
+                if err:
+                    failed[cid] = err
+                bar.update()
+    finally:
+        bar.close()
+    return {"done": len(todo) - len(failed), "skipped": len(cases) - len(todo), "failed": failed}
+
+
+def _plain(labels: dict[str, Any]) -> dict[str, Any]:
+    """Labels for tables: a table-valued axis (e.g. a whole trajectory) becomes its index-free JSON text."""
+    return {k: (json.dumps(v, sort_keys=True) if isinstance(v, (dict, list)) else v) for k, v in labels.items()}
+
+
+def load_results(out: str | Path, cases: list[Case]) -> list[tuple[Case, dict]]:
+    """The metrics of every finished case, read from its ``metrics.json``.
+
+    Parameters
+    ----------
+    out : str or Path
+        The sweep folder.
+    cases : list of Case
+        The sweep's cases.
+
+    Returns
+    -------
+    list of (Case, dict)
+        In sweep order; a case not finished (not run, or failed) is left out.
+    """
+    res = []
+    for c in cases:
+        path = case_folder(out, c) / "metrics.json"
+        if path.is_file():
+            res.append((c, json.loads(path.read_text())))
+    return res
+
+
+def summary(results: list[tuple[Case, dict]], axes: list[str], joint: int = 1) -> list[dict[str, Any]]:
+    """Per axis value: mean and sigma of each controller's RMS error of ``joint``, MMBC lock time and recovery.
+
+    recovery = (SMBC RMS - MMBC RMS) / (SMBC RMS - informed RMS): the share of the payload
+    error that MMBC removes (1 = as good as the informed SMBC), where all three ran.
+
+    Parameters
+    ----------
+    results : list of (Case, dict)
+        From :func:`load_results`.
+    axes : list of str
+        Label names to group by (axis names and ``"seed"``).
+    joint : int
+        0-based joint index (1: joint 2, the paper's figures).
+
+    Returns
+    -------
+    list of dict
+        One row per (axis, value); the columns of :data:`SUMMARY_COLUMNS` that apply.
+    """
+    rows = []
+    for axis in axes:
+        values: dict[str, list] = {}
+        for case, m in results:
+            values.setdefault(json.dumps(case.labels[axis], sort_keys=True), []).append(m)
+        for value, ms in values.items():
+            row: dict[str, Any] = {"axis": axis, "value": json.loads(value), "cases": len(ms)}
+            ctrl: dict[str, list[float]] = {}
+            for m in ms:
+                for name, c in m["controllers"].items():
+                    ctrl.setdefault(name, []).append(c["joints"][joint]["rms_error_deg"])
+            for name, v in ctrl.items():
+                row[f"{name}_rms_mean_deg"] = float(np.mean(v))
+                row[f"{name}_rms_std_deg"] = float(np.std(v))
+            locks = [m["controllers"]["mmbc"]["payload_estimate_kg"]["lock_time_s"] for m in ms
+                     if "mmbc" in m["controllers"]]
+            if locks:
+                got = [x for x in locks if x is not None]
+                row["mmbc_lock_time_mean_s"] = float(np.mean(got)) if got else None
+                row["mmbc_never_locked"] = len(locks) - len(got)
+            rec = [(m["controllers"]["smbc"]["joints"][joint]["rms_error_deg"]
+                    - m["controllers"]["mmbc"]["joints"][joint]["rms_error_deg"])
+                   / max(m["controllers"]["smbc"]["joints"][joint]["rms_error_deg"]
+                         - m["controllers"]["smbc-informed"]["joints"][joint]["rms_error_deg"], 1e-12)
+                   for m in ms if {"mmbc", "smbc", "smbc-informed"} <= set(m["controllers"])]
+            if rec:
+                row["recovery_mean"] = float(np.mean(rec))
+            rows.append(row)
+    return rows
+
+
+SUMMARY_COLUMNS = ("axis", "value", "cases", "mmbc_rms_mean_deg", "mmbc_rms_std_deg", "smbc-informed_rms_mean_deg",
+                   "smbc-informed_rms_std_deg", "smbc_rms_mean_deg", "smbc_rms_std_deg", "mmbc_lock_time_mean_s",
+                   "mmbc_never_locked", "recovery_mean")
+
+
+def write_summary(out: str | Path, rows: list[dict[str, Any]]) -> list[Path]:
+    """Write ``summary.csv`` and ``summary.md`` of :func:`summary` rows (atomic writes).
+
+    Parameters
+    ----------
+    out : str or Path
+        The sweep folder.
+    rows : list of dict
+        From :func:`summary`.
+
+    Returns
+    -------
+    list of Path
+        The two files written.
+    """
+    cols = [c for c in SUMMARY_COLUMNS if any(c in r for r in rows)]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+
+    def cell(v: Any) -> str:
+        if v is None:
+            return ""
+        if isinstance(v, float):
+            return f"{v:.6g}"
+        return json.dumps(v) if isinstance(v, (dict, list)) else str(v)
+
+    for r in rows:
+        w.writerow([cell(r.get(c)) for c in cols])
+    md = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    md += ["| " + " | ".join(cell(r.get(c)).replace("|", "/") for c in cols) + " |" for r in rows]
+    paths = [Path(out) / "summary.csv", Path(out) / "summary.md"]
+    write_atomic(paths[0], buf.getvalue().encode())
+    write_atomic(paths[1], ("\n".join(md) + "\n").encode())
+    return paths
