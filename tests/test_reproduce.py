@@ -45,3 +45,28 @@ def test_reproduce_quick_writes_every_study(tmp_path):
             assert _finite(m["controllers"])
             for c in m["controllers"].values():
                 assert {"rms_error_deg", "peak_abs_error_deg", "final_error_deg"} <= set(c["joints"][1])
+
+
+def test_fig3_tables_are_the_cases_metrics_and_its_figure_their_time_series(tmp_path):
+    import numpy as np
+
+    from mmbc_casadi.config.sweep import load_sweep
+    from mmbc_casadi.model import load_model
+    from mmbc_casadi.studies import reproduce, sweeps
+
+    out = tmp_path / "fig3"
+    study = reproduce.fig3(out, load_model("puma560"), seeds=1, quick=True, progress=False)
+    _, cases = load_sweep(reproduce.scenario_file("fig3.toml"), seeds=1, quick=True)
+    done = sweeps.load_results(out, cases)
+    assert len(done) == len(cases) == 2
+    for case, m in done:  # each row: that payload's metrics.json, as written by the sweep
+        p = case.labels["payload.mass_kg"]
+        row = f"| {p:g} | " + " | ".join(f"{m['controllers'][c]['joints'][1]['rms_error_deg']:.4f} / "
+                                         f"{m['controllers'][c]['joints'][1]['peak_abs_error_deg']:.4f}"
+                                         for c in ("mmbc", "smbc-informed", "smbc"))
+        assert row in study.table
+        ts = sweeps.read_timeseries(sweeps.case_folder(out, case) / sweeps.TIMESERIES_CSV)
+        e = ts["mmbc"]["e2_deg"]
+        assert abs(np.sqrt(np.mean(e**2)) - m["controllers"]["mmbc"]["joints"][1]["rms_error_deg"]) < 1e-8
+    samples = len(sweeps.read_timeseries(sweeps.case_folder(out, cases[0]) / sweeps.TIMESERIES_CSV)["mmbc"]["t_s"])
+    assert f"of the {samples} samples" in study.claims[0].measured

@@ -13,6 +13,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mmbc_casadi import cli
@@ -273,3 +274,34 @@ def test_loading_sweep_files_imports_nothing_of_the_loop_or_the_studies():
             "print(sorted(m for m in sys.modules if m.startswith(('mmbc_casadi.loop', 'mmbc_casadi.studies'))))")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
     assert res.stdout.strip() == "[]"
+
+
+def test_load_results_gives_each_case_its_metrics_as_run(serial, tmp_path):
+    cases, expect = serial
+    sweeps.run_sweep(cases[:2], tmp_path, None, progress=False, timeseries=True)
+    got = sweeps.load_results(tmp_path, cases)
+    assert [c.id for c, _ in got] == [c.id for c in cases[:2]]  # in sweep order, the unfinished left out
+    assert got[1][1] == json.loads(json.dumps(sweeps.run_case(cases[1])["metrics"]))
+    assert {c.id: m["controllers"] for c, m in got} == {c.id: expect[c.id] for c in cases[:2]}
+
+
+def test_read_timeseries_reads_back_what_the_run_wrote(tmp_path):
+    scenario = load_scenario(SHORT)
+    result = simulate(scenario)
+    path = tmp_path / sweeps.TIMESERIES_CSV
+    path.write_text(result.timeseries_csv())
+    got = sweeps.read_timeseries(path)
+    assert list(got) == list(result.runs)
+    for name, run in result.runs.items():
+        cols = got[name]
+        assert np.allclose(cols["t_s"], run.t, rtol=0, atol=1e-6)
+        for j in range(3):
+            assert np.allclose(cols[f"e{j + 1}_deg"], np.degrees(run.error[:, j]), rtol=1e-8, atol=1e-12)
+            assert np.allclose(cols[f"q{j + 1}_deg"], np.degrees(run.q[:, j]), rtol=1e-8)
+        assert np.allclose(cols["payload_estimate_kg"], run.payload_estimate, rtol=1e-8, atol=1e-12)
+        k = len(scenario["estimator"]["bank_kg"])
+        probs = np.column_stack([cols[f"p{i + 1}"] for i in range(k)])
+        if run.probabilities is None:
+            assert np.isnan(probs).all()
+        else:
+            assert np.allclose(probs, run.probabilities, rtol=1e-5, atol=1e-6)

@@ -2,7 +2,10 @@
 
 Each study is built on shipped scenario or sweep files (``mmbc_casadi/scenarios``), writes
 ``DIR/<study>/`` (PNG and SVG figures, the JSON/CSV of every run, ``summary.md``) and
-returns the measured counterpart of each of the paper's claims.
+returns the measured counterpart of each of the paper's claims.  The tables are computed from
+metrics dicts (a :class:`Result`'s, or a sweep case's ``metrics.json`` through
+:func:`sweeps.load_results`); the figure-3 ensemble's time series are its cases'
+``timeseries.csv``, read by :func:`sweeps.read_timeseries`.
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from mmbc_casadi.files import write_atomic
 from mmbc_casadi.loop.closed_loop import LOCK_TOLERANCE_KG, Result, simulate
 from mmbc_casadi.model import Model, load_model
 from mmbc_casadi.studies import figures
-from mmbc_casadi.studies.sweeps import CASES_DIR, case_folder, run_sweep
+from mmbc_casadi.studies.sweeps import CASES_DIR, TIMESERIES_CSV, case_folder, load_results, read_timeseries, run_sweep
 
 STUDIES = ("fig2", "fig3", "fig4", "trajectories", "estimators", "compare", "future")
 
@@ -84,14 +87,14 @@ def _summary(out: Path, title: str, intro: str, table: str, claims: list[Claim])
     return path
 
 
-def _controller_table(results: list[Result]) -> str:
-    """Mean (over runs) RMS, peak and final error of every joint for each controller."""
-    names = list(results[0].runs)
+def _controller_table(metrics: list[dict]) -> str:
+    """Mean (over runs' metrics) RMS, peak and final error of every joint for each controller."""
+    names = list(metrics[0]["controllers"])
     lines = ["| controller | joint | RMS error (deg) | peak error (deg) | final error (deg) |", "|---|---|---|---|---|"]
     for name in names:
         for j in range(3):
-            vals = np.array([[r.metrics()["controllers"][name]["joints"][j][k] for k in
-                              ("rms_error_deg", "peak_abs_error_deg", "final_error_deg")] for r in results])
+            vals = np.array([[m["controllers"][name]["joints"][j][k] for k in
+                              ("rms_error_deg", "peak_abs_error_deg", "final_error_deg")] for m in metrics])
             mean = vals.mean(axis=0)
             lines.append(f"| {name} | {j + 1} | {mean[0]:.4f} | {mean[1]:.4f} | {mean[2]:+.4f} |")
     return "\n".join(lines)
@@ -136,52 +139,20 @@ def fig2(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> St
               f"MMBC / informed = {r_inf.mean():.2f} (worst {r_inf.max():.2f})",
               bool(np.all(r_smbc <= 0.3) and np.all(r_inf <= 1.5))),
     ]
-    table = _controller_table(results)
+    table = _controller_table(ms)
     files.append(_summary(out, "Figure 2: trajectory 1 with a 2.3 kg payload",
                           f"`mmbc reproduce fig2`: {n} seed(s) from {scenarios[0]['simulation']['seed']}; the figure "
                           "shows the first.  Errors e = q_d − q; means over seeds.", table, claims))
     return StudyOutput("fig2", table, claims, files)
 
 
-@dataclass
-class _StoredRun:
-    t: np.ndarray
-    error: np.ndarray  # rad
+def _ensemble(name: str, sweep_file: str, out: Path, seeds: int, quick: bool,
+              progress: bool) -> list[tuple[Case, dict]]:
+    """Run a shipped sweep file into ``out``; (case, its metrics.json) of every case, in sweep order.
 
-
-@dataclass
-class _Stored:
-    """A finished sweep case read back from its files, shaped like a :class:`Result` for the studies."""
-
-    _metrics: dict
-    runs: dict[str, _StoredRun]
-
-    @property
-    def scenario(self) -> dict:
-        return self._metrics["scenario"]
-
-    def metrics(self) -> dict:
-        return self._metrics
-
-
-def _read_case(folder: Path) -> _Stored:
-    import csv
-
-    metrics = json.loads((folder / "metrics.json").read_text())
-    cols: dict[str, list] = {}
-    with (folder / "timeseries.csv").open() as fh:
-        rows = list(csv.DictReader(fh))
-    for name in metrics["controllers"]:
-        mine = [r for r in rows if r["controller"] == name]
-        joints = sorted(k for k in mine[0] if k.startswith("e") and k.endswith("_deg"))
-        cols[name] = [np.array([float(r["t_s"]) for r in mine]),
-                      np.radians([[float(r[j]) for j in joints] for r in mine])]
-    return _Stored(metrics, {name: _StoredRun(*v) for name, v in cols.items()})
-
-
-def _ensemble(name: str, sweep_file: str, out: Path, model: Model, seeds: int, quick: bool,
-              progress: bool) -> list[tuple[Case, _Stored]]:
-    """Run a shipped sweep file through :func:`sweep.run_sweep` into ``out`` and read the cases back."""
+    Every case also writes its ``timeseries.csv`` (the study's per-run CSVs); a study that
+    needs the time series reads them with :func:`sweeps.read_timeseries`.
+    """
     import shutil
 
     _, cases = load_sweep(scenario_file(sweep_file), seeds=seeds, quick=quick)
@@ -190,14 +161,17 @@ def _ensemble(name: str, sweep_file: str, out: Path, model: Model, seeds: int, q
     if outcome["failed"]:
         raise SimulationError(f"{name}: {len(outcome['failed'])} case(s) failed, e.g. "
                               f"{next(iter(outcome['failed'].values()))}")
-    return [(c, _read_case(case_folder(out, c))) for c in cases]
+    return load_results(out, cases)
 
 
 def fig3(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
-    done = _ensemble("fig3", "fig3.toml", out, model, seeds, quick, progress)
-    t = done[0][1].runs["mmbc"].t
-    inf = np.array([figures.run_error_deg(r.runs["smbc-informed"], JOINT) for _, r in done])
-    mm = np.array([figures.run_error_deg(r.runs["mmbc"], JOINT) for _, r in done])
+    done = _ensemble("fig3", "fig3.toml", out, seeds, quick, progress)
+    # the figure and the sigma claim need the error time series: the ones the sweep wrote
+    series = [read_timeseries(case_folder(out, c) / TIMESERIES_CSV) for c, _ in done]
+    error = f"e{JOINT + 1}_deg"
+    t = series[0]["mmbc"]["t_s"]
+    inf = np.array([s["smbc-informed"][error] for s in series])
+    mm = np.array([s["mmbc"][error] for s in series])
     payloads = sorted({c.labels["payload.mass_kg"] for c, _ in done})
     n_seeds = len({c.labels["seed"] for c, _ in done})
     files = figures.ensemble_figure(t, inf, mm, f"Figure 3: trajectory 1 over the payload ensemble "
@@ -205,7 +179,7 @@ def fig3(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> St
     lines = ["| payload (kg) | " + " | ".join(f"{c} RMS / peak (deg)" for c in ("mmbc", "smbc-informed", "smbc"))
              + " | MMBC final â (kg) |", "|---|---|---|---|---|"]
     for p in payloads:
-        ms = [r.metrics() for c, r in done if c.labels["payload.mass_kg"] == p]
+        ms = [m for c, m in done if c.labels["payload.mass_kg"] == p]
         cells = [f"{np.mean([_j2(m, c, 'rms_error_deg') for m in ms]):.4f} / "
                  f"{np.mean([_j2(m, c, 'peak_abs_error_deg') for m in ms]):.4f}"
                  for c in ("mmbc", "smbc-informed", "smbc")]
@@ -253,7 +227,7 @@ def fig4(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> St
               Claim("fig4", "maintaining excellent tracking performance",
                     f"joint-2 RMS MMBC / informed = {np.mean(ratio):.2f} (worst {np.max(ratio):.2f})",
                     bool(np.max(ratio) <= 1.5))]
-    table = _controller_table(results)
+    table = _controller_table([r.metrics() for r in results])
     files.append(_summary(out, "Figure 4: payload dropped at 0.6 s", f"`mmbc reproduce fig4`: {len(results)} seed(s); "
                           "the figure shows the first.  Means over seeds.", table, claims))
     return StudyOutput("fig4", table, claims, files)
@@ -265,23 +239,23 @@ def _move_name(tr: dict) -> str:
 
 
 def trajectories(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
-    done = _ensemble("trajectories", "trajectories.toml", out, model, seeds, quick, progress)
-    moves: dict[str, list[Result]] = {}
-    for case, r in done:
-        moves.setdefault(_move_name(case.labels["trajectory"]), []).append(r)
+    done = _ensemble("trajectories", "trajectories.toml", out, seeds, quick, progress)  # metrics only
+    moves: dict[str, list[tuple[Case, dict]]] = {}
+    for case, m in done:
+        moves.setdefault(_move_name(case.labels["trajectory"]), []).append((case, m))
     lines = ["| move (deg, paper angles) | MMBC RMS j1 / j2 / j3 (deg) | informed RMS j1 / j2 / j3 (deg) "
              "| SMBC(â=0) RMS j2 (deg) | MMBC / informed, j2 (worst payload) |", "|---|---|---|---|---|"]
     worst = []
     names, mm_series, inf_series = [], [], []
-    for i, (move, rs) in enumerate(moves.items()):
-        ms = [r.metrics() for r in rs]
+    for i, (move, runs) in enumerate(moves.items()):
+        ms = [m for _, m in runs]
 
         def rms(c: str, j: int, ms: list = ms) -> float:
             return float(np.mean([m["controllers"][c]["joints"][j]["rms_error_deg"] for m in ms]))
 
         by_pay: dict[float, list[float]] = {}
-        for r, m in zip(rs, ms):
-            by_pay.setdefault(r.scenario["payload"]["mass_kg"], []).append(
+        for case, m in runs:
+            by_pay.setdefault(case.scenario["payload"]["mass_kg"], []).append(
                 _j2(m, "mmbc", "rms_error_deg") / _j2(m, "smbc-informed", "rms_error_deg"))
         w = max(np.mean(v) for v in by_pay.values())
         worst.append(w)
@@ -293,7 +267,7 @@ def trajectories(out: Path, model: Model, seeds: int, quick: bool, progress: boo
         mm_series.append(rms("mmbc", JOINT))
         inf_series.append(rms("smbc-informed", JOINT))
     table = "\n".join(lines)
-    sc0 = done[0][1].scenario
+    sc0 = done[0][0].scenario
     files = figures.bar_figure(names, {figures.label("mmbc", sc0): mm_series,
                                        figures.label("smbc-informed", sc0): inf_series}, "joint-2 RMS error (deg)",
                                "Trajectory dependence: mean over the payload ensemble", out / "trajectories")

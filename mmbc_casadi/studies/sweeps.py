@@ -25,6 +25,7 @@ from mmbc_casadi.loop.closed_loop import simulate
 from mmbc_casadi.model import load_model
 
 CASES_DIR = "cases"
+TIMESERIES_CSV = "timeseries.csv"
 
 
 def case_folder(out: str | Path, case: Case) -> Path:
@@ -65,7 +66,7 @@ def _run_and_write(case: Case, out: str, timeseries: bool) -> tuple[str, str | N
                                                         indent=2) + "\n").encode())
         return case.id, msg
     if res["timeseries"] is not None:
-        write_atomic(folder / "timeseries.csv", res["timeseries"].encode())
+        write_atomic(folder / TIMESERIES_CSV, res["timeseries"].encode())
     # metrics.json last: its presence marks the case done
     write_atomic(folder / "metrics.json", (json.dumps(res["metrics"], indent=2) + "\n").encode())
     (folder / "error.json").unlink(missing_ok=True)
@@ -156,6 +157,38 @@ def load_results(out: str | Path, cases: list[Case]) -> list[tuple[Case, dict]]:
         if path.is_file():
             res.append((c, json.loads(path.read_text())))
     return res
+
+
+def read_timeseries(path: str | Path) -> dict[str, dict[str, np.ndarray]]:
+    """Read a ``timeseries.csv`` (a sweep case's with ``--timeseries``, or ``mmbc simulate``'s) back.
+
+    The file is :meth:`mmbc_casadi.loop.closed_loop.Result.timeseries_csv`: one row per
+    controller and control sample, the controllers one after another, columns ``t_s``,
+    ``controller``, ``q<i>_deg`` (true position), ``e<i>_deg`` (error q_d - q), ``tau<i>_nm``,
+    ``payload_true_kg``, ``payload_estimate_kg`` and ``p<j>`` (the bank's probabilities, MMBC
+    only).  The numbers are rounded to 9 significant digits (``t_s`` to 1 µs,
+    ``payload_true_kg`` and ``p<j>`` to 6); this is the one reader of the format.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file, e.g. ``case_folder(out, case) / TIMESERIES_CSV``.
+
+    Returns
+    -------
+    dict
+        Controller name -> column name -> float array, one value per sample, in the units of
+        the column names; an empty cell (``p<j>`` of a controller without a bank) is NaN.
+    """
+    with Path(path).open(newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader)
+        rows: dict[str, list[list[str]]] = {}
+        for row in reader:
+            rows.setdefault(row[1], []).append(row)
+    numeric = [i for i, name in enumerate(header) if name != "controller"]
+    return {controller: {header[i]: np.array([float(r[i]) if r[i] else np.nan for r in mine]) for i in numeric}
+            for controller, mine in rows.items()}
 
 
 def summary(results: list[tuple[Case, dict]], axes: list[str], joint: int = 1) -> list[dict[str, Any]]:
