@@ -1,4 +1,5 @@
-"""Sweeps: expansion, executors (serial, process pool, Dask), resume, failures, bad files."""
+"""Sweeps: expansion (config.sweep), executors (serial, process pool, Dask), resume, failures, bad files
+(studies.sweeps)."""
 
 from __future__ import annotations
 
@@ -12,10 +13,15 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from mmbc_casadi import cli
 from mmbc_casadi.config import sweep
+from mmbc_casadi.config.scenario import load_scenario
 from mmbc_casadi.errors import ValidationError
+from mmbc_casadi.loop.closed_loop import simulate
+from mmbc_casadi.studies import sweeps
 from mmbc_casadi.studies.reproduce import scenario_file
 
 SWEEP = {
@@ -26,7 +32,7 @@ SWEEP = {
 
 
 def metrics_of(out: Path, cases) -> dict[str, dict]:
-    return {c.id: m["controllers"] for c, m in sweep.load_results(out, cases)}
+    return {c.id: m["controllers"] for c, m in sweeps.load_results(out, cases)}
 
 
 def test_expansion_and_stable_ids():
@@ -48,7 +54,7 @@ def test_shipped_fig3_sweep():
 def serial(tmp_path_factory):
     out = tmp_path_factory.mktemp("serial")
     _, cases = sweep.load_sweep(SWEEP)
-    res = sweep.run_sweep(cases, out, None, progress=False)
+    res = sweeps.run_sweep(cases, out, None, progress=False)
     assert res == {"done": len(cases), "skipped": 0, "failed": {}}
     return cases, metrics_of(out, cases)
 
@@ -56,7 +62,7 @@ def serial(tmp_path_factory):
 def test_process_pool_equals_serial(serial, tmp_path):
     cases, expect = serial
     with ProcessPoolExecutor(max_workers=2) as pool:
-        sweep.run_sweep(cases, tmp_path, pool, progress=False)
+        sweeps.run_sweep(cases, tmp_path, pool, progress=False)
     assert metrics_of(tmp_path, cases) == expect
 
 
@@ -65,13 +71,13 @@ def test_dask_local_cluster_equals_serial(serial, tmp_path):
     cases, expect = serial
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as lc, \
             distributed.Client(lc) as client:
-        sweep.run_sweep(cases, tmp_path, client.get_executor(), progress=False)
+        sweeps.run_sweep(cases, tmp_path, client.get_executor(), progress=False)
     assert metrics_of(tmp_path, cases) == expect
 
 
 def test_interrupted_sweep_resumes_without_loss_or_duplicates(serial, tmp_path, monkeypatch):
     cases, expect = serial
-    real = sweep._run_and_write
+    real = sweeps._run_and_write
     calls = []
 
     def flaky(case, out, timeseries):
@@ -80,12 +86,12 @@ def test_interrupted_sweep_resumes_without_loss_or_duplicates(serial, tmp_path, 
         calls.append(case.id)
         return real(case, out, timeseries)
 
-    monkeypatch.setattr(sweep, "_run_and_write", flaky)
+    monkeypatch.setattr(sweeps, "_run_and_write", flaky)
     with pytest.raises(KeyboardInterrupt):
-        sweep.run_sweep(cases, tmp_path, None, progress=False)
-    assert len(sweep.load_results(tmp_path, cases)) == 3
-    monkeypatch.setattr(sweep, "_run_and_write", real)
-    res = sweep.run_sweep(cases, tmp_path, None, progress=False)
+        sweeps.run_sweep(cases, tmp_path, None, progress=False)
+    assert len(sweeps.load_results(tmp_path, cases)) == 3
+    monkeypatch.setattr(sweeps, "_run_and_write", real)
+    res = sweeps.run_sweep(cases, tmp_path, None, progress=False)
     assert res["skipped"] == 3 and res["done"] == len(cases) - 3
     assert metrics_of(tmp_path, cases) == expect
     assert sorted(p.name for p in (tmp_path / "cases").iterdir()) == sorted(c.id for c in cases)
@@ -108,7 +114,7 @@ def test_terminated_process_resumes(tmp_path):
     res = subprocess.run(cmd, cwd=tempfile.gettempdir(), capture_output=True, text=True, timeout=300)
     assert res.returncode == 0, res.stderr
     _, cases = sweep.load_sweep(spec)
-    assert len(sweep.load_results(out, cases)) == len(cases) == 8
+    assert len(sweeps.load_results(out, cases)) == len(cases) == 8
     assert not list(out.rglob("*.tmp"))
     assert f"{len(cases) - partial} run, {partial} already done" in res.stdout or partial == len(cases)
 
@@ -116,7 +122,7 @@ def test_terminated_process_resumes(tmp_path):
 def test_a_failing_case_is_recorded_and_counted(tmp_path):
     spec = {"base": {}, "axes": {"simulation.sample_rate_hz": [142.0, 5.0]}}  # 5 Hz diverges at run time
     _, cases = sweep.load_sweep(spec)
-    res = sweep.run_sweep(cases, tmp_path, None, progress=False)
+    res = sweeps.run_sweep(cases, tmp_path, None, progress=False)
     assert res["done"] == 1 and len(res["failed"]) == 1
     err = json.loads(next(tmp_path.glob("cases/*/error.json")).read_text())
     assert "diverged" in err["error"] and err["labels"]["simulation.sample_rate_hz"] == 5.0
@@ -152,3 +158,150 @@ def test_cli_bad_sweep_exits_2_and_writes_nothing(tmp_path):
                          capture_output=True, text=True, cwd=tempfile.gettempdir(), timeout=120)
     assert res.returncode == 2 and "estimator.bank_kg" in res.stderr and "Traceback" not in res.stderr
     assert not out.exists()
+
+
+# --- an axis over the seed, repeated values, ranges of numbers only ---------------------------
+
+SHORT = SWEEP["base"]
+
+
+def test_an_axis_over_the_seed_runs_each_seed(tmp_path):
+    _, cases = sweep.load_sweep({"base": SHORT, "axes": {"simulation.seed": [0, 5, 9]}})
+    assert [c.labels for c in cases] == [{"seed": 0}, {"seed": 5}, {"seed": 9}]
+    assert [c.scenario["simulation"]["seed"] for c in cases] == [0, 5, 9]
+    assert len({c.id for c in cases}) == 3
+    assert sweeps.run_sweep(cases, tmp_path, None, progress=False)["done"] == 3
+    got = {c.id: m for c, m in sweeps.load_results(tmp_path, cases)}
+    for case in cases:
+        m = got[case.id]
+        assert m["scenario"]["simulation"]["seed"] == case.labels["seed"] == m["case"]["labels"]["seed"]
+    direct = simulate(load_scenario(SHORT, overrides={"simulation.seed": 5}))
+    assert json.loads(json.dumps(direct.metrics()["controllers"])) == got[cases[1].id]["controllers"]
+    assert got[cases[0].id]["controllers"] != got[cases[1].id]["controllers"]
+
+
+def test_a_seed_range_gives_integer_seeds():
+    _, cases = sweep.load_sweep({"axes": {"simulation.seed": {"start": 3, "stop": 7, "step": 2},
+                                          "payload.mass_kg": [1.0, 2.0]}})
+    assert [c.labels["seed"] for c in cases] == [3, 3, 5, 5, 7, 7]
+    assert all(isinstance(c.labels["seed"], int) for c in cases)
+    assert list(cases[0].labels) == ["payload.mass_kg", "seed"]
+
+
+@pytest.mark.parametrize(("spec", "seeds"), [
+    ({"seeds": 3, "axes": {"simulation.seed": [0, 1]}}, None),
+    ({"axes": {"simulation.seed": [0, 1]}}, 2),  # the --seeds override
+    ({"seeds": 2, "axes": {"simulation": [{"seed": 4}, {"seed": 8}]}}, None),
+])
+def test_seeds_and_an_axis_over_the_seed_are_refused(spec, seeds):
+    with pytest.raises(ValidationError) as err:
+        sweep.load_sweep(spec, seeds=seeds)
+    assert err.value.field == "seeds"
+    assert "give either seeds = N or an axis over simulation.seed, not both" in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_seeds_1_with_an_axis_over_the_seed_is_accepted():
+    _, cases = sweep.load_sweep({"seeds": 1, "axes": {"simulation.seed": [2, 4]}})
+    assert [c.scenario["simulation"]["seed"] for c in cases] == [2, 4]
+
+
+@pytest.mark.parametrize(("axes", "field", "needle"), [
+    ({"payload.mass_kg": [1.0, 1.0, 1.0]}, "axes.payload.mass_kg", "the value 1.0 is repeated"),
+    ({"payload.mass_kg": [1, 1.0]}, "axes.payload.mass_kg", "the values 1 and 1.0"),
+    ({"payload.mass_kg": [0.5, 2.0], "simulation.seed": [3, 3]}, "axes.simulation.seed", "the value 3 is repeated"),
+    ({"estimator.bank_kg": [[0, 2.5, 5], [0.0, 2.5, 5.0]]}, "axes.estimator.bank_kg",
+     "[0, 2.5, 5] and [0.0, 2.5, 5.0]"),
+    ({"trajectory": [{"duration_s": 1.5}, {"duration_s": 1.5, "profile": "quintic"}]}, "axes.trajectory",
+     "give the same scenario"),
+])
+def test_repeated_axis_values_are_refused(axes, field, needle):
+    with pytest.raises(ValidationError) as err:
+        sweep.load_sweep({"axes": axes})
+    assert err.value.field == field, str(err.value)
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_overlapping_axes_are_refused():
+    with pytest.raises(ValidationError) as err:
+        sweep.load_sweep({"axes": {"trajectory": [{"duration_s": 1.0}], "trajectory.duration_s": [1.2]}})
+    assert err.value.field == "axes.trajectory.duration_s"
+
+
+@pytest.mark.parametrize(("rng", "field"), [
+    ({"start": "0", "stop": "1", "step": "0.5"}, "axes.payload.mass_kg.start"),
+    ({"start": 0.0, "stop": "1", "step": 0.5}, "axes.payload.mass_kg.stop"),
+    ({"start": 0.0, "stop": 1.0, "step": True}, "axes.payload.mass_kg.step"),
+])
+def test_ranges_of_strings_are_refused(rng, field):
+    with pytest.raises(ValidationError) as err:
+        sweep.load_sweep({"axes": {"payload.mass_kg": rng}})
+    assert err.value.field == field and "expected a number" in str(err.value)
+
+
+CLI_REFUSED = [
+    ('seeds = 3\n[axes]\n"simulation.seed" = [0, 5, 9]\n', "seeds: give either seeds = N or an axis over "
+     "simulation.seed, not both"),
+    ('[axes]\n"payload.mass_kg" = [1.0, 1.0, 1.0]\n', "axes.payload.mass_kg: the value 1.0 is repeated"),
+    ('[axes]\n"payload.mass_kg" = [1, 1.0]\n', "axes.payload.mass_kg: the values 1 and 1.0"),
+    ('[axes]\n"payload.mass_kg" = {start = "0", stop = "1", step = "0.5"}\n', "axes.payload.mass_kg.start"),
+]
+
+
+@pytest.mark.parametrize(("content", "needle"), CLI_REFUSED)
+def test_cli_refuses_seed_conflicts_repeats_and_string_ranges(content, needle, tmp_path, capsys):
+    spec = tmp_path / "bad.toml"
+    spec.write_text(content)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(spec), "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"mmbc: error: {needle}"), err
+    assert not out.exists()
+
+
+def test_cli_seed_conflict_in_a_subprocess(tmp_path):
+    spec = tmp_path / "bad.toml"
+    spec.write_text(CLI_REFUSED[0][0])
+    out = tmp_path / "out"
+    res = subprocess.run([sys.executable, "-m", "mmbc_casadi", "sweep", str(spec), "--out", str(out)],
+                         capture_output=True, text=True, cwd=tempfile.gettempdir(), timeout=120)
+    assert res.returncode == 2 and res.stderr.count("\n") == 1, res.stderr
+    assert res.stderr.startswith(f"mmbc: error: {CLI_REFUSED[0][1]}") and not out.exists()
+
+
+def test_loading_sweep_files_imports_nothing_of_the_loop_or_the_studies():
+    code = ("import sys, mmbc_casadi.config.sweep as s; s.load_sweep({'axes': {'payload.mass_kg': [1.0, 2.0]}}); "
+            "print(sorted(m for m in sys.modules if m.startswith(('mmbc_casadi.loop', 'mmbc_casadi.studies'))))")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert res.stdout.strip() == "[]"
+
+
+def test_load_results_gives_each_case_its_metrics_as_run(serial, tmp_path):
+    cases, expect = serial
+    sweeps.run_sweep(cases[:2], tmp_path, None, progress=False, timeseries=True)
+    got = sweeps.load_results(tmp_path, cases)
+    assert [c.id for c, _ in got] == [c.id for c in cases[:2]]  # in sweep order, the unfinished left out
+    assert got[1][1] == json.loads(json.dumps(sweeps.run_case(cases[1])["metrics"]))
+    assert {c.id: m["controllers"] for c, m in got} == {c.id: expect[c.id] for c in cases[:2]}
+
+
+def test_read_timeseries_reads_back_what_the_run_wrote(tmp_path):
+    scenario = load_scenario(SHORT)
+    result = simulate(scenario)
+    path = tmp_path / sweeps.TIMESERIES_CSV
+    path.write_text(result.timeseries_csv())
+    got = sweeps.read_timeseries(path)
+    assert list(got) == list(result.runs)
+    for name, run in result.runs.items():
+        cols = got[name]
+        assert np.allclose(cols["t_s"], run.t, rtol=0, atol=1e-6)
+        for j in range(3):
+            assert np.allclose(cols[f"e{j + 1}_deg"], np.degrees(run.error[:, j]), rtol=1e-8, atol=1e-12)
+            assert np.allclose(cols[f"q{j + 1}_deg"], np.degrees(run.q[:, j]), rtol=1e-8)
+        assert np.allclose(cols["payload_estimate_kg"], run.payload_estimate, rtol=1e-8, atol=1e-12)
+        k = len(scenario["estimator"]["bank_kg"])
+        probs = np.column_stack([cols[f"p{i + 1}"] for i in range(k)])
+        if run.probabilities is None:
+            assert np.isnan(probs).all()
+        else:
+            assert np.allclose(probs, run.probabilities, rtol=1e-5, atol=1e-6)
