@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from mmbc_casadi.files import write_atomic
-from mmbc_casadi.loop.closed_loop import Result, Run
+from mmbc_casadi.loop.closed_loop import Result
 
 STYLE = {
     "smbc-informed": {"color": "black", "linestyle": "-", "linewidth": 1.6},
@@ -133,10 +133,6 @@ def bar_figure(groups: list[str], series: dict[str, list[float]], ylabel: str, t
     ax.legend(fontsize=8)
     fig.tight_layout()
     return save(fig, stem)
-
-
-def run_error_deg(run: Run, joint: int) -> np.ndarray:
-    return np.degrees(run.error[:, joint])
 
 
 def axis_figure(rows: list[dict], axis: str, stem: Path) -> list[Path]:
