@@ -269,6 +269,24 @@ int filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *s
 #define filter_step_SZ_RES 8
 #define filter_step_SZ_IW 0
 #define filter_step_SZ_W 0
+int augmented_filter_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int augmented_filter_step_checkout(void);
+void augmented_filter_step_release(int mem);
+void augmented_filter_step_incref(void);
+void augmented_filter_step_decref(void);
+casadi_int augmented_filter_step_n_in(void);
+casadi_int augmented_filter_step_n_out(void);
+casadi_real augmented_filter_step_default_in(casadi_int i);
+const char* augmented_filter_step_name_in(casadi_int i);
+const char* augmented_filter_step_name_out(casadi_int i);
+const casadi_int* augmented_filter_step_sparsity_in(casadi_int i);
+const casadi_int* augmented_filter_step_sparsity_out(casadi_int i);
+int augmented_filter_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int augmented_filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define augmented_filter_step_SZ_ARG 15
+#define augmented_filter_step_SZ_RES 2
+#define augmented_filter_step_SZ_IW 0
+#define augmented_filter_step_SZ_W 0
 int control_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int control_law_checkout(void);
 void control_law_release(int mem);

@@ -34,7 +34,7 @@ def random_input(port: str, n: int, params, rng: np.random.Generator, k: int | N
         return np.array([1e-3])
     if port == "memory":
         return np.array([0.97])
-    if port in ("forcing", "interpolate"):
+    if port in ("forcing", "interpolate", "first"):
         return np.array([float(rng.integers(0, 2))])
     if port == "tau_prev":
         return rng.uniform(-80, 80, n)
@@ -54,11 +54,15 @@ def random_input(port: str, n: int, params, rng: np.random.Generator, k: int | N
         return rng.uniform(5, 50, n)
     if port in ("qw", "r_var"):
         return rng.uniform(1e-9, 1e-2, n) if port == "r_var" else rng.uniform(1e-3, 1.0, n)
-    if port == "P":
+    if port in ("P", "Pa"):
         a = rng.normal(size=shape) * 1e-3
         return a @ a.T + 1e-8 * np.eye(shape[0])
     if port == "tau":
         return rng.uniform(-80, 80, n)
+    if port == "payload_noise":
+        return np.array([rng.uniform(0.1, 20.0)])
+    if port == "xa":
+        return np.concatenate([rng.normal(size=shape[0] - 1) * 1e-3, rng.uniform(0.0, 5.0, 1)])
     if port == "xhat":
         return rng.normal(size=shape[0]) * 1e-3
     if port == "z":

@@ -8,7 +8,8 @@ All run in the Python loop on the compiled kernels, one object per run:
   a_hat' = -gamma Y_p(q, qdot, qdot_r, qdd_r)' s, projected onto [0, max]; Lambda = Kp / Kv
   so that the feedback equals the PD gains at s's level.
 * :class:`AugmentedKF`: one Kalman filter on [x; a], the payload a random walk of strength
-  ``payload_noise`` (kg^2/s); exact here since the payload enters linearly through Y_p.
+  ``payload_noise`` (kg^2/s); exact here since the payload enters linearly through Y_p.  Its
+  step is the ``augmented_filter_step`` kernel, built from the bank filter's expressions.
 * :class:`IMM`: the bank's K filters with interacting-multiple-model mixing (a Markov chain
   that stays in a hypothesis with probability ``stay`` per sample) in place of the floor.
 
@@ -23,7 +24,7 @@ import numpy as np
 
 from mmbc_casadi.errors import SimulationError
 from mmbc_casadi.estimators.base import Estimator, Sample, Setup, register
-from mmbc_casadi.estimators.delta_mmae import filter_constants, measurement_variance
+from mmbc_casadi.estimators.delta_mmae import filter_constants
 from mmbc_casadi.model import Model
 from mmbc_casadi.sim.controller import Gains
 
@@ -141,55 +142,41 @@ class AugmentedKF(Estimator):
                  prior_sd: float, dt: float, friction: bool, initial_estimate: float,
                  measured_joints: list[int] | None = None) -> None:
         n = model.n
-        self.n, self.max_kg, self.dt, self.payload_noise = n, model.params.payload_max_kg, dt, payload_noise
+        self.max_kg = model.params.payload_max_kg
         self.estimate = float(initial_estimate)
-        self.x = np.zeros(2 * n + 1)
-        self.x[-1] = initial_estimate
-        self.P = np.zeros((2 * n + 1, 2 * n + 1))
-        self.P[-1, -1] = prior_sd**2
-        self.R = np.diag(measurement_variance(model.params, measured_joints))
         ks = model.kernels
-        self._tr = ks.fresh("transition")
-        tr = self._tr.inp
-        tr["kp"][:], tr["kv"][:] = gains.kp, gains.kv
-        tr["qw"][:] = process_noise
-        tr["dt"][0] = dt
-        tr["friction_scale"][0] = 1.0 if friction else 0.0
         self._yp = ks.fresh("payload_regressor")
+        x0, p0 = np.zeros(2 * n + 1), np.zeros((2 * n + 1, 2 * n + 1), order="F")
+        x0[-1], p0[-1, -1] = initial_estimate, prior_sd**2
+        # Two bindings, one reading state 0 and writing state 1, one the reverse (ping-pong).
+        self._xs, self._ps = [x0, np.zeros_like(x0)], [p0, np.zeros_like(p0)]
+        const = {**filter_constants(model, gains, process_noise, dt, friction, measured_joints),
+                 "payload_noise": np.array([payload_noise]), "q": self._yp.inp["q"], "qd": self._yp.inp["qd"],
+                 "yp": self._yp.out["yp"], "z": np.zeros(n), "tau": np.zeros(n), "payload": np.zeros(1)}
+        self._in = const
+        self._filters = [ks.fresh("augmented_filter_step", **const, xa=self._xs[s], Pa=self._ps[s],
+                                  xa_new=self._xs[1 - s], Pa_new=self._ps[1 - s]) for s in (0, 1)]
+        self._side = 0
+
+    @property
+    def x(self) -> np.ndarray:
+        """The augmented state [q - q_des; qd - qd_des; payload] after the last update."""
+        return self._xs[self._side]
+
+    @property
+    def P(self) -> np.ndarray:  # noqa: N802 - the covariance's usual name
+        """The augmented covariance after the last update."""
+        return self._ps[self._side]
 
     def update(self, sample: Sample) -> float:
-        """One predict-update of the augmented filter (see :meth:`Estimator.update`)."""
-        n = self.n
-        z, q, qd, tau, qdd_des = sample.z, sample.q, sample.qd, sample.tau, sample.qdd_des
-        for port, v in (("q", q), ("qd", qd), ("tau", tau)):
-            self._tr.inp[port][:] = v
-        self._tr.inp["payload"][0] = self.estimate
-        self._tr()
-        self._yp.inp["q"][:], self._yp.inp["qd"][:], self._yp.inp["qdd"][:] = q, qd, qdd_des
-        self._yp()
-        phi, qd_mat, gamma = self._tr.out["Phi"], self._tr.out["Qd"], self._tr.out["Gamma"]
-        b = gamma @ self._yp.out["yp"]  # d x+ / d(a - a_hat) = -b
-        f = np.zeros((2 * n + 1, 2 * n + 1))
-        f[: 2 * n, : 2 * n] = phi
-        f[: 2 * n, -1] = -b
-        f[-1, -1] = 1.0
-        u = np.zeros(2 * n + 1)
-        u[: 2 * n] = b * self.estimate
-        q_aug = np.zeros_like(f)
-        q_aug[: 2 * n, : 2 * n] = qd_mat
-        q_aug[-1, -1] = self.payload_noise * self.dt
-        x = f @ self.x + u
-        p = f @ self.P @ f.T + q_aug
-        h = np.zeros((n, 2 * n + 1))
-        h[:, :n] = np.eye(n)
-        a_cov = h @ p @ h.T + self.R
-        k = np.linalg.solve(a_cov, h @ p).T
-        x = x + k @ (z - h @ x)
-        ikh = np.eye(2 * n + 1) - k @ h
-        self.P = ikh @ p @ ikh.T + k @ self.R @ k.T
-        self.P = 0.5 * (self.P + self.P.T)
-        self.x = x
-        self.estimate = min(max(float(x[-1]), 0.0), self.max_kg)
+        """One predict-update of the augmented filter (``augmented_filter_step``; see :meth:`Estimator.update`)."""
+        yk = self._yp
+        yk.inp["q"][:], yk.inp["qd"][:], yk.inp["qdd"][:] = sample.q, sample.qd, sample.qdd_des
+        yk()
+        self._in["z"][:], self._in["tau"][:], self._in["payload"][0] = sample.z, sample.tau, self.estimate
+        self._filters[self._side]()
+        self._side = 1 - self._side
+        self.estimate = min(max(float(self.x[-1]), 0.0), self.max_kg)
         return self.estimate
 
 

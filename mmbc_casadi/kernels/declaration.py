@@ -46,6 +46,9 @@ INPUTS: dict[str, tuple[str, str, str]] = {
     "r_var": ("n", "1", "measurement noise variance, diagonal of R (rad^2)"),
     "yp": ("n", "1", "payload regressor Y_p (N m/kg)"),
     "mismatch": ("1", "1", "hypothesis payload minus the controller's estimate (kg)"),
+    "xa": ("2n+1", "1", "augmented filter state [q - q_des; qd - qd_des; payload] estimate"),
+    "Pa": ("2n+1", "2n+1", "augmented filter covariance"),
+    "payload_noise": ("1", "1", "random-walk strength of the payload (kg^2/s)"),
     # the fused MMBC step (one control sample of the default estimator and eq. 18)
     "q_meas": ("n", "1", "measured (quantized) joint angles now (rad)"),
     "q_prev": ("n", "1", "measured joint angles at the previous sample (rad)"),
@@ -130,6 +133,14 @@ KERNELS: tuple[Kernel, ...] = (
          ("whitened", "n", "1"), ("dz_da", "n", "1"), ("mahalanobis", "1", "1"), ("score", "1", "1")),
     ),
     Kernel(
+        "augmented_filter_step",
+        "the augmented-state Kalman filter (comparator): x = [tracking error; payload], the payload a random walk"
+        " of strength payload_noise entering through Gamma yp; predict and update as filter_step (Joseph form)",
+        ("xa", "Pa", "z", "q", "qd", "tau", "payload", "friction_scale", "kp", "kv", "qw", "dt", "r_var", "yp",
+         "payload_noise"),
+        (("xa_new", "2n+1", "1"), ("Pa_new", "2n+1", "2n+1")),
+    ),
+    Kernel(
         "control_law", "eq. 18: M(q; a) qdd_des + c(q, qd; a) + g(q; a) + friction(qd_des) + kv e' + kp e",
         ("q", "qd", "q_des", "qd_des", "qdd_des", "payload", "friction_scale", "kp", "kv"),
         (("tau", "n", "1"),),
@@ -210,12 +221,12 @@ KERNELS_BY_NAME: dict[str, Kernel] = {k.name: k for k in KERNELS}
 
 
 def dim(expr: str, n: int, bank_size: int | None = None) -> int:
-    """Evaluate a shape string of the declaration ("n", "2n", "K", "1", "3")."""
+    """Evaluate a shape string of the declaration ("n", "2n", "2n+1", "K", "1", "3")."""
     if expr == "K":
         if bank_size is None:
             raise ValueError("shape 'K' outside a bank kernel")
         return bank_size
-    return 2 * n if expr == "2n" else n if expr == "n" else int(expr)
+    return {"2n": 2 * n, "2n+1": 2 * n + 1, "n": n}.get(expr) or int(expr)
 
 
 def input_shape(port: str, n: int, bank_size: int | None = None) -> tuple[int, int]:

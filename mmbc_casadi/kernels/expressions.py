@@ -36,9 +36,13 @@ def _rk4(arm: SymbolicArm, fd: ca.Function, x: ca.SX, tau: ca.SX, h: ca.SX, offs
 
 
 def _kalman_covariance(phi: ca.SX, q_d: ca.SX, cov: ca.SX, r_var: ca.SX, n: int) -> tuple[ca.SX, ...]:
-    """Eqs. 9, 11, 12: (P+ in Joseph form, Kalman gain, innovation covariance A = H P- H' + R)."""
-    eye2 = ca.SX.eye(2 * n)
-    hmat = ca.horzcat(ca.SX.eye(n), ca.SX.zeros(n, n))
+    """Eqs. 9, 11, 12: (P+ in Joseph form, Kalman gain, innovation covariance A = H P- H' + R).
+
+    The state's first ``n`` entries are measured (H = [I 0]); it may carry more (the augmented filter).
+    """
+    m = phi.shape[0]
+    eye2 = ca.SX.eye(m)
+    hmat = ca.horzcat(ca.SX.eye(n), ca.SX.zeros(n, m - n))
     p_pri = ca.mtimes([phi, cov, phi.T]) + q_d
     p_pri = 0.5 * (p_pri + p_pri.T)
     a_cov = ca.mtimes([hmat, p_pri, hmat.T]) + ca.diag(r_var)
@@ -95,6 +99,14 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
         phi, gamma, sym["xhat"], -sym["mismatch"] * sym["yp"], sym["z"], k_gain, a_cov, n)
     dz_da = -ca.mtimes([hmat, gamma, sym["yp"]])
 
+    # The augmented-state filter: the payload a random-walk state, entering through b = Gamma yp.
+    b = ca.mtimes(gamma, sym["yp"])
+    f_aug = ca.vertcat(ca.horzcat(phi, -b), ca.horzcat(ca.SX.zeros(1, 2 * n), ca.SX(1.0)))
+    q_aug = ca.diagcat(q_d, sym["payload_noise"] * dt)
+    pa_post, ka_gain, aa_cov = _kalman_covariance(f_aug, q_aug, sym["Pa"], sym["r_var"], n)
+    xa_post = _kalman_mean(f_aug, ca.vertcat(b, ca.SX(0.0)), sym["xa"], sym["payload"], sym["z"], ka_gain, aa_cov,
+                           n)[0]
+
     e, ed = sym["q_des"] - arm.q, sym["qd_des"] - arm.qd
     ff = (ca.mtimes(m, sym["qdd_des"]) + arm.coriolis + arm.gravity
           + ca.substitute(arm.friction, arm.qd, sym["qd_des"]))
@@ -118,6 +130,7 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
         "closed_loop_matrix": [f_closed],
         "transition": [phi, q_d, gamma],
         "filter_step": [x_post, p_post, resid, loglik, whitened, dz_da, maha, ca.dot(dz_da, whitened)],
+        "augmented_filter_step": [xa_post, pa_post],
         "control_law": [control],
         "rk4_substep": [_rk4(arm, fd, x, arm.tau, sym["h"])],
         "payload_position": [arm.payload_position],
