@@ -183,12 +183,11 @@ KERNELS: tuple[Kernel, ...] = (
     ) for k in BANK_SIZES),
     *(Kernel(
         f"mmbc_step_k{k}",
-        f"the controller's side of one MMBC sample, K = {k}: velocity_estimate, the bank (absolute reading,"
-        f" F and G at a_hat, shared covariance), bank_update_k{k} and the eq.-18 torque; at the first sample"
-        " the bank keeps its state and eq. 18 uses the given a_hat",
-        ("q_meas", "z", "q_prev", "qd_prev", "tau_prev", "qdd_des_prev", "q_des", "qd_des", "qdd_des", "bank_xhat",
-         "P", "log_p", "support", "best", "payload", "bank_kg", "fit", "kp", "kv", "qw", "dt", "r_var",
-         "friction_scale", "floor", "memory", "forcing", "interpolate", "first"),
+        f"the controller's side of one MMBC sample after the first, K = {k}: velocity_estimate, the bank"
+        f" (absolute reading, F and G at a_hat, shared covariance), bank_update_k{k} and the eq.-18 torque",
+        ("q_meas", "q_prev", "qd_prev", "tau_prev", "qdd_des_prev", "q_des", "qd_des", "qdd_des", "bank_xhat", "P",
+         "log_p", "support", "best", "payload", "bank_kg", "fit", "kp", "kv", "qw", "dt", "r_var", "friction_scale",
+         "floor", "memory", "forcing", "interpolate"),
         (("bank_xhat_new", "2n", "K"), ("P_new", "2n", "2n"), ("log_p_new", "K", "1"), ("support_new", "K", "1"),
          ("best_new", "1", "1"), ("payload_new", "1", "1"), ("probabilities", "K", "1"), ("qd_est", "n", "1"),
          ("tau", "n", "1"), ("valid", "1", "1")),
@@ -205,7 +204,8 @@ KERNELS: tuple[Kernel, ...] = (
     ),
     *(Kernel(
         f"sample_mmbc_k{k}",
-        f"one control sample of MMBC, K = {k}: measure, mmbc_step_k{k}, actuate and plant_step",
+        f"one control sample of MMBC, K = {k}: measure, then mmbc_step_k{k} (at the first sample instead: the"
+        " bank keeps its state and eq. 18 uses the given a_hat with no velocity estimate), actuate and plant_step",
         ("x", "q_prev", "qd_prev", "tau_prev", "qdd_des_prev", "q_des", "qd_des", "qdd_des", "bank_xhat", "P",
          "log_p", "support", "best", "payload", "bank_kg", "fit", "kp", "kv", "qw", "dt", "r_var", "friction_scale",
          "floor", "memory", "forcing", "interpolate", "first", "payload_true", "noise", "quantum", "quantize", "limit"),

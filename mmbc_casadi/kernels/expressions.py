@@ -159,9 +159,14 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
     pieces = {name: function(name) for name in ("measure", "velocity_estimate", "actuate", "plant_step",
                                                   "transition", "payload_regressor", "control_law")}
     for k in FUSED_BANK_SIZES:
+        name = f"mmbc_step_k{k}"
         pieces[f"bank_update_k{k}"] = function(f"bank_update_k{k}")
-        result[f"mmbc_step_k{k}"] = _ports(f"mmbc_step_k{k}", n, k, lambda s, k=k: _mmbc_step(s, k, n, pieces))
-        pieces[f"mmbc_step_k{k}"] = function(f"mmbc_step_k{k}")
+        result[name] = _ports(name, n, k, lambda s, k=k: _mmbc_step(s, k, n, pieces))
+        kernel = KERNELS_BY_NAME[name]
+        first = ca.Function(f"mmbc_first_k{k}", *_ports(name, n, k, lambda s: _mmbc_first(s, pieces)),
+                            list(kernel.inputs), [o[0] for o in kernel.outputs])
+        # at sample 0 the switch calls mmbc_first_k<K>, else mmbc_step_k<K>: only one of them runs
+        pieces[name] = ca.Function.conditional(f"mmbc_step_or_first_k{k}", [function(name)], first)
         result[f"sample_mmbc_k{k}"] = _ports(f"sample_mmbc_k{k}", n, k,
                                              lambda s, k=k: _sample(s, pieces[f"mmbc_step_k{k}"], pieces), ca.MX)
     result["sample_smbc"] = _ports("sample_smbc", n, None, lambda s: _sample(s, pieces["control_law"], pieces),
@@ -191,7 +196,12 @@ def _measure(s: dict) -> list:
     the measured position error z = q_meas - q_des)."""
     exact = s["x"][: s["quantum"].shape[0]]
     q_meas = ca.if_else(s["quantize"] > 0.5, ca.floor(exact / s["quantum"] + 0.5) * s["quantum"], exact)
-    return [q_meas, q_meas - s["q_des"]]
+    return [q_meas, _position_error(q_meas, s["q_des"])]
+
+
+def _position_error(q_meas: ca.SX, q_des: ca.SX) -> ca.SX:
+    """The measurement the estimators filter: z = q_meas - q_des (rad)."""
+    return q_meas - q_des
 
 
 def _velocity_estimate(s: dict) -> list:
@@ -263,14 +273,12 @@ def _bank_update(s: dict, k: int) -> list:
 
 
 def _mmbc_step(s: dict, k: int, n: int, f: dict[str, ca.Function]) -> list:
-    """The controller's side of one MMBC sample (the fused engine's bank: absolute reading, F and G at
-    a_hat so the filters share one covariance and gain): velocity_estimate, K Kalman filters,
-    bank_update_k<K>, eq. 18.  At the first sample the bank's state passes through and eq. 18 uses
-    ``payload``."""
-    first = s["first"] > 0.5
+    """The controller's side of one MMBC sample after the first (the fused engine's bank: absolute
+    reading, F and G at a_hat so the filters share one covariance and gain): velocity_estimate, K
+    Kalman filters, bank_update_k<K>, eq. 18."""
     dt, a_hat = s["dt"], s["payload"]
-    qd_est = f["velocity_estimate"](s["q_meas"], s["q_prev"], dt, s["first"])
-    z = s["z"]
+    qd_est = f["velocity_estimate"](s["q_meas"], s["q_prev"], dt, 0)
+    z = _position_error(s["q_meas"], s["q_des"])
     yp = f["payload_regressor"](s["q_prev"], s["qd_prev"], s["qdd_des_prev"])
     phi, q_d, gamma = f["transition"](s["q_prev"], s["qd_prev"], s["tau_prev"], a_hat, s["friction_scale"], s["kp"],
                                       s["kv"], s["qw"], dt)
@@ -285,26 +293,32 @@ def _mmbc_step(s: dict, k: int, n: int, f: dict[str, ca.Function]) -> list:
     log_p, prob, support, best, estimate, _, valid = f[f"bank_update_k{k}"](
         s["log_p"], ca.vertcat(*lls), ca.vertcat(*mahas), s["support"], s["best"], s["bank_kg"], s["fit"],
         s["floor"], s["memory"], s["interpolate"])
-    estimate = ca.if_else(first, a_hat, estimate)
     tau = f["control_law"](s["q_meas"], qd_est, s["q_des"], s["qd_des"], s["qdd_des"], estimate, s["friction_scale"],
                            s["kp"], s["kv"])
-    keep = [(ca.horzcat(*xs), s["bank_xhat"]), (p_post, s["P"]), (log_p, s["log_p"]), (support, s["support"]),
-            (best, s["best"])]
-    kept = [ca.if_else(first, old, new) for new, old in keep]
-    return [*kept, estimate, ca.if_else(first, ca.exp(s["log_p"]), prob), qd_est, tau, ca.if_else(first, 1, valid)]
+    return [ca.horzcat(*xs), p_post, log_p, support, best, estimate, prob, qd_est, tau, valid]
+
+
+def _mmbc_first(s: dict, f: dict[str, ca.Function]) -> list:
+    """The first MMBC sample (no history yet): the bank keeps its state, eq. 18 with the given a_hat and
+    the first sample's (zero) velocity estimate."""
+    qd_est = f["velocity_estimate"](s["q_meas"], s["q_prev"], s["dt"], 1)
+    tau = f["control_law"](s["q_meas"], qd_est, s["q_des"], s["qd_des"], s["qdd_des"], s["payload"],
+                           s["friction_scale"], s["kp"], s["kv"])
+    return [s["bank_xhat"], s["P"], s["log_p"], s["support"], s["best"], s["payload"], ca.exp(s["log_p"]), qd_est,
+            tau, ca.SX(1.0)]
 
 
 def _sample(s: dict, controller: ca.Function, f: dict[str, ca.Function]) -> list:
     """A whole control sample (MX, calling the pieces' kernels): measure, the controller, actuate, plant_step."""
-    q_meas, z = f["measure"](s["x"], s["q_des"], s["quantum"], s["quantize"])
+    q_meas, _ = f["measure"](s["x"], s["q_des"], s["quantum"], s["quantize"])
     if controller.name() == "control_law":  # SMBC: eq. 18 with the given a_hat
         qd_est = f["velocity_estimate"](q_meas, s["q_prev"], s["dt"], s["first"])
         tau = controller(q_meas, qd_est, s["q_des"], s["qd_des"], s["qdd_des"], s["payload"], s["friction_scale"],
                          s["kp"], s["kv"])
         bank_out: list = [qd_est]
     else:  # MMBC: the bank, the estimate, eq. 18
-        given = {"q_meas": q_meas, "z": z}
-        bank_out = list(controller(*[given[p] if p in given else s[p] for p in controller.name_in()]))
+        ports = KERNELS_BY_NAME[controller.name().replace("_or_first", "")].inputs
+        bank_out = list(controller(s["first"], *[q_meas if p == "q_meas" else s[p] for p in ports]))
         tau = bank_out.pop(8)
     applied, tau_plant, saturated = f["actuate"](tau, s["noise"], s["limit"])
     x_next = f["plant_step"](s["x"], tau_plant, s["payload_true"], s["friction_scale"], s["dt"])

@@ -195,7 +195,6 @@ def step_figures(model: Model, bank_sizes: tuple[int, ...] = (3,)) -> dict:
             j = i[0] = i[0] % (n_samples - 1) + 1
             f = fused.inp
             f["q_meas"][:] = run.q[j]
-            np.subtract(run.q[j], run.q_des[j], out=f["z"])
             f["q_prev"][:] = run.q[j - 1]
             f["tau_prev"][:] = run.tau[j - 1]
             f["q_des"][:] = run.q_des[j]
