@@ -14,37 +14,10 @@ import numpy as np
 from mmbc_casadi.arm.params import ArmParams, load_params
 from mmbc_casadi.errors import ValidationError
 from mmbc_casadi.runtime.loader import KernelSet, load_kernels
+from mmbc_casadi.validate import number, vector
 
 # Public argument names of kernel ports.
 _API_NAME = {"qd": "qdot", "qdd": "qddot", "friction_scale": "friction"}
-
-
-def as_vector(name: str, value: object, n: int) -> np.ndarray:
-    """``value`` as a finite float array of shape (n,), or a ValidationError naming ``name``."""
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValidationError(name, f"expected {n} numbers, got {value!r}") from None
-    if arr.shape != (n,):
-        raise ValidationError(name, f"expected shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValidationError(name, f"must be finite, got {arr.tolist()}")
-    return arr
-
-
-def as_scalar(name: str, value: object, low: float = -np.inf, high: float = np.inf, unit: str = "") -> float:
-    """``value`` as a finite float in [low, high], or a ValidationError naming ``name``."""
-    if isinstance(value, bool):
-        raise ValidationError(name, "expected a number, got a bool")
-    try:
-        v = float(np.asarray(value, dtype=float).reshape(()))
-    except (TypeError, ValueError):
-        raise ValidationError(name, f"expected a number, got {value!r}") from None
-    if not np.isfinite(v):
-        raise ValidationError(name, f"must be finite, got {v}")
-    if not low <= v <= high:
-        raise ValidationError(name, f"must be in [{low:g}, {high:g}]{(' ' + unit) if unit else ''}, got {v:g}")
-    return v
 
 
 class Model:
@@ -65,13 +38,13 @@ class Model:
             name = _API_NAME.get(port, port)
             value = args[name]
             if port == "payload":
-                buf[:] = as_scalar("payload", value, 0.0, self.params.payload_max_kg, "kg")
+                buf[:] = number("payload", value, 0.0, self.params.payload_max_kg, unit="kg")
             elif port == "friction_scale":
                 buf[:] = 1.0 if value else 0.0
             elif buf.size == 1:
-                buf[:] = as_scalar(name, value, 0.0 if port in ("dt", "h") else -np.inf)
+                buf[:] = number(name, value, 0.0 if port in ("dt", "h") else -np.inf)
             elif buf.ndim == 1:
-                buf[:] = as_vector(name, value, buf.shape[0])
+                buf[:] = vector(name, value, buf.shape[0])
             else:
                 arr = np.asarray(value, dtype=float)
                 if arr.shape != buf.shape or not np.all(np.isfinite(arr)):
@@ -176,7 +149,7 @@ class Model:
     def plant_step(self, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray, payload: float, dt: float,
                    friction: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Integrate eq. (1) over ``dt`` with ``tau`` held (RK4, PLANT_SUBSTEPS sub-steps)."""
-        x = np.concatenate([as_vector("q", q, self.n), as_vector("qdot", qdot, self.n)])
+        x = np.concatenate([vector("q", q, self.n), vector("qdot", qdot, self.n)])
         (out,) = self._call("plant_step", x=x, tau=tau, payload=payload, dt=dt, friction=friction)
         return out[: self.n], out[self.n:]
 
@@ -202,11 +175,11 @@ class Model:
 
     def paper_to_dh(self, q: np.ndarray) -> np.ndarray:
         """The paper's joint angles to standard-DH angles (rad): s * q + offset."""
-        return self.params.paper_sign * as_vector("q", q, self.n) + self.params.paper_offset
+        return self.params.paper_sign * vector("q", q, self.n) + self.params.paper_offset
 
     def dh_to_paper(self, q: np.ndarray) -> np.ndarray:
         """Standard-DH joint angles to the paper's (rad): (q_dh - offset) / s."""
-        return (as_vector("q", q, self.n) - self.params.paper_offset) / self.params.paper_sign
+        return (vector("q", q, self.n) - self.params.paper_offset) / self.params.paper_sign
 
 
 def load_model(name: str | Path = "puma560", backend: str = "auto") -> Model:

@@ -11,10 +11,12 @@ import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from mmbc_casadi.errors import ValidationError, reject_unknown
+from mmbc_casadi.validate import integer, number, numbers
 
 _JOINT_KEYS = {
     "d_m": "float", "a_m": "float", "alpha_deg": "float", "mass_kg": "nonneg",
@@ -109,27 +111,19 @@ class ArmParams:
         return self.array("quantum_rad")
 
 
+# Each kind of number in a parameter file: the bounds it is checked against (mmbc_casadi.validate.number).
+_BOUNDS: dict[str, dict[str, Any]] = {"float": {}, "nonneg": {"low": 0.0}, "positive": {"low": 0.0, "open_low": True},
+                                      "nonzero": {}, "sign": {}}
+
+
 def _number(field: str, value: object, kind: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValidationError(field, f"expected a number, got {type(value).__name__}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValidationError(field, "must be finite")
-    if kind == "nonneg" and v < 0:
-        raise ValidationError(field, f"must be >= 0, got {v}")
-    if kind == "positive" and v <= 0:
-        raise ValidationError(field, f"must be > 0, got {v}")
+    """One number of a parameter file, checked as its ``kind`` of :data:`_JOINT_KEYS` says."""
+    v = number(field, value, **_BOUNDS[kind])
     if kind == "nonzero" and v == 0:
         raise ValidationError(field, "must be non-zero")
     if kind == "sign" and v not in (-1.0, 1.0):
-        raise ValidationError(field, f"must be 1 or -1, got {value}")
+        raise ValidationError(field, f"must be 1 or -1, got {v:g}")
     return v
-
-
-def _vector(field: str, value: object, n: int) -> tuple[float, ...]:
-    if not isinstance(value, list) or len(value) != n:
-        raise ValidationError(field, f"expected a list of {n} numbers, got {value!r}")
-    return tuple(_number(f"{field}[{i}]", v, "float") for i, v in enumerate(value))
 
 
 def _joint(i: int, raw: object) -> Joint:
@@ -143,7 +137,7 @@ def _joint(i: int, raw: object) -> Joint:
             raise ValidationError(f"{table}.{key}", "missing")
         field = f"{table}.{key}"
         if kind.startswith("vec"):
-            vals[key] = _vector(field, raw[key], int(kind[3:]))
+            vals[key] = tuple(numbers(field, raw[key], int(kind[3:])))
         else:
             vals[key] = _number(field, raw[key], kind)
     lo, hi = vals["limits_deg"]  # type: ignore[misc]
@@ -185,9 +179,7 @@ def parse_params(text: str, origin: str = "<string>") -> ArmParams:
     if not isinstance(pay, dict):
         raise ValidationError("payload", "expected a table")
     reject_unknown("payload", pay, _PAYLOAD_KEYS)
-    link = pay.get("link", len(joints))
-    if isinstance(link, bool) or not isinstance(link, int) or not 1 <= link <= len(joints):
-        raise ValidationError("payload.link", f"must be an integer in 1..{len(joints)}, got {link!r}")
+    link = integer("payload.link", pay.get("link", len(joints)), 1, len(joints))
     return ArmParams(
         name=raw["name"],
         description=str(raw.get("description", "")),
@@ -195,7 +187,7 @@ def parse_params(text: str, origin: str = "<string>") -> ArmParams:
         coulomb_smoothing_rad_s=_number("coulomb_smoothing_rad_s", raw.get("coulomb_smoothing_rad_s", 0.0), "nonneg"),
         joints=joints,
         payload_link=link,
-        payload_offset_m=_vector("payload.offset_m", pay.get("offset_m", [0.0, 0.0, 0.0]), 3),  # type: ignore[arg-type]
+        payload_offset_m=tuple(numbers("payload.offset_m", pay.get("offset_m", [0.0, 0.0, 0.0]), 3)),  # type: ignore[arg-type]
         payload_max_kg=_number("payload.max_kg", pay.get("max_kg", 10.0), "positive"),
         source_text=text,
     )

@@ -19,6 +19,7 @@ from typing import Any
 from mmbc_casadi.arm.params import BUILTIN_MODELS, load_params
 from mmbc_casadi.errors import ValidationError, did_you_mean, reject_unknown
 from mmbc_casadi.sim.trajectory import PROFILES
+from mmbc_casadi.validate import boolean, integer, items, number, one_of
 
 CONTROLLERS = ("mmbc", "smbc", "smbc-informed", "slotine-li", "akf", "imm", "mmbc-centroid")
 PAPER_CONTROLLERS = ("mmbc", "smbc", "smbc-informed")
@@ -96,49 +97,6 @@ def defaults() -> dict[str, Any]:
     return out
 
 
-def _num(field: str, v: Any, low: float = -math.inf, high: float = math.inf, *, open_low: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ValidationError(field, f"expected a number, got {type(v).__name__} {v!r}")
-    x = float(v)
-    if not math.isfinite(x):
-        raise ValidationError(field, f"must be finite, got {x}")
-    if x < low or (open_low and x == low) or x > high:
-        lo = "(" if open_low else "["
-        raise ValidationError(field, f"must be in {lo}{low:g}, {high:g}], got {x:g}")
-    return x
-
-
-def _int(field: str, v: Any, low: int, high: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise ValidationError(field, f"expected an integer, got {type(v).__name__} {v!r}")
-    if not low <= v <= high:
-        raise ValidationError(field, f"must be in [{low}, {high}], got {v}")
-    return v
-
-
-def _bool(field: str, v: Any) -> bool:
-    if not isinstance(v, bool):
-        raise ValidationError(field, f"expected true or false, got {v!r}")
-    return v
-
-
-def _choice(field: str, v: Any, choices: tuple[str, ...]) -> str:
-    if not isinstance(v, str) or v not in choices:
-        hint = did_you_mean(v, choices) if isinstance(v, str) else ""
-        raise ValidationError(field, f"got {v!r}{hint}; allowed: {', '.join(choices)}")
-    return v
-
-
-def _list(field: str, v: Any, n: int | None = None, min_len: int = 0) -> list:
-    if not isinstance(v, list):
-        raise ValidationError(field, f"expected a list, got {type(v).__name__} {v!r}")
-    if n is not None and len(v) != n:
-        raise ValidationError(field, f"expected {n} values, got {len(v)}")
-    if len(v) < min_len:
-        raise ValidationError(field, f"expected at least {min_len} values, got {len(v)}")
-    return v
-
-
 def merge(base: dict[str, Any], update: Mapping[str, Any], where: str = "") -> dict[str, Any]:
     """Deep-merge ``update`` into a copy of ``base``; unknown tables and keys are rejected."""
     out = copy.deepcopy(base)
@@ -183,33 +141,33 @@ def validate(raw: Mapping[str, Any]) -> dict[str, Any]:
     n, max_kg = params.dof, params.payload_max_kg
 
     sim = s["simulation"]
-    sim["duration_s"] = _num("simulation.duration_s", sim["duration_s"], 0.0, MAX_DURATION_S, open_low=True)
-    sim["sample_rate_hz"] = _num("simulation.sample_rate_hz", sim["sample_rate_hz"], 1.0, MAX_SAMPLE_RATE_HZ)
-    sim["substeps"] = _int("simulation.substeps", sim["substeps"], 1, MAX_SUBSTEPS)
-    sim["seed"] = _int("simulation.seed", sim["seed"], 0, 2**63 - 1)
-    sim["torque_noise"] = _num("simulation.torque_noise", sim["torque_noise"], 0.0, 1e6)
+    sim["duration_s"] = number("simulation.duration_s", sim["duration_s"], 0.0, MAX_DURATION_S, open_low=True)
+    sim["sample_rate_hz"] = number("simulation.sample_rate_hz", sim["sample_rate_hz"], 1.0, MAX_SAMPLE_RATE_HZ)
+    sim["substeps"] = integer("simulation.substeps", sim["substeps"], 1, MAX_SUBSTEPS)
+    sim["seed"] = integer("simulation.seed", sim["seed"], 0, 2**63 - 1)
+    sim["torque_noise"] = number("simulation.torque_noise", sim["torque_noise"], 0.0, 1e6)
     for key in ("quantization", "friction"):
-        sim[key] = _bool(f"simulation.{key}", sim[key])
+        sim[key] = boolean(f"simulation.{key}", sim[key])
 
     tr = s["trajectory"]
     lim = params.joint_limits
     for key in ("start_deg", "end_deg"):
-        vals = [_num(f"trajectory.{key}[{i}]", v) for i, v in enumerate(_list(f"trajectory.{key}", tr[key], n))]
+        vals = [number(f"trajectory.{key}[{i}]", v) for i, v in enumerate(items(f"trajectory.{key}", tr[key], n))]
         for i, v in enumerate(vals):
             lo, hi = math.degrees(lim[i, 0]), math.degrees(lim[i, 1])
             if not lo <= v <= hi:
                 raise ValidationError(f"trajectory.{key}[{i}]", f"joint {i + 1} at {v:g} deg is outside its limits "
                                       f"[{lo:g}, {hi:g}] deg")
         tr[key] = vals
-    tr["duration_s"] = _num("trajectory.duration_s", tr["duration_s"], 0.0, sim["duration_s"], open_low=True)
-    tr["profile"] = _choice("trajectory.profile", tr["profile"], PROFILES)
+    tr["duration_s"] = number("trajectory.duration_s", tr["duration_s"], 0.0, sim["duration_s"], open_low=True)
+    tr["profile"] = one_of("trajectory.profile", tr["profile"], PROFILES)
 
     pay = s["payload"]
-    pay["mass_kg"] = _num("payload.mass_kg", pay["mass_kg"], 0.0, max_kg)
-    pay["offset_m"] = _num("payload.offset_m", pay["offset_m"], 0.0, MAX_OFFSET_M)
+    pay["mass_kg"] = number("payload.mass_kg", pay["mass_kg"], 0.0, max_kg)
+    pay["offset_m"] = number("payload.offset_m", pay["offset_m"], 0.0, MAX_OFFSET_M)
     events = []
     last = 0.0
-    for i, ev in enumerate(_list("payload.events", pay["events"])):
+    for i, ev in enumerate(items("payload.events", pay["events"])):
         field = f"payload.events[{i}]"
         if not isinstance(ev, Mapping):
             raise ValidationError(field, "expected a table {time_s, mass_kg}")
@@ -217,84 +175,84 @@ def validate(raw: Mapping[str, Any]) -> dict[str, Any]:
         for key in ("time_s", "mass_kg"):
             if key not in ev:
                 raise ValidationError(f"{field}.{key}", "missing")
-        t = _num(f"{field}.time_s", ev["time_s"], 0.0, sim["duration_s"], open_low=True)
+        t = number(f"{field}.time_s", ev["time_s"], 0.0, sim["duration_s"], open_low=True)
         if t <= last:
             raise ValidationError(f"{field}.time_s",
                                   f"events must be in increasing time order, got {t:g} after {last:g}")
         if t >= sim["duration_s"]:
             raise ValidationError(f"{field}.time_s", f"{t:g} s is not before the end ({sim['duration_s']:g} s)")
-        events.append({"time_s": t, "mass_kg": _num(f"{field}.mass_kg", ev["mass_kg"], 0.0, max_kg)})
+        events.append({"time_s": t, "mass_kg": number(f"{field}.mass_kg", ev["mass_kg"], 0.0, max_kg)})
         last = t
     pay["events"] = events
 
     ctl = s["controller"]
-    ctl["natural_frequency_rad_s"] = _num("controller.natural_frequency_rad_s", ctl["natural_frequency_rad_s"],
+    ctl["natural_frequency_rad_s"] = number("controller.natural_frequency_rad_s", ctl["natural_frequency_rad_s"],
                                           0.0, math.pi * sim["sample_rate_hz"], open_low=True)
-    ctl["damping_ratio"] = _num("controller.damping_ratio", ctl["damping_ratio"], 0.0, 100.0, open_low=True)
+    ctl["damping_ratio"] = number("controller.damping_ratio", ctl["damping_ratio"], 0.0, 100.0, open_low=True)
     for key in ("initial_estimate_kg", "fixed_estimate_kg"):
-        ctl[key] = _num(f"controller.{key}", ctl[key], 0.0, max_kg)
-    names = _list("controller.controllers", ctl["controllers"], min_len=1)
+        ctl[key] = number(f"controller.{key}", ctl[key], 0.0, max_kg)
+    names = items("controller.controllers", ctl["controllers"], min_len=1)
     for i, c in enumerate(names):
-        _choice(f"controller.controllers[{i}]", c, CONTROLLERS)
+        one_of(f"controller.controllers[{i}]", c, CONTROLLERS)
     if len(set(names)) != len(names):
         raise ValidationError("controller.controllers", f"lists a controller twice: {names}")
 
     cmp_ = s["comparators"]
-    cmp_["slotine_li_gain"] = _num("comparators.slotine_li_gain", cmp_["slotine_li_gain"], 0.0, 1e6)
-    cmp_["akf_payload_noise"] = _num("comparators.akf_payload_noise", cmp_["akf_payload_noise"], 0.0, 1e6)
-    cmp_["akf_prior_sd_kg"] = _num("comparators.akf_prior_sd_kg", cmp_["akf_prior_sd_kg"], 0.0, 1e3, open_low=True)
-    cmp_["imm_stay_probability"] = _num("comparators.imm_stay_probability", cmp_["imm_stay_probability"], 0.0,
+    cmp_["slotine_li_gain"] = number("comparators.slotine_li_gain", cmp_["slotine_li_gain"], 0.0, 1e6)
+    cmp_["akf_payload_noise"] = number("comparators.akf_payload_noise", cmp_["akf_payload_noise"], 0.0, 1e6)
+    cmp_["akf_prior_sd_kg"] = number("comparators.akf_prior_sd_kg", cmp_["akf_prior_sd_kg"], 0.0, 1e3, open_low=True)
+    cmp_["imm_stay_probability"] = number("comparators.imm_stay_probability", cmp_["imm_stay_probability"], 0.0,
                                         1.0, open_low=True)
     if cmp_["imm_stay_probability"] >= 1.0:
         raise ValidationError("comparators.imm_stay_probability", "must be below 1 (1 never lets the mode change)")
 
     est = s["estimator"]
-    est["reading"] = _choice("estimator.reading", est["reading"], READINGS)
-    est["direction"] = _choice("estimator.direction", est["direction"], DIRECTIONS)
+    est["reading"] = one_of("estimator.reading", est["reading"], READINGS)
+    est["direction"] = one_of("estimator.direction", est["direction"], DIRECTIONS)
     if est["reading"] == "absolute" and est["direction"] != "none":
         raise ValidationError("estimator.direction", f"{est['direction']!r} is only used with reading = "
                               "'incremental'; the absolute reading needs direction = 'none'")
     low = 0.0 if est["reading"] == "absolute" else -max_kg
-    bank = [_num(f"estimator.bank_kg[{i}]", v, low, max_kg)
-            for i, v in enumerate(_list("estimator.bank_kg", est["bank_kg"], min_len=2))]
+    bank = [number(f"estimator.bank_kg[{i}]", v, low, max_kg)
+            for i, v in enumerate(items("estimator.bank_kg", est["bank_kg"], min_len=2))]
     if len(set(bank)) != len(bank):
         raise ValidationError("estimator.bank_kg", f"duplicate hypotheses in {bank}")
     est["bank_kg"] = bank
-    est["probability_floor"] = _num("estimator.probability_floor", est["probability_floor"], 0.0, 1.0, open_low=True)
+    est["probability_floor"] = number("estimator.probability_floor", est["probability_floor"], 0.0, 1.0, open_low=True)
     if est["probability_floor"] >= 1.0 / len(bank):
         raise ValidationError("estimator.probability_floor", f"must be below 1/K = {1 / len(bank):.4g} for "
                               f"K = {len(bank)} hypotheses, got {est['probability_floor']:g}")
-    est["forcing"] = _bool("estimator.forcing", est["forcing"])
-    est["model_payload"] = _choice("estimator.model_payload", est["model_payload"], MODEL_PAYLOADS)
-    est["estimate"] = _choice("estimator.estimate", est["estimate"], ESTIMATES)
+    est["forcing"] = boolean("estimator.forcing", est["forcing"])
+    est["model_payload"] = one_of("estimator.model_payload", est["model_payload"], MODEL_PAYLOADS)
+    est["estimate"] = one_of("estimator.estimate", est["estimate"], ESTIMATES)
     if est["estimate"] == "interpolated" and est["reading"] != "absolute":
         raise ValidationError("estimator.estimate", "'interpolated' needs reading = 'absolute'; the incremental "
                               "reading uses eq. 15 ('mean')")
     if est["estimate"] == "interpolated" and len(bank) < 3:
         raise ValidationError("estimator.estimate", f"'interpolated' fits a quadratic and needs at least 3 "
                               f"hypotheses, got {len(bank)}; use 'mean'")
-    offsets = [_num(f"estimator.centroid_bank_m[{i}]", v, 0.0, MAX_OFFSET_M)
-               for i, v in enumerate(_list("estimator.centroid_bank_m", est["centroid_bank_m"], min_len=2))]
+    offsets = [number(f"estimator.centroid_bank_m[{i}]", v, 0.0, MAX_OFFSET_M)
+               for i, v in enumerate(items("estimator.centroid_bank_m", est["centroid_bank_m"], min_len=2))]
     if len(set(offsets)) != len(offsets):
         raise ValidationError("estimator.centroid_bank_m", f"duplicate hypotheses in {offsets}")
     est["centroid_bank_m"] = offsets
-    masses = [_num(f"estimator.centroid_bank_kg[{i}]", v, 0.0, max_kg)
-              for i, v in enumerate(_list("estimator.centroid_bank_kg", est["centroid_bank_kg"], min_len=2))]
+    masses = [number(f"estimator.centroid_bank_kg[{i}]", v, 0.0, max_kg)
+              for i, v in enumerate(items("estimator.centroid_bank_kg", est["centroid_bank_kg"], min_len=2))]
     if len(set(masses)) != len(masses):
         raise ValidationError("estimator.centroid_bank_kg", f"duplicate hypotheses in {masses}")
     est["centroid_bank_kg"] = masses
-    joints = _list("estimator.measured_joints", est["measured_joints"], min_len=1)
-    est["measured_joints"] = [_int(f"estimator.measured_joints[{i}]", j, 1, n) for i, j in enumerate(joints)]
+    joints = items("estimator.measured_joints", est["measured_joints"], min_len=1)
+    est["measured_joints"] = [integer(f"estimator.measured_joints[{i}]", j, 1, n) for i, j in enumerate(joints)]
     if len(set(est["measured_joints"])) != len(joints):
         raise ValidationError("estimator.measured_joints", f"lists a joint twice: {joints}")
-    est["likelihood_memory_s"] = _num("estimator.likelihood_memory_s", est["likelihood_memory_s"], 0.0,
+    est["likelihood_memory_s"] = number("estimator.likelihood_memory_s", est["likelihood_memory_s"], 0.0,
                                       MAX_DURATION_S, open_low=True)
     qn = est["process_noise"]
     if isinstance(qn, list):
-        est["process_noise"] = [_num(f"estimator.process_noise[{i}]", v, 0.0, 1e6, open_low=True)
-                                for i, v in enumerate(_list("estimator.process_noise", qn, n))]
+        est["process_noise"] = [number(f"estimator.process_noise[{i}]", v, 0.0, 1e6, open_low=True)
+                                for i, v in enumerate(items("estimator.process_noise", qn, n))]
     else:
-        est["process_noise"] = _num("estimator.process_noise", qn, 0.0, 1e6, open_low=True)
+        est["process_noise"] = number("estimator.process_noise", qn, 0.0, 1e6, open_low=True)
     return s
 
 

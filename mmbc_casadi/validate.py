@@ -1,0 +1,202 @@
+"""The package's one set of input validators: numbers, integers, booleans, choices, lists.
+
+Every validator takes the name of the field it checks (``"payload.mass_kg"``, ``"q"``) and
+either returns the value in its canonical type or raises
+:class:`~mmbc_casadi.errors.ValidationError` with a one-line message that starts with that
+name and says what is allowed, e.g. ``payload.mass_kg: must be in [0, 10] kg, got -1``.
+This module is the bottom layer: it imports only the standard library, numpy and
+:mod:`mmbc_casadi.errors`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from mmbc_casadi.errors import ValidationError, did_you_mean
+
+__all__ = ["boolean", "integer", "items", "number", "numbers", "one_of", "vector"]
+
+
+def _got(value: object) -> str:
+    return f"{type(value).__name__} {value!r}"
+
+
+def _is_real(value: object) -> bool:
+    """A real number: Python or numpy int or float, or a 0-d numeric array; never a bool."""
+    if isinstance(value, (bool, np.bool_)):
+        return False
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return True
+    return isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf"
+
+
+def _bounds(low: float, high: float, open_low: bool, open_high: bool, unit: str) -> str:
+    """``[0, 10] kg``, ``(0, 1]``, ``>= 0 kg`` or ``< 1``: the allowed range, for a message."""
+    u = f" {unit}" if unit else ""
+    if math.isfinite(low) and math.isfinite(high):
+        return f"in {'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}{u}"
+    if math.isfinite(low):
+        return f"{'>' if open_low else '>='} {low:g}{u}"
+    return f"{'<' if open_high else '<='} {high:g}{u}"
+
+
+def number(field: str, value: object, low: float = -math.inf, high: float = math.inf, *,
+           open_low: bool = False, open_high: bool = False, unit: str = "") -> float:
+    """``value`` as a finite float within the bounds.
+
+    Parameters
+    ----------
+    field : str
+        The name the message starts with.
+    value : object
+        An int or float (Python or numpy, or a 0-d array); a bool is not a number.
+    low, high : float
+        The bounds, in ``unit``; infinite bounds are not checked.
+    open_low, open_high : bool
+        Exclude the bound itself (``(0, 1]``).
+    unit : str
+        The unit of the value and bounds (``"kg"``), shown in the message.
+
+    Returns
+    -------
+    float
+        The value, in ``unit``.
+
+    Raises
+    ------
+    ValidationError
+        ``expected a number, got str 'heavy'``, ``must be finite, got nan`` or
+        ``must be in [0, 10] kg, got -1``.
+    """
+    if not _is_real(value):
+        raise ValidationError(field, f"expected a number, got {_got(value)}")
+    x = float(value)  # type: ignore[arg-type]
+    if not math.isfinite(x):
+        raise ValidationError(field, f"must be finite, got {x}")
+    if x < low or x > high or (open_low and x == low) or (open_high and x == high):
+        raise ValidationError(field, f"must be {_bounds(low, high, open_low, open_high, unit)}, got {x:g}")
+    return x
+
+
+def integer(field: str, value: object, low: float = -math.inf, high: float = math.inf) -> int:
+    """``value`` as an int in the closed range [low, high].
+
+    Parameters
+    ----------
+    field : str
+        The name the message starts with.
+    value : object
+        A Python or numpy integer; a float (even 2.0) or a bool is not an integer.
+    low, high : float
+        The bounds (inclusive); infinite bounds are not checked.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValidationError
+        ``expected an integer, got float 2.5`` or ``must be in [1, 1000], got 0``.
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValidationError(field, f"expected an integer, got {_got(value)}")
+    v = int(value)
+    if not low <= v <= high:
+        rng = (f"in [{low}, {high}]" if math.isfinite(low) and math.isfinite(high)
+               else f">= {low}" if math.isfinite(low) else f"<= {high}")
+        raise ValidationError(field, f"must be {rng}, got {v}")
+    return v
+
+
+def boolean(field: str, value: object) -> bool:
+    """``value`` if it is a bool (``true``/``false`` in TOML); 0 and 1 are not.
+
+    Raises
+    ------
+    ValidationError
+        ``expected true or false, got 'yes'``.
+    """
+    if not isinstance(value, bool):
+        raise ValidationError(field, f"expected true or false, got {value!r}")
+    return value
+
+
+def one_of(field: str, value: object, choices: Sequence[str]) -> str:
+    """``value`` if it is one of the strings ``choices``.
+
+    Raises
+    ------
+    ValidationError
+        ``got 'quintc' (did you mean 'quintic'?); allowed: quintic, cubic``.
+    """
+    if not isinstance(value, str) or value not in choices:
+        hint = did_you_mean(value, choices) if isinstance(value, str) else ""
+        raise ValidationError(field, f"got {value!r}{hint}; allowed: {', '.join(choices)}")
+    return value
+
+
+def items(field: str, value: object, n: int | None = None, min_len: int = 0) -> list[Any]:
+    """``value`` as a list (a list or tuple) of exactly ``n`` or at least ``min_len`` items.
+
+    Raises
+    ------
+    ValidationError
+        ``expected a list, got str 'a'``, ``expected 3 values, got 2`` or
+        ``expected at least 2 values, got 1``.
+    """
+    if not isinstance(value, (list, tuple)):
+        raise ValidationError(field, f"expected a list, got {_got(value)}")
+    if n is not None and len(value) != n:
+        raise ValidationError(field, f"expected {n} values, got {len(value)}")
+    if len(value) < min_len:
+        raise ValidationError(field, f"expected at least {min_len} values, got {len(value)}")
+    return list(value)
+
+
+def numbers(field: str, value: object, n: int | None = None, min_len: int = 0, low: float = -math.inf,
+            high: float = math.inf, *, open_low: bool = False, open_high: bool = False,
+            unit: str = "") -> list[float]:
+    """A list of numbers, each checked by :func:`number` and named ``field[i]``.
+
+    Parameters
+    ----------
+    field : str
+        The list's name; an element's is ``field[i]``.
+    value : object
+        A list or tuple.
+    n, min_len : int
+        Exactly ``n`` elements (when given), at least ``min_len``.
+    low, high, open_low, open_high, unit
+        Each element's range and unit, as in :func:`number`.
+
+    Returns
+    -------
+    list of float
+    """
+    return [number(f"{field}[{i}]", v, low, high, open_low=open_low, open_high=open_high, unit=unit)
+            for i, v in enumerate(items(field, value, n, min_len))]
+
+
+def vector(field: str, value: object, n: int) -> np.ndarray:
+    """``value`` (any array-like) as a finite float array of shape (n,).
+
+    Raises
+    ------
+    ValidationError
+        ``expected 3 numbers, got 'abc'``, ``expected shape (3,), got (2,)`` or
+        ``must be finite, got [0.0, nan, 0.0]``.
+    """
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValidationError(field, f"expected {n} numbers, got {value!r}") from None
+    if arr.shape != (n,):
+        raise ValidationError(field, f"expected shape ({n},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValidationError(field, f"must be finite, got {arr.tolist()}")
+    return arr
