@@ -74,7 +74,10 @@ def number(field: str, value: object, low: float = -math.inf, high: float = math
     """
     if not _is_real(value):
         raise ValidationError(field, f"expected a number, got {_got(value)}")
-    x = float(value)  # type: ignore[arg-type]
+    try:
+        x = float(value)  # type: ignore[arg-type]
+    except OverflowError:  # an int beyond the float range
+        raise ValidationError(field, f"must be finite, got an integer of {len(str(abs(int(value))))} digits") from None
     if not math.isfinite(x):
         raise ValidationError(field, f"must be finite, got {x}")
     if x < low or x > high or (open_low and x == low) or (open_high and x == high):
@@ -193,7 +196,7 @@ def vector(field: str, value: object, n: int) -> np.ndarray:
     """
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValidationError(field, f"expected {n} numbers, got {value!r}") from None
     if arr.shape != (n,):
         raise ValidationError(field, f"expected shape ({n},), got {arr.shape}")

@@ -52,3 +52,43 @@ def test_unknown_model_name():
 def test_unknown_backend():
     with pytest.raises(mmbc_casadi.errors.KernelError, match="backend: unknown 'gpu'"):
         mmbc_casadi.load_model(backend="gpu")
+
+
+@pytest.mark.parametrize(("payload", "text"), [
+    (-1.0, "payload: must be in [0, 10] kg, got -1"),
+    (np.nan, "payload: must be finite, got nan"),
+    (True, "payload: expected a number, got bool True"),
+    ("2.5", "payload: expected a number, got str '2.5'"),
+    (np.array([2.0]), "payload: expected a number, got ndarray"),
+])
+def test_scalar_arguments_are_real_numbers(model, payload, text):
+    with pytest.raises(ValidationError) as err:
+        model.gravity(Q, payload)
+    assert str(err.value).startswith(text) and "\n" not in str(err.value)
+
+
+def test_numpy_scalars_are_numbers(model):
+    g = model.gravity(Q, 2.3)
+    for a in (np.float64(2.3), np.float32(2.3), np.array(2.3), np.int64(2)):
+        np.testing.assert_allclose(model.gravity(Q, a), model.gravity(Q, float(a)))
+    np.testing.assert_allclose(model.gravity(Q, np.float64(2.3)), g)
+
+
+def test_parameter_file_numbers_name_the_field(params):
+    from mmbc_casadi.arm.params import parse_params
+
+    text = params.source_text
+    for old, new, message in [
+        ("gravity_m_s2 = ", "gravity_m_s2 = -9.8 #", "gravity_m_s2: must be >= 0, got -9.8"),
+        ("max_kg = ", "max_kg = 0 #", "payload.max_kg: must be > 0, got 0"),
+        ("link = ", "link = 9 #", "payload.link: must be in [1, 3], got 9"),
+        ("\ngear_ratio = ", "\ngear_ratio = 0 #", "joints[0].gear_ratio: must be non-zero"),
+        ("\npaper_sign = ", "\npaper_sign = 2 #", "joints[0].paper_sign: must be 1 or -1, got 2"),
+        ("\ncom_m = ", "\ncom_m = [1, 2] #", "joints[0].com_m: expected 3 values, got 2"),
+        ("\ncom_m = ", "\ncom_m = [0, 0, nan] #", "joints[0].com_m[2]: must be finite, got nan"),
+        ("\nmass_kg = ", "\nmass_kg = 'x' #", "joints[0].mass_kg: expected a number, got str 'x'"),
+    ]:
+        assert old in text, old
+        with pytest.raises(ValidationError) as err:
+            parse_params(text.replace(old, new, 1))
+        assert str(err.value) == message

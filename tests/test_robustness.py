@@ -8,7 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mmbc_casadi import cli
+from mmbc_casadi import cli, validate
 from mmbc_casadi.config.scenario import DEFAULTS, load_scenario
 from mmbc_casadi.errors import ValidationError
 
@@ -50,6 +50,7 @@ MALFORMED = [
     (S, b"[payload]\nmass_kg = ", "not valid TOML"),
     (S, b"[payload\n", "not valid TOML"),
     (S, b"model = \"puma600\"\n", "model"),
+    (S, b"[payload]\nmass_kg = 1" + b"0" * 400 + b"\n", "payload.mass_kg"),
     (W, b"[axes]\n\"payload.mas_kg\" = [1.0]\n", "axes.payload.mas_kg"),
     (W, b"[axes]\n\"payload.mass_kg\" = []\n", "axes.payload.mass_kg"),
     (W, b"[axes]\n\"payload.mass_kg\" = [1.0, -2.0]\n", "payload.mass_kg"),
@@ -103,3 +104,67 @@ def test_any_mapping_loads_or_raises_the_documented_error(raw):
     assert s["payload"]["mass_kg"] >= 0 and math.isfinite(s["payload"]["mass_kg"])
     assert len(s["estimator"]["bank_kg"]) >= 2
     assert load_scenario(s) == s  # a resolved scenario is a fixed point
+
+
+# --- the validators (mmbc_casadi.validate): one line, naming the field, saying what is allowed
+
+VALIDATOR_MESSAGES = [
+    (lambda: validate.number("x", "heavy"), "x: expected a number, got str 'heavy'"),
+    (lambda: validate.number("x", True), "x: expected a number, got bool True"),
+    (lambda: validate.number("x", None), "x: expected a number, got NoneType None"),
+    (lambda: validate.number("x", math.nan), "x: must be finite, got nan"),
+    (lambda: validate.number("x", -math.inf, 0.0), "x: must be finite, got -inf"),
+    (lambda: validate.number("x", -10**400), "x: must be finite, got an integer of 401 digits"),
+    (lambda: validate.number("x", -1, 0.0, 10.0, unit="kg"), "x: must be in [0, 10] kg, got -1"),
+    (lambda: validate.number("x", 0, 0.0, 2.0, open_low=True, unit="s"), "x: must be in (0, 2] s, got 0"),
+    (lambda: validate.number("x", 1.0, 0.0, 1.0, open_high=True), "x: must be in [0, 1), got 1"),
+    (lambda: validate.number("x", -0.5, 0.0), "x: must be >= 0, got -0.5"),
+    (lambda: validate.number("x", 0.0, 0.0, open_low=True, unit="kg"), "x: must be > 0 kg, got 0"),
+    (lambda: validate.number("x", 3.0, high=2.0), "x: must be <= 2, got 3"),
+    (lambda: validate.integer("n", 2.0, 1, 10), "n: expected an integer, got float 2.0"),
+    (lambda: validate.integer("n", False, 0, 1), "n: expected an integer, got bool False"),
+    (lambda: validate.integer("n", 0, 1, 1000), "n: must be in [1, 1000], got 0"),
+    (lambda: validate.integer("n", -1, 0), "n: must be >= 0, got -1"),
+    (lambda: validate.boolean("b", 1), "b: expected true or false, got 1"),
+    (lambda: validate.one_of("p", "quintc", ("quintic", "cubic")),
+     "p: got 'quintc' (did you mean 'quintic'?); allowed: quintic, cubic"),
+    (lambda: validate.one_of("p", 3, ("quintic", "cubic")), "p: got 3; allowed: quintic, cubic"),
+    (lambda: validate.items("v", "abc"), "v: expected a list, got str 'abc'"),
+    (lambda: validate.items("v", [1, 2], 3), "v: expected 3 values, got 2"),
+    (lambda: validate.items("v", [], min_len=1), "v: expected at least 1 values, got 0"),
+    (lambda: validate.numbers("v", [1.0, "a"]), "v[1]: expected a number, got str 'a'"),
+    (lambda: validate.numbers("v", [1.0, 20.0], low=0.0, high=10.0, unit="kg"), "v[1]: must be in [0, 10] kg, got 20"),
+    (lambda: validate.vector("q", "abc", 3), "q: expected 3 numbers, got 'abc'"),
+    (lambda: validate.vector("q", [[0.0], [0.0], [0.0]], 3), "q: expected shape (3,), got (3, 1)"),
+    (lambda: validate.vector("q", [0.0, math.inf, 0.0], 3), "q: must be finite, got [0.0, inf, 0.0]"),
+]
+
+
+@pytest.mark.parametrize(("call", "message"), VALIDATOR_MESSAGES, ids=[m for _, m in VALIDATOR_MESSAGES])
+def test_validator_messages(call, message):
+    with pytest.raises(ValidationError) as err:
+        call()
+    assert str(err.value) == message and err.value.field == message.split(":", 1)[0]
+
+
+def test_validators_return_canonical_types():
+    assert type(validate.number("x", 2)) is float and validate.number("x", 0.0, 0.0) == 0.0
+    assert validate.integer("n", 2**63 - 1, 0, 2**63 - 1) == 2**63 - 1
+    assert validate.numbers("v", (1, 2.5)) == [1.0, 2.5] and validate.items("v", (1, "a")) == [1, "a"]
+    assert validate.vector("q", (1, 2, 3), 3).dtype == float
+
+
+_BOUND = st.floats(-1e3, 1e3) | st.just(-math.inf) | st.just(math.inf)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=3), _BOUND, _BOUND,
+       st.booleans(), st.booleans())
+def test_number_returns_a_value_in_range_or_raises_one_line(value, low, high, open_low, open_high):
+    try:
+        x = validate.number("f", value, low, high, open_low=open_low, open_high=open_high, unit="kg")
+    except ValidationError as exc:
+        assert str(exc).startswith("f: ") and "\n" not in str(exc)
+        return
+    assert math.isfinite(x) and low <= x <= high
+    assert not (open_low and x == low) and not (open_high and x == high)
