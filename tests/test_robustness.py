@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mmbc_casadi import cli, validate
-from mmbc_casadi.config.scenario import DEFAULTS, load_scenario
+from mmbc_casadi.config.scenario import TABLES, PayloadEvent, Scenario, load_scenario, parse_scenario
 from mmbc_casadi.errors import ValidationError
 
 S = "scenario"
@@ -82,14 +83,15 @@ def test_malformed_file_exits_2_with_one_line(kind, content, needle, tmp_path, c
     assert not out.exists()
 
 
-_KEYS = [k for t in DEFAULTS.values() for k in t] + ["model", "description", "bogus", "mass", "seed_"]
+_KEYS = ([f.name for t in (*TABLES.values(), PayloadEvent) for f in fields(t)]
+         + ["model", "description", "bogus", "mass", "seed_"])
 _VALUES = st.recursive(
     st.none() | st.booleans() | st.integers(-10**6, 10**6) | st.floats(allow_nan=True, allow_infinity=True)
     | st.text(max_size=8),
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.sampled_from(_KEYS), inner, max_size=4),
     max_leaves=12,
 )
-_TABLES = st.dictionaries(st.sampled_from([*DEFAULTS, "model", "description", "extra"]),
+_TABLES = st.dictionaries(st.sampled_from([*TABLES, "model", "description", "extra"]),
                           st.dictionaries(st.sampled_from(_KEYS), _VALUES, max_size=4) | _VALUES, max_size=4)
 
 
@@ -104,6 +106,8 @@ def test_any_mapping_loads_or_raises_the_documented_error(raw):
     assert s["payload"]["mass_kg"] >= 0 and math.isfinite(s["payload"]["mass_kg"])
     assert len(s["estimator"]["bank_kg"]) >= 2
     assert load_scenario(s) == s  # a resolved scenario is a fixed point
+    sc = parse_scenario(raw)
+    assert sc.to_dict() == s and Scenario.from_mapping(s) == sc and hash(sc) == hash(Scenario.from_mapping(s))
 
 
 # --- the validators (mmbc_casadi.validate): one line, naming the field, saying what is allowed

@@ -2,10 +2,29 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
+from pathlib import Path
+
 import pytest
 
-from mmbc_casadi.config.scenario import defaults, load_scenario
+from mmbc_casadi.arm.params import load_params
+from mmbc_casadi.config import scenario as sc_mod
+from mmbc_casadi.config.scenario import (
+    CONTROLLERS,
+    TABLES,
+    Payload,
+    PayloadEvent,
+    Scenario,
+    defaults,
+    describe,
+    load_scenario,
+    parse_scenario,
+    set_dotted,
+)
 from mmbc_casadi.errors import ValidationError
+
+SCENARIOS = Path(sc_mod.__file__).parent / "scenarios"
 
 BAD = [
     ({"payload": {"mas_kg": 1.0}}, "payload.mas_kg", "did you mean 'mass_kg'"),
@@ -47,12 +66,13 @@ BAD = [
 ]
 
 
+@pytest.mark.parametrize("load", [load_scenario, parse_scenario, Scenario.from_mapping])
 @pytest.mark.parametrize(("raw", "field", "text"), BAD, ids=[b[1] for b in BAD])
-def test_bad_scenarios_name_the_field(raw, field, text):
+def test_bad_scenarios_name_the_field(raw, field, text, load):
     with pytest.raises(ValidationError) as err:
-        load_scenario(raw)
+        load(raw)
     assert err.value.field == field, str(err.value)
-    assert text in str(err.value)
+    assert text in str(err.value) and "\n" not in str(err.value)
 
 
 def test_empty_scenario_is_the_paper_case():
@@ -81,3 +101,122 @@ def test_unreadable_files(tmp_path):
         load_scenario(trunc)
     with pytest.raises(ValidationError, match="cannot read"):
         load_scenario(tmp_path / "missing.toml")
+
+
+# What load_scenario returned for the defaults before the scenario was typed (f0ca887), as the
+# JSON metrics.json records: key order and int/float types included.
+DEFAULT_JSON = """{"model": "puma560", "description": "",
+"trajectory": {"start_deg": [0.0, -135.0, 135.0], "end_deg": [90.0, -90.0, 45.0], "duration_s": 1.5,
+               "profile": "quintic"},
+"payload": {"mass_kg": 2.3, "events": [], "offset_m": 0.0},
+"simulation": {"duration_s": 2.0, "sample_rate_hz": 142.0, "substeps": 10, "seed": 0, "torque_noise": 0.01,
+               "quantization": true, "friction": true},
+"controller": {"natural_frequency_rad_s": 15.0, "damping_ratio": 1.0, "initial_estimate_kg": 0.0,
+               "fixed_estimate_kg": 0.0, "controllers": ["mmbc", "smbc", "smbc-informed"]},
+"estimator": {"bank_kg": [0.0, 2.5, 5.0], "probability_floor": 0.001, "reading": "absolute", "direction": "none",
+              "forcing": true, "process_noise": 0.5, "model_payload": "estimate", "estimate": "interpolated",
+              "likelihood_memory_s": 0.3, "centroid_bank_kg": [0.0, 1.0, 2.0, 3.0, 4.0, 5.0],
+              "centroid_bank_m": [0.0, 0.1, 0.2, 0.3, 0.4], "measured_joints": [1, 2, 3]},
+"comparators": {"slotine_li_gain": 200.0, "akf_payload_noise": 10.0, "akf_prior_sd_kg": 5.0,
+                "imm_stay_probability": 0.99}}"""
+
+
+def _before(name: str) -> dict:
+    """The resolved shipped scenario ``name`` as load_scenario returned it before (f0ca887)."""
+    out = json.loads(DEFAULT_JSON)
+    if name == "fig2":
+        out["description"] = "Figure 2: trajectory 1 with a 2.3 kg payload"
+    if name == "fig4":
+        out["description"] = "Figure 4: 2.3 kg payload dropped at 0.6 s"
+        out["payload"]["events"] = [{"time_s": 0.6, "mass_kg": 0.0}]
+        out["controller"]["fixed_estimate_kg"] = 2.3
+    return out
+
+
+@pytest.mark.parametrize("name", ["defaults", "fig2", "fig4"])
+def test_to_dict_is_the_resolved_dict_of_before(name):
+    source = None if name == "defaults" else SCENARIOS / f"{name}.toml"
+    sc = parse_scenario(source)
+    expected = json.dumps(_before(name), indent=2)
+    assert json.dumps(sc.to_dict(), indent=2) == expected  # metrics.json's "scenario", byte for byte
+    assert json.dumps(load_scenario(source), indent=2) == expected
+    assert Scenario.from_mapping(sc.to_dict()) == sc and parse_scenario(sc) == sc
+
+
+def test_every_shipped_scenario_file_loads():
+    for path in SCENARIOS.glob("*.toml"):
+        raw = sc_mod.read_toml(path)
+        if "axes" not in raw:  # a sweep file has a base and axes; a scenario has tables
+            assert parse_scenario(path).to_dict() == load_scenario(path)
+
+
+@pytest.mark.parametrize("cls", [Scenario, PayloadEvent, *TABLES.values()], ids=lambda c: c.__name__)
+def test_dataclasses_are_frozen_and_keyword_only(cls):
+    params = dataclasses.fields(cls)
+    assert all(f.kw_only for f in params)
+    with pytest.raises(TypeError):
+        cls(*[0.0] * len(params))
+    obj = parse_scenario() if cls is Scenario else cls(time_s=0.5, mass_kg=1.0) if cls is PayloadEvent else cls()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        setattr(obj, params[0].name, None)
+
+
+def test_every_field_has_a_type_a_default_and_a_doc():
+    for cls in (Scenario, *TABLES.values()):
+        for f in dataclasses.fields(cls):
+            assert f.type and f.metadata["doc"], f"{cls.__name__}.{f.name}"
+            assert f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+    assert [f.name for f in dataclasses.fields(Scenario)] == list(defaults())
+
+
+def test_the_readme_scenario_reference_is_describe():
+    readme = next(p / "README.md" for p in Path(__file__).resolve().parents if (p / "README.md").exists())
+    text = readme.read_text("utf-8")
+    ref = describe()
+    assert ref.startswith("`[trajectory]`") and ref in text, "README's scenario reference: paste describe()"
+
+
+def test_the_typed_scenario_holds_canonical_types():
+    sc = parse_scenario(SCENARIOS / "fig4.toml", overrides={"estimator.process_noise": [1, 2, 3]})
+    assert sc.payload.events == (PayloadEvent(time_s=0.6, mass_kg=0.0),)
+    assert sc.estimator.bank_kg == (0.0, 2.5, 5.0) and sc.estimator.process_noise == (1.0, 2.0, 3.0)
+    assert all(type(v) is float for v in sc.estimator.process_noise)
+    assert sc.controller.controllers == ("mmbc", "smbc", "smbc-informed") and sc.simulation.seed == 0
+    assert hash(sc) == hash(parse_scenario(sc.to_dict()))
+
+
+def test_replace_and_overrides_are_validated():
+    sc = parse_scenario()
+    heavier = dataclasses.replace(sc, payload=dataclasses.replace(sc.payload, mass_kg=3))
+    assert heavier.payload.mass_kg == 3.0 and type(heavier.payload.mass_kg) is float
+    with pytest.raises(ValidationError) as err:
+        dataclasses.replace(sc, payload=Payload(mass_kg=-1.0))
+    assert err.value.field == "payload.mass_kg"
+    with pytest.raises(ValidationError, match="simulation: expected a Simulation, got dict"):
+        dataclasses.replace(sc, simulation={"seed": 1})
+    over = sc.with_overrides({"payload.mass_kg": 3.0, "simulation.seed": 4})
+    assert over == set_dotted(sc, {"payload.mass_kg": 3.0, "simulation.seed": 4}) == heavier.with_overrides(
+        {"simulation.seed": 4})
+    assert set_dotted(sc.to_dict(), {"simulation.seed": 4})["simulation"]["seed"] == 4  # a dict stays a dict
+    with pytest.raises(ValidationError) as err:
+        sc.with_overrides({"payload.mas_kg": 3.0})
+    assert err.value.field == "payload.mas_kg" and "did you mean 'mass_kg'" in str(err.value)
+    with pytest.raises(ValidationError) as err:
+        sc.with_overrides({"trajectory.duration_s": 5.0})
+    assert err.value.field == "trajectory.duration_s"
+
+
+def test_a_relative_model_file_is_found_beside_the_scenario(tmp_path):
+    (tmp_path / "arm.toml").write_text(load_params().source_text, "utf-8")
+    (tmp_path / "s.toml").write_text('model = "arm.toml"\n')
+    assert parse_scenario(tmp_path / "s.toml").model == str(tmp_path / "arm.toml")
+    sc = Scenario.from_mapping({"model": "arm.toml"}, source=tmp_path / "s.toml")
+    assert sc.model == str(tmp_path / "arm.toml") and sc.payload.mass_kg == 2.3
+
+
+def test_the_controller_names_are_one_constant():
+    assert sc_mod.allowed_controllers() == CONTROLLERS
+    doc = next(f.metadata["doc"] for f in dataclasses.fields(TABLES["controller"]) if f.name == "controllers")
+    assert doc.endswith(", ".join(CONTROLLERS))
+    for name in CONTROLLERS:
+        assert parse_scenario(overrides={"controller.controllers": [name]}).controller.controllers == (name,)

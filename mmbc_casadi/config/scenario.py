@@ -1,10 +1,15 @@
-"""Scenarios: every assumption of a closed-loop run, with documented defaults.
+"""Scenarios: every assumption of a closed-loop run, typed, with documented defaults.
 
 A scenario is a TOML file (or a dict) with the tables below; every field has a default,
 so an empty file is the paper's trajectory-1 case with a 2.3 kg payload.  Degrees in
-files, radians in code.  :func:`load_scenario` returns the resolved, validated scenario as
-a nested dict (the form written to ``metrics.json``); bad input raises
-:class:`~mmbc_casadi.errors.ValidationError` naming the field.
+files, radians in code.  :func:`parse_scenario` returns a :class:`Scenario`, a frozen,
+keyword-only dataclass with one dataclass per table; :func:`load_scenario` returns the same
+as the nested dict :meth:`Scenario.to_dict` (the form written to ``metrics.json``).  Bad
+input raises :class:`~mmbc_casadi.errors.ValidationError` with one line naming the field.
+
+The dataclass fields are the one source of each field's type, default and documentation
+(``field.metadata["doc"]``); :func:`describe` renders them for the README's scenario
+reference.
 """
 
 from __future__ import annotations
@@ -13,88 +18,405 @@ import copy
 import math
 import tomllib
 from collections.abc import Mapping
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args, overload
 
-from mmbc_casadi.arm.params import BUILTIN_MODELS, load_params
+from mmbc_casadi.arm.params import BUILTIN_MODELS, ArmParams, load_params
 from mmbc_casadi.errors import ValidationError, did_you_mean, reject_unknown
 from mmbc_casadi.sim.trajectory import PROFILES
-from mmbc_casadi.validate import boolean, integer, items, number, one_of
+from mmbc_casadi.validate import boolean, integer, items, number, numbers, one_of
 
+# The controller names a scenario may list: the one place they are spelled out (to become a
+# lookup in a registry of controllers).
 CONTROLLERS = ("mmbc", "smbc", "smbc-informed", "slotine-li", "akf", "imm", "mmbc-centroid")
 PAPER_CONTROLLERS = ("mmbc", "smbc", "smbc-informed")
-READINGS = ("absolute", "incremental")
-DIRECTIONS = ("none", "paper", "score")
-MODEL_PAYLOADS = ("estimate", "hypothesis")
-ESTIMATES = ("interpolated", "mean")
 
-# table -> field -> (default, documentation)
-DEFAULTS: dict[str, dict[str, tuple[Any, str]]] = {
-    "trajectory": {
-        "start_deg": ([0.0, -135.0, 135.0], "start pose, paper angles (deg); the paper's trajectory 1"),
-        "end_deg": ([90.0, -90.0, 45.0], "end pose, paper angles (deg)"),
-        "duration_s": (1.5, "move time (s); the arm holds the end pose afterwards"),
-        "profile": ("quintic", f"one of {', '.join(PROFILES)}"),
-    },
-    "payload": {
-        "mass_kg": (2.3, "payload at t = 0 (kg), a point mass at the wrist centre"),
-        "events": ([], "payload changes: a list of {time_s, mass_kg}, in time order"),
-        "offset_m": (0.0, "the payload's centre of mass beyond the wrist centre along the forearm (m); MMBC and "
-                          "the SMBC assume 0, the informed SMBC and mmbc-centroid do not"),
-    },
-    "simulation": {
-        "duration_s": (2.0, "simulated time (s)"),
-        "sample_rate_hz": (142.0, "controller, estimator and measurement rate (Hz)"),
-        "substeps": (10, "RK4 sub-steps per control period"),
-        "seed": (0, "seed of the torque noise; the same for every controller"),
-        "torque_noise": (0.01, "strength Q of the white torque noise added to the plant (N^2 m^2 s)"),
-        "quantization": (True, "quantize measured positions to the encoder resolution"),
-        "friction": (True, "viscous + Coulomb friction in the plant (and its compensation)"),
-    },
-    "controller": {
-        "natural_frequency_rad_s": (15.0, "PD design natural frequency (rad/s)"),
-        "damping_ratio": (1.0, "PD design damping ratio (1 = critical)"),
-        "initial_estimate_kg": (0.0, "MMBC's payload estimate at t = 0 (kg)"),
-        "fixed_estimate_kg": (0.0, "the SMBC's constant payload estimate (kg); 0 is the paper's worst case"),
-        "controllers": (list(PAPER_CONTROLLERS), f"which controllers to run: any of {', '.join(CONTROLLERS)}"),
-    },
-    "estimator": {
-        "bank_kg": ([0.0, 2.5, 5.0], "the filters' payload hypotheses (kg), absolute or variations"),
-        "probability_floor": (1e-3, "lower bound on every hypothesis probability, in (0, 1/K)"),
-        "reading": ("absolute", f"{' or '.join(READINGS)}: how the hypotheses are read (see README)"),
-        "direction": ("none", f"one of {', '.join(DIRECTIONS)}: sign rule f(r) of eq. 16 (incremental only)"),
-        "forcing": (True, "filters include their hypothesis' payload forcing term"),
-        "process_noise": (0.5, "the filters' torque noise strength Q (N^2 m^2 s), scalar or per joint"),
-        "model_payload": ("estimate", f"one of {', '.join(MODEL_PAYLOADS)}: where each filter's F and G are evaluated"),
-        "estimate": ("interpolated", f"one of {', '.join(ESTIMATES)}: how a_hat is formed (absolute reading)"),
-        "likelihood_memory_s": (0.3, "memory of the interpolated estimate's log-likelihood sums (s)"),
-        "centroid_bank_kg": ([0.0, 1.0, 2.0, 3.0, 4.0, 5.0], "mmbc-centroid: the masses of its two-dimensional bank"),
-        "centroid_bank_m": ([0.0, 0.1, 0.2, 0.3, 0.4], "mmbc-centroid: the centre-of-mass offsets of its bank (m)"),
-        "measured_joints": ([1, 2, 3], "joints (1-based) whose encoders feed the estimators; [2] is the paper's "
-                                       "single-joint bank"),
-    },
-}
-DEFAULTS["comparators"] = {
-    "slotine_li_gain": (200.0, "Slotine-Li adaptation gain gamma in a_hat' = -gamma Y_p' s (kg^2 / (N m rad))"),
-    "akf_payload_noise": (10.0, "augmented-state filter: random-walk strength of the payload (kg^2/s)"),
-    "akf_prior_sd_kg": (5.0, "augmented-state filter: standard deviation of the initial payload estimate (kg)"),
-    "imm_stay_probability": (0.99, "IMM: probability of staying in a hypothesis from one sample to the next"),
-}
-TOP_LEVEL = {"model": ("puma560", "arm model: built-in name or parameter file"),
-             "description": ("", "free text")}
+Reading = Literal["absolute", "incremental"]
+Direction = Literal["none", "paper", "score"]
+ModelPayload = Literal["estimate", "hypothesis"]
+Estimate = Literal["interpolated", "mean"]
+READINGS: tuple[str, ...] = get_args(Reading)
+DIRECTIONS: tuple[str, ...] = get_args(Direction)
+MODEL_PAYLOADS: tuple[str, ...] = get_args(ModelPayload)
+ESTIMATES: tuple[str, ...] = get_args(Estimate)
 
 MAX_SAMPLE_RATE_HZ = 10_000.0
 MAX_SUBSTEPS = 1000
 MAX_DURATION_S = 600.0
 MAX_OFFSET_M = 0.5
+NOISE = "N^2 m^2 s"  # the unit of a torque noise strength
+
+
+def allowed_controllers() -> tuple[str, ...]:
+    """The controller names ``controller.controllers`` may list."""
+    return CONTROLLERS
+
+
+def _doc(text: str) -> dict[str, str]:
+    """A field's metadata: its documentation (the README's scenario reference)."""
+    return {"doc": text}
+
+
+def _plain(value: Any) -> Any:
+    """Dataclasses as dicts (in field order), tuples as lists: the scenario as plain data."""
+    if is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name)) for f in fields(value)}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _hypotheses(name: str, value: object, low: float, high: float, unit: str) -> tuple[float, ...]:
+    """A bank: at least two distinct numbers in [low, high] ``unit``."""
+    bank = numbers(name, value, min_len=2, low=low, high=high, unit=unit)
+    if len(set(bank)) != len(bank):
+        raise ValidationError(name, f"duplicate hypotheses in {bank}")
+    return tuple(bank)
+
+
+@dataclass(frozen=True)
+class _Arm:
+    """What the checks need to know of the arm model."""
+
+    n: int
+    max_kg: float
+    limits_deg: tuple[tuple[float, float], ...]
+
+    @classmethod
+    def of(cls, params: ArmParams) -> _Arm:
+        lim = tuple((math.degrees(lo), math.degrees(hi)) for lo, hi in params.joint_limits)
+        return cls(params.dof, params.payload_max_kg, lim)
+
+
+# --- the tables ------------------------------------------------------------------------------
+# A table's ``_checked`` returns it validated, with canonical types (floats, tuples,
+# PayloadEvent), or raises ValidationError naming the first bad field.  Some bounds depend on
+# the arm (dof, joint limits, payload range) or on the simulation (duration, sample rate), so
+# a table alone is not validated: Scenario.__post_init__ runs the checks, simulation first.
+
+
+@dataclass(frozen=True, kw_only=True)
+class Simulation:
+    """``[simulation]``: the simulated time, rates and plant noise."""
+
+    duration_s: float = field(default=2.0, metadata=_doc("simulated time (s)"))
+    sample_rate_hz: float = field(default=142.0, metadata=_doc("controller, estimator and measurement rate (Hz)"))
+    substeps: int = field(default=10, metadata=_doc("RK4 sub-steps per control period"))
+    seed: int = field(default=0, metadata=_doc("seed of the torque noise; the same for every controller"))
+    torque_noise: float = field(
+        default=0.01, metadata=_doc("strength Q of the white torque noise added to the plant (N^2 m^2 s)"))
+    quantization: bool = field(default=True, metadata=_doc("quantize measured positions to the encoder resolution"))
+    friction: bool = field(
+        default=True, metadata=_doc("viscous + Coulomb friction in the plant (and its compensation)"))
+
+    def _checked(self) -> Simulation:
+        """Validated: duration in (0, 600] s, rate in [1, 10000] Hz, 1-1000 sub-steps."""
+        return Simulation(
+            duration_s=number("simulation.duration_s", self.duration_s, 0.0, MAX_DURATION_S, open_low=True, unit="s"),
+            sample_rate_hz=number("simulation.sample_rate_hz", self.sample_rate_hz, 1.0, MAX_SAMPLE_RATE_HZ,
+                                  unit="Hz"),
+            substeps=integer("simulation.substeps", self.substeps, 1, MAX_SUBSTEPS),
+            seed=integer("simulation.seed", self.seed, 0, 2**63 - 1),
+            torque_noise=number("simulation.torque_noise", self.torque_noise, 0.0, 1e6, unit=NOISE),
+            quantization=boolean("simulation.quantization", self.quantization),
+            friction=boolean("simulation.friction", self.friction),
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrajectorySpec:
+    """``[trajectory]``: the commanded move (see :class:`mmbc_casadi.sim.trajectory.Trajectory`)."""
+
+    start_deg: tuple[float, ...] = field(
+        default=(0.0, -135.0, 135.0), metadata=_doc("start pose, paper angles (deg); the paper's trajectory 1"))
+    end_deg: tuple[float, ...] = field(default=(90.0, -90.0, 45.0), metadata=_doc("end pose, paper angles (deg)"))
+    duration_s: float = field(default=1.5, metadata=_doc("move time (s); the arm holds the end pose afterwards"))
+    profile: str = field(default="quintic", metadata=_doc(f"one of {', '.join(PROFILES)}"))
+
+    def _checked(self, arm: _Arm, sim: Simulation) -> TrajectorySpec:
+        """Validated: poses within the joint limits (deg), a move no longer than the run (s)."""
+        return TrajectorySpec(
+            start_deg=self._pose("start_deg", arm), end_deg=self._pose("end_deg", arm),
+            duration_s=number("trajectory.duration_s", self.duration_s, 0.0, sim.duration_s, open_low=True, unit="s"),
+            profile=one_of("trajectory.profile", self.profile, PROFILES),
+        )
+
+    def _pose(self, key: str, arm: _Arm) -> tuple[float, ...]:
+        """``start_deg`` or ``end_deg``: one angle per joint (deg), each within its joint's limits."""
+        pose = numbers(f"trajectory.{key}", getattr(self, key), arm.n)
+        for i, (v, (lo, hi)) in enumerate(zip(pose, arm.limits_deg)):
+            if not lo <= v <= hi:
+                raise ValidationError(f"trajectory.{key}[{i}]", f"joint {i + 1} at {v:g} deg is outside its limits "
+                                      f"[{lo:g}, {hi:g}] deg")
+        return tuple(pose)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PayloadEvent:
+    """One payload change, an entry of ``payload.events``; both fields are required."""
+
+    time_s: float = field(metadata=_doc("when the payload changes (s), after 0 and before the end"))
+    mass_kg: float = field(metadata=_doc("the payload from then on (kg)"))
+
+    @classmethod
+    def _checked(cls, name: str, raw: object, after: float, arm: _Arm, sim: Simulation) -> PayloadEvent:
+        """The event ``raw`` (a table or a PayloadEvent) named ``name``, later than ``after`` (s)."""
+        if isinstance(raw, PayloadEvent):
+            raw = _plain(raw)
+        if not isinstance(raw, Mapping):
+            raise ValidationError(name, "expected a table {time_s, mass_kg}")
+        keys = [f.name for f in fields(cls)]
+        reject_unknown(name, raw, keys)
+        for key in keys:
+            if key not in raw:
+                raise ValidationError(f"{name}.{key}", "missing")
+        end = sim.duration_s
+        t = number(f"{name}.time_s", raw["time_s"], 0.0, end, open_low=True, unit="s")
+        if t <= after:
+            raise ValidationError(f"{name}.time_s", f"events must be in increasing time order, got {t:g} after "
+                                  f"{after:g}")
+        if t >= end:
+            raise ValidationError(f"{name}.time_s", f"{t:g} s is not before the end ({end:g} s)")
+        return cls(time_s=t, mass_kg=number(f"{name}.mass_kg", raw["mass_kg"], 0.0, arm.max_kg, unit="kg"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Payload:
+    """``[payload]``: the true payload, and when it changes."""
+
+    mass_kg: float = field(default=2.3, metadata=_doc("payload at t = 0 (kg), a point mass at the wrist centre"))
+    events: tuple[PayloadEvent, ...] = field(
+        default=(), metadata=_doc("payload changes: a list of {time_s, mass_kg}, in time order"))
+    offset_m: float = field(
+        default=0.0, metadata=_doc("the payload's centre of mass beyond the wrist centre along the forearm (m); MMBC "
+                                   "and the SMBC assume 0, the informed SMBC and mmbc-centroid do not"))
+
+    def _checked(self, arm: _Arm, sim: Simulation) -> Payload:
+        """Validated: masses within the arm's payload range (kg), events in order before the end (s)."""
+        mass = number("payload.mass_kg", self.mass_kg, 0.0, arm.max_kg, unit="kg")
+        offset = number("payload.offset_m", self.offset_m, 0.0, MAX_OFFSET_M, unit="m")
+        events: list[PayloadEvent] = []
+        for i, raw in enumerate(items("payload.events", self.events)):
+            events.append(PayloadEvent._checked(f"payload.events[{i}]", raw, events[-1].time_s if events else 0.0,
+                                               arm, sim))
+        return Payload(mass_kg=mass, events=tuple(events), offset_m=offset)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Controller:
+    """``[controller]``: the PD design, the initial estimates, and which controllers run."""
+
+    natural_frequency_rad_s: float = field(default=15.0, metadata=_doc("PD design natural frequency (rad/s)"))
+    damping_ratio: float = field(default=1.0, metadata=_doc("PD design damping ratio (1 = critical)"))
+    initial_estimate_kg: float = field(default=0.0, metadata=_doc("MMBC's payload estimate at t = 0 (kg)"))
+    fixed_estimate_kg: float = field(
+        default=0.0, metadata=_doc("the SMBC's constant payload estimate (kg); 0 is the paper's worst case"))
+    controllers: tuple[str, ...] = field(
+        default=PAPER_CONTROLLERS,
+        metadata=_doc(f"which controllers to run: any of {', '.join(allowed_controllers())}"))
+
+    def _checked(self, arm: _Arm, sim: Simulation) -> Controller:
+        """Validated: natural frequency up to pi times the sample rate (rad/s), known controllers, once each."""
+        nyquist = math.pi * sim.sample_rate_hz
+        kw = dict(
+            natural_frequency_rad_s=number("controller.natural_frequency_rad_s", self.natural_frequency_rad_s, 0.0,
+                                           nyquist, open_low=True, unit="rad/s"),
+            damping_ratio=number("controller.damping_ratio", self.damping_ratio, 0.0, 100.0, open_low=True),
+            initial_estimate_kg=number("controller.initial_estimate_kg", self.initial_estimate_kg, 0.0, arm.max_kg,
+                                       unit="kg"),
+            fixed_estimate_kg=number("controller.fixed_estimate_kg", self.fixed_estimate_kg, 0.0, arm.max_kg,
+                                     unit="kg"),
+        )
+        names = items("controller.controllers", self.controllers, min_len=1)
+        for i, c in enumerate(names):
+            one_of(f"controller.controllers[{i}]", c, allowed_controllers())
+        if len(set(names)) != len(names):
+            raise ValidationError("controller.controllers", f"lists a controller twice: {names}")
+        return Controller(**kw, controllers=tuple(names))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Estimator:
+    """``[estimator]``: the Delta-MMAE bank (and the mmbc-centroid bank)."""
+
+    bank_kg: tuple[float, ...] = field(
+        default=(0.0, 2.5, 5.0), metadata=_doc("the filters' payload hypotheses (kg), absolute or variations"))
+    probability_floor: float = field(
+        default=1e-3, metadata=_doc("lower bound on every hypothesis probability, in (0, 1/K)"))
+    reading: Reading = field(
+        default="absolute", metadata=_doc(f"{' or '.join(READINGS)}: how the hypotheses are read (see README)"))
+    direction: Direction = field(
+        default="none", metadata=_doc(f"one of {', '.join(DIRECTIONS)}: sign rule f(r) of eq. 16 (incremental only)"))
+    forcing: bool = field(default=True, metadata=_doc("filters include their hypothesis' payload forcing term"))
+    process_noise: float | tuple[float, ...] = field(
+        default=0.5, metadata=_doc("the filters' torque noise strength Q (N^2 m^2 s), scalar or per joint"))
+    model_payload: ModelPayload = field(
+        default="estimate", metadata=_doc(f"one of {', '.join(MODEL_PAYLOADS)}: where each filter's F and G are "
+                                          "evaluated"))
+    estimate: Estimate = field(
+        default="interpolated", metadata=_doc(f"one of {', '.join(ESTIMATES)}: how a_hat is formed (absolute reading)"))
+    likelihood_memory_s: float = field(
+        default=0.3, metadata=_doc("memory of the interpolated estimate's log-likelihood sums (s)"))
+    centroid_bank_kg: tuple[float, ...] = field(
+        default=(0.0, 1.0, 2.0, 3.0, 4.0, 5.0), metadata=_doc("mmbc-centroid: the masses of its two-dimensional bank"))
+    centroid_bank_m: tuple[float, ...] = field(
+        default=(0.0, 0.1, 0.2, 0.3, 0.4), metadata=_doc("mmbc-centroid: the centre-of-mass offsets of its bank (m)"))
+    measured_joints: tuple[int, ...] = field(
+        default=(1, 2, 3), metadata=_doc("joints (1-based) whose encoders feed the estimators; [2] is the paper's "
+                                         "single-joint bank"))
+
+    def _checked(self, arm: _Arm) -> Estimator:
+        """Validated, with the cross-field rules: reading/direction/estimate, floor below 1/K, distinct banks."""
+        reading = one_of("estimator.reading", self.reading, READINGS)
+        direction = one_of("estimator.direction", self.direction, DIRECTIONS)
+        if reading == "absolute" and direction != "none":
+            raise ValidationError("estimator.direction", f"{direction!r} is only used with reading = 'incremental'; "
+                                  "the absolute reading needs direction = 'none'")
+        bank = _hypotheses("estimator.bank_kg", self.bank_kg, 0.0 if reading == "absolute" else -arm.max_kg,
+                           arm.max_kg, "kg")
+        floor = number("estimator.probability_floor", self.probability_floor, 0.0, 1.0, open_low=True)
+        if floor >= 1.0 / len(bank):
+            raise ValidationError("estimator.probability_floor", f"must be below 1/K = {1 / len(bank):.4g} for "
+                                  f"K = {len(bank)} hypotheses, got {floor:g}")
+        forcing = boolean("estimator.forcing", self.forcing)
+        model_payload = one_of("estimator.model_payload", self.model_payload, MODEL_PAYLOADS)
+        estimate = one_of("estimator.estimate", self.estimate, ESTIMATES)
+        if estimate == "interpolated" and reading != "absolute":
+            raise ValidationError("estimator.estimate", "'interpolated' needs reading = 'absolute'; the incremental "
+                                  "reading uses eq. 15 ('mean')")
+        if estimate == "interpolated" and len(bank) < 3:
+            raise ValidationError("estimator.estimate", f"'interpolated' fits a quadratic and needs at least 3 "
+                                  f"hypotheses, got {len(bank)}; use 'mean'")
+        offsets = _hypotheses("estimator.centroid_bank_m", self.centroid_bank_m, 0.0, MAX_OFFSET_M, "m")
+        masses = _hypotheses("estimator.centroid_bank_kg", self.centroid_bank_kg, 0.0, arm.max_kg, "kg")
+        joints = items("estimator.measured_joints", self.measured_joints, min_len=1)
+        measured = tuple(integer(f"estimator.measured_joints[{i}]", j, 1, arm.n) for i, j in enumerate(joints))
+        if len(set(measured)) != len(measured):
+            raise ValidationError("estimator.measured_joints", f"lists a joint twice: {joints}")
+        memory = number("estimator.likelihood_memory_s", self.likelihood_memory_s, 0.0, MAX_DURATION_S,
+                        open_low=True, unit="s")
+        qn = self.process_noise
+        noise = (tuple(numbers("estimator.process_noise", qn, arm.n, low=0.0, high=1e6, open_low=True, unit=NOISE))
+                 if isinstance(qn, (list, tuple)) else
+                 number("estimator.process_noise", qn, 0.0, 1e6, open_low=True, unit=NOISE))
+        return Estimator(bank_kg=bank, probability_floor=floor, reading=reading, direction=direction,
+                         forcing=forcing, process_noise=noise, model_payload=model_payload,
+                         estimate=estimate, likelihood_memory_s=memory, centroid_bank_kg=masses,
+                         centroid_bank_m=offsets, measured_joints=measured)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Comparators:
+    """``[comparators]``: the options of the comparison schemes (slotine-li, akf, imm)."""
+
+    slotine_li_gain: float = field(
+        default=200.0, metadata=_doc("Slotine-Li adaptation gain gamma in a_hat' = -gamma Y_p' s (kg^2 / (N m rad))"))
+    akf_payload_noise: float = field(
+        default=10.0, metadata=_doc("augmented-state filter: random-walk strength of the payload (kg^2/s)"))
+    akf_prior_sd_kg: float = field(
+        default=5.0, metadata=_doc("augmented-state filter: standard deviation of the initial payload estimate (kg)"))
+    imm_stay_probability: float = field(
+        default=0.99, metadata=_doc("IMM: probability of staying in a hypothesis from one sample to the next"))
+
+    def _checked(self) -> Comparators:
+        """Validated: non-negative gains and noises, a stay probability in (0, 1)."""
+        stay = self.imm_stay_probability
+        out = Comparators(
+            slotine_li_gain=number("comparators.slotine_li_gain", self.slotine_li_gain, 0.0, 1e6,
+                                   unit="kg^2 / (N m rad)"),
+            akf_payload_noise=number("comparators.akf_payload_noise", self.akf_payload_noise, 0.0, 1e6,
+                                     unit="kg^2/s"),
+            akf_prior_sd_kg=number("comparators.akf_prior_sd_kg", self.akf_prior_sd_kg, 0.0, 1e3, open_low=True,
+                                   unit="kg"),
+            imm_stay_probability=number("comparators.imm_stay_probability", stay, 0.0, 1.0, open_low=True),
+        )
+        if out.imm_stay_probability >= 1.0:
+            raise ValidationError("comparators.imm_stay_probability", "must be below 1 (1 never lets the mode change)")
+        return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scenario:
+    """A whole closed-loop run: the arm model and one dataclass per table.
+
+    Constructing one validates it (``__post_init__``), so every instance is valid, also one
+    made by :func:`dataclasses.replace`; its tables then hold canonical types (floats,
+    tuples, :class:`PayloadEvent`).  Build one from file data with :meth:`from_mapping`,
+    change it by dotted names with :meth:`with_overrides`, and get the plain form recorded
+    in ``metrics.json`` with :meth:`to_dict`.
+    """
+
+    model: str = field(default="puma560", metadata=_doc("arm model: built-in name or parameter file"))
+    description: str = field(default="", metadata=_doc("free text"))
+    trajectory: TrajectorySpec = field(default_factory=TrajectorySpec, metadata=_doc("the commanded move"))
+    payload: Payload = field(default_factory=Payload, metadata=_doc("the true payload and its changes"))
+    simulation: Simulation = field(default_factory=Simulation, metadata=_doc("simulated time, rates and plant noise"))
+    controller: Controller = field(
+        default_factory=Controller, metadata=_doc("PD design, initial estimates, which controllers run"))
+    estimator: Estimator = field(default_factory=Estimator, metadata=_doc("the Delta-MMAE bank"))
+    comparators: Comparators = field(default_factory=Comparators, metadata=_doc("options of the comparison schemes"))
+
+    def __post_init__(self) -> None:
+        model = self.model
+        if not isinstance(model, str) or not (model in BUILTIN_MODELS or model.endswith(".toml")):
+            raise ValidationError("model", f"got {model!r}; allowed: {', '.join(BUILTIN_MODELS)} or a .toml file")
+        if not isinstance(self.description, str):
+            raise ValidationError("description", "expected a string")
+        for name, cls in TABLES.items():
+            if not isinstance(getattr(self, name), cls):
+                raise ValidationError(name, f"expected a {cls.__name__}, got {type(getattr(self, name)).__name__}")
+        arm = _Arm.of(load_params(model))
+        sim = self.simulation._checked()
+        checked = {"simulation": sim, "trajectory": self.trajectory._checked(arm, sim),
+                   "payload": self.payload._checked(arm, sim), "controller": self.controller._checked(arm, sim),
+                   "comparators": self.comparators._checked(), "estimator": self.estimator._checked(arm)}
+        for name, table in checked.items():
+            object.__setattr__(self, name, table)
+
+    @classmethod
+    def from_mapping(cls, raw: Mapping[str, Any], *, source: str | Path | None = None) -> Scenario:
+        """Validate a scenario given as tables (a TOML file's data or a dict).
+
+        Parameters
+        ----------
+        raw : Mapping
+            ``{"payload": {"mass_kg": 3.0}, ...}``; a missing field takes its default.
+        source : str or Path, optional
+            The file ``raw`` was read from: a relative ``model`` path is taken relative to
+            its folder.
+
+        Raises
+        ------
+        ValidationError
+            One line naming the first bad field; unknown keys get a "did you mean" hint.
+        """
+        if not isinstance(raw, Mapping):
+            raise ValidationError("scenario", f"expected a table, got {type(raw).__name__}")
+        return cls._from_resolved(merge(defaults(), _model_relative_to(raw, source) if source is not None else raw))
+
+    @classmethod
+    def _from_resolved(cls, s: Mapping[str, Any]) -> Scenario:
+        """From a mapping that has every table and key (:func:`merge` over :func:`defaults`)."""
+        return cls(model=s["model"], description=s["description"], **{k: t(**s[k]) for k, t in TABLES.items()})
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved scenario as plain data (dicts and lists): what ``metrics.json`` records."""
+        return _plain(self)
+
+    def with_overrides(self, dotted: Mapping[str, Any]) -> Scenario:
+        """A validated copy with fields replaced by dotted name (``{"payload.mass_kg": 3.0}``)."""
+        return Scenario.from_mapping(set_dotted(self.to_dict(), dotted))
+
+
+TABLES: dict[str, type] = {f.name: f.default_factory for f in fields(Scenario)  # type: ignore[misc]
+                           if f.default_factory is not MISSING}
 
 
 def defaults() -> dict[str, Any]:
-    """The default scenario, resolved."""
-    out: dict[str, Any] = {k: v[0] for k, v in TOP_LEVEL.items()}
-    for table, fields in DEFAULTS.items():
-        out[table] = {k: copy.deepcopy(v[0]) for k, v in fields.items()}
-    return out
+    """The default scenario as plain data, from the dataclass fields' defaults."""
+    return {f.name: _plain(f.default if f.default_factory is MISSING else f.default_factory())  # type: ignore[misc]
+            for f in fields(Scenario)}
 
 
 def merge(base: dict[str, Any], update: Mapping[str, Any], where: str = "") -> dict[str, Any]:
@@ -115,8 +437,18 @@ def merge(base: dict[str, Any], update: Mapping[str, Any], where: str = "") -> d
     return out
 
 
-def set_dotted(data: Mapping[str, Any], dotted: Mapping[str, Any]) -> dict[str, Any]:
-    """Apply overrides given as ``{"payload.mass_kg": 3.0, ...}``."""
+@overload
+def set_dotted(data: Scenario, dotted: Mapping[str, Any]) -> Scenario: ...
+@overload
+def set_dotted(data: Mapping[str, Any], dotted: Mapping[str, Any]) -> dict[str, Any]: ...
+def set_dotted(data: Scenario | Mapping[str, Any], dotted: Mapping[str, Any]) -> Scenario | dict[str, Any]:
+    """Apply overrides given as ``{"payload.mass_kg": 3.0, ...}``.
+
+    A :class:`Scenario` gives a validated Scenario; a mapping gives the merged dict
+    (unknown keys rejected, values checked when it is loaded).
+    """
+    if isinstance(data, Scenario):
+        return data.with_overrides(dotted)
     update: dict[str, Any] = {}
     for key, value in dotted.items():
         parts = key.split(".")
@@ -125,135 +457,6 @@ def set_dotted(data: Mapping[str, Any], dotted: Mapping[str, Any]) -> dict[str, 
             node = node.setdefault(p, {})
         node[parts[-1]] = value
     return merge(dict(data), update)
-
-
-def validate(raw: Mapping[str, Any]) -> dict[str, Any]:
-    """Fill defaults into ``raw`` and check every field; return the resolved scenario."""
-    if not isinstance(raw, Mapping):
-        raise ValidationError("scenario", f"expected a table, got {type(raw).__name__}")
-    s = merge(defaults(), raw)
-    model = s["model"]
-    if not isinstance(model, str) or not (model in BUILTIN_MODELS or model.endswith(".toml")):
-        raise ValidationError("model", f"got {model!r}; allowed: {', '.join(BUILTIN_MODELS)} or a .toml file")
-    if not isinstance(s["description"], str):
-        raise ValidationError("description", "expected a string")
-    params = load_params(model)
-    n, max_kg = params.dof, params.payload_max_kg
-
-    sim = s["simulation"]
-    sim["duration_s"] = number("simulation.duration_s", sim["duration_s"], 0.0, MAX_DURATION_S, open_low=True)
-    sim["sample_rate_hz"] = number("simulation.sample_rate_hz", sim["sample_rate_hz"], 1.0, MAX_SAMPLE_RATE_HZ)
-    sim["substeps"] = integer("simulation.substeps", sim["substeps"], 1, MAX_SUBSTEPS)
-    sim["seed"] = integer("simulation.seed", sim["seed"], 0, 2**63 - 1)
-    sim["torque_noise"] = number("simulation.torque_noise", sim["torque_noise"], 0.0, 1e6)
-    for key in ("quantization", "friction"):
-        sim[key] = boolean(f"simulation.{key}", sim[key])
-
-    tr = s["trajectory"]
-    lim = params.joint_limits
-    for key in ("start_deg", "end_deg"):
-        vals = [number(f"trajectory.{key}[{i}]", v) for i, v in enumerate(items(f"trajectory.{key}", tr[key], n))]
-        for i, v in enumerate(vals):
-            lo, hi = math.degrees(lim[i, 0]), math.degrees(lim[i, 1])
-            if not lo <= v <= hi:
-                raise ValidationError(f"trajectory.{key}[{i}]", f"joint {i + 1} at {v:g} deg is outside its limits "
-                                      f"[{lo:g}, {hi:g}] deg")
-        tr[key] = vals
-    tr["duration_s"] = number("trajectory.duration_s", tr["duration_s"], 0.0, sim["duration_s"], open_low=True)
-    tr["profile"] = one_of("trajectory.profile", tr["profile"], PROFILES)
-
-    pay = s["payload"]
-    pay["mass_kg"] = number("payload.mass_kg", pay["mass_kg"], 0.0, max_kg)
-    pay["offset_m"] = number("payload.offset_m", pay["offset_m"], 0.0, MAX_OFFSET_M)
-    events = []
-    last = 0.0
-    for i, ev in enumerate(items("payload.events", pay["events"])):
-        field = f"payload.events[{i}]"
-        if not isinstance(ev, Mapping):
-            raise ValidationError(field, "expected a table {time_s, mass_kg}")
-        reject_unknown(field, ev, ("time_s", "mass_kg"))
-        for key in ("time_s", "mass_kg"):
-            if key not in ev:
-                raise ValidationError(f"{field}.{key}", "missing")
-        t = number(f"{field}.time_s", ev["time_s"], 0.0, sim["duration_s"], open_low=True)
-        if t <= last:
-            raise ValidationError(f"{field}.time_s",
-                                  f"events must be in increasing time order, got {t:g} after {last:g}")
-        if t >= sim["duration_s"]:
-            raise ValidationError(f"{field}.time_s", f"{t:g} s is not before the end ({sim['duration_s']:g} s)")
-        events.append({"time_s": t, "mass_kg": number(f"{field}.mass_kg", ev["mass_kg"], 0.0, max_kg)})
-        last = t
-    pay["events"] = events
-
-    ctl = s["controller"]
-    ctl["natural_frequency_rad_s"] = number("controller.natural_frequency_rad_s", ctl["natural_frequency_rad_s"],
-                                          0.0, math.pi * sim["sample_rate_hz"], open_low=True)
-    ctl["damping_ratio"] = number("controller.damping_ratio", ctl["damping_ratio"], 0.0, 100.0, open_low=True)
-    for key in ("initial_estimate_kg", "fixed_estimate_kg"):
-        ctl[key] = number(f"controller.{key}", ctl[key], 0.0, max_kg)
-    names = items("controller.controllers", ctl["controllers"], min_len=1)
-    for i, c in enumerate(names):
-        one_of(f"controller.controllers[{i}]", c, CONTROLLERS)
-    if len(set(names)) != len(names):
-        raise ValidationError("controller.controllers", f"lists a controller twice: {names}")
-
-    cmp_ = s["comparators"]
-    cmp_["slotine_li_gain"] = number("comparators.slotine_li_gain", cmp_["slotine_li_gain"], 0.0, 1e6)
-    cmp_["akf_payload_noise"] = number("comparators.akf_payload_noise", cmp_["akf_payload_noise"], 0.0, 1e6)
-    cmp_["akf_prior_sd_kg"] = number("comparators.akf_prior_sd_kg", cmp_["akf_prior_sd_kg"], 0.0, 1e3, open_low=True)
-    cmp_["imm_stay_probability"] = number("comparators.imm_stay_probability", cmp_["imm_stay_probability"], 0.0,
-                                        1.0, open_low=True)
-    if cmp_["imm_stay_probability"] >= 1.0:
-        raise ValidationError("comparators.imm_stay_probability", "must be below 1 (1 never lets the mode change)")
-
-    est = s["estimator"]
-    est["reading"] = one_of("estimator.reading", est["reading"], READINGS)
-    est["direction"] = one_of("estimator.direction", est["direction"], DIRECTIONS)
-    if est["reading"] == "absolute" and est["direction"] != "none":
-        raise ValidationError("estimator.direction", f"{est['direction']!r} is only used with reading = "
-                              "'incremental'; the absolute reading needs direction = 'none'")
-    low = 0.0 if est["reading"] == "absolute" else -max_kg
-    bank = [number(f"estimator.bank_kg[{i}]", v, low, max_kg)
-            for i, v in enumerate(items("estimator.bank_kg", est["bank_kg"], min_len=2))]
-    if len(set(bank)) != len(bank):
-        raise ValidationError("estimator.bank_kg", f"duplicate hypotheses in {bank}")
-    est["bank_kg"] = bank
-    est["probability_floor"] = number("estimator.probability_floor", est["probability_floor"], 0.0, 1.0, open_low=True)
-    if est["probability_floor"] >= 1.0 / len(bank):
-        raise ValidationError("estimator.probability_floor", f"must be below 1/K = {1 / len(bank):.4g} for "
-                              f"K = {len(bank)} hypotheses, got {est['probability_floor']:g}")
-    est["forcing"] = boolean("estimator.forcing", est["forcing"])
-    est["model_payload"] = one_of("estimator.model_payload", est["model_payload"], MODEL_PAYLOADS)
-    est["estimate"] = one_of("estimator.estimate", est["estimate"], ESTIMATES)
-    if est["estimate"] == "interpolated" and est["reading"] != "absolute":
-        raise ValidationError("estimator.estimate", "'interpolated' needs reading = 'absolute'; the incremental "
-                              "reading uses eq. 15 ('mean')")
-    if est["estimate"] == "interpolated" and len(bank) < 3:
-        raise ValidationError("estimator.estimate", f"'interpolated' fits a quadratic and needs at least 3 "
-                              f"hypotheses, got {len(bank)}; use 'mean'")
-    offsets = [number(f"estimator.centroid_bank_m[{i}]", v, 0.0, MAX_OFFSET_M)
-               for i, v in enumerate(items("estimator.centroid_bank_m", est["centroid_bank_m"], min_len=2))]
-    if len(set(offsets)) != len(offsets):
-        raise ValidationError("estimator.centroid_bank_m", f"duplicate hypotheses in {offsets}")
-    est["centroid_bank_m"] = offsets
-    masses = [number(f"estimator.centroid_bank_kg[{i}]", v, 0.0, max_kg)
-              for i, v in enumerate(items("estimator.centroid_bank_kg", est["centroid_bank_kg"], min_len=2))]
-    if len(set(masses)) != len(masses):
-        raise ValidationError("estimator.centroid_bank_kg", f"duplicate hypotheses in {masses}")
-    est["centroid_bank_kg"] = masses
-    joints = items("estimator.measured_joints", est["measured_joints"], min_len=1)
-    est["measured_joints"] = [integer(f"estimator.measured_joints[{i}]", j, 1, n) for i, j in enumerate(joints)]
-    if len(set(est["measured_joints"])) != len(joints):
-        raise ValidationError("estimator.measured_joints", f"lists a joint twice: {joints}")
-    est["likelihood_memory_s"] = number("estimator.likelihood_memory_s", est["likelihood_memory_s"], 0.0,
-                                      MAX_DURATION_S, open_low=True)
-    qn = est["process_noise"]
-    if isinstance(qn, list):
-        est["process_noise"] = [number(f"estimator.process_noise[{i}]", v, 0.0, 1e6, open_low=True)
-                                for i, v in enumerate(items("estimator.process_noise", qn, n))]
-    else:
-        est["process_noise"] = number("estimator.process_noise", qn, 0.0, 1e6, open_low=True)
-    return s
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
@@ -273,38 +476,67 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ValidationError(str(p), f"not valid TOML: {exc}") from None
 
 
-def load_scenario(source: str | Path | Mapping[str, Any] | None = None,
-                  overrides: Mapping[str, Any] | None = None, **tables: Mapping[str, Any]) -> dict[str, Any]:
-    """Resolve a scenario from a TOML path, a dict, or nothing (the defaults).
+def _model_relative_to(raw: Mapping[str, Any], source: str | Path) -> Mapping[str, Any]:
+    """``raw`` with a relative ``model`` parameter-file path taken relative to ``source``'s folder."""
+    model = raw.get("model")
+    if isinstance(model, str) and model.endswith(".toml") and not Path(model).is_absolute():
+        return {**raw, "model": str(Path(source).parent / model)}
+    return raw
 
-    ``overrides`` takes dotted names (``{"payload.mass_kg": 3.0}``); keyword arguments take
-    whole tables (``payload={"mass_kg": 3.0}``).  Returns the validated, resolved dict.
+
+ScenarioSource = str | Path | Mapping[str, Any] | Scenario | None  # what parse_scenario reads
+
+
+def parse_scenario(source: ScenarioSource = None, overrides: Mapping[str, Any] | None = None,
+                   **tables: Mapping[str, Any]) -> Scenario:
+    """Resolve a scenario from a TOML path, a dict, a Scenario, or nothing (the defaults).
+
+    Parameters
+    ----------
+    source : str, Path, Mapping, Scenario or None
+        A scenario file, its data, or None for every default.
+    overrides : Mapping, optional
+        Fields by dotted name, applied last: ``{"payload.mass_kg": 3.0}``.
+    **tables : Mapping
+        Whole tables merged over ``source``: ``payload={"mass_kg": 3.0}``.
+
+    Returns
+    -------
+    Scenario
+        Validated; :class:`~mmbc_casadi.errors.ValidationError` names the first bad field.
     """
     if source is None:
-        raw: dict[str, Any] = {}
+        raw: Mapping[str, Any] = {}
+    elif isinstance(source, Scenario):
+        raw = source.to_dict()
     elif isinstance(source, Mapping):
-        raw = copy.deepcopy(dict(source))
+        raw = source
     else:
-        raw = read_toml(source)
-        model = raw.get("model")
-        if isinstance(model, str) and model.endswith(".toml") and not Path(model).is_absolute():
-            raw["model"] = str(Path(source).parent / model)
+        raw = _model_relative_to(read_toml(source), source)
     resolved = merge(defaults(), raw)
     if tables:
         resolved = merge(resolved, tables)
     if overrides:
         resolved = set_dotted(resolved, overrides)
-    return validate(resolved)
+    return Scenario._from_resolved(resolved)
+
+
+def load_scenario(source: ScenarioSource = None, overrides: Mapping[str, Any] | None = None,
+                  **tables: Mapping[str, Any]) -> dict[str, Any]:
+    """:func:`parse_scenario` as the resolved nested dict (``Scenario.to_dict()``).
+
+    ``overrides`` takes dotted names (``{"payload.mass_kg": 3.0}``); keyword arguments take
+    whole tables (``payload={"mass_kg": 3.0}``).
+    """
+    return parse_scenario(source, overrides, **tables).to_dict()
 
 
 def describe() -> str:
-    """Every field, its default and meaning, as Markdown (for the README)."""
+    """Every field, its default and meaning, as Markdown (the README's scenario reference)."""
     lines = []
-    for table, fields in DEFAULTS.items():
+    for table, cls in TABLES.items():
         lines.append(f"`[{table}]`\n")
-        for key, (default, doc) in fields.items():
-            lines.append(f"- `{key}` = `{default!r}`: {doc}")
+        for f in fields(cls):
+            lines.append(f"- `{f.name}` = `{_plain(f.default)!r}`: {f.metadata['doc']}")
         lines.append("")
     return "\n".join(lines)
-
-
