@@ -12,7 +12,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parent.parent / "mmbc_casadi"
 
 LAYERS = (
-    ("errors", "files"),
+    ("errors", "files", "validate"),
     ("arm",),
     ("kernels",),
     ("runtime",),

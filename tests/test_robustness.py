@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mmbc_casadi import cli
-from mmbc_casadi.config.scenario import DEFAULTS, load_scenario
+from mmbc_casadi import cli, validate
+from mmbc_casadi.config.scenario import TABLES, PayloadEvent, Scenario, load_scenario, parse_scenario
 from mmbc_casadi.errors import ValidationError
 
 S = "scenario"
@@ -50,6 +51,7 @@ MALFORMED = [
     (S, b"[payload]\nmass_kg = ", "not valid TOML"),
     (S, b"[payload\n", "not valid TOML"),
     (S, b"model = \"puma600\"\n", "model"),
+    (S, b"[payload]\nmass_kg = 1" + b"0" * 400 + b"\n", "payload.mass_kg"),
     (W, b"[axes]\n\"payload.mas_kg\" = [1.0]\n", "axes.payload.mas_kg"),
     (W, b"[axes]\n\"payload.mass_kg\" = []\n", "axes.payload.mass_kg"),
     (W, b"[axes]\n\"payload.mass_kg\" = [1.0, -2.0]\n", "payload.mass_kg"),
@@ -81,14 +83,15 @@ def test_malformed_file_exits_2_with_one_line(kind, content, needle, tmp_path, c
     assert not out.exists()
 
 
-_KEYS = [k for t in DEFAULTS.values() for k in t] + ["model", "description", "bogus", "mass", "seed_"]
+_KEYS = ([f.name for t in (*TABLES.values(), PayloadEvent) for f in fields(t)]
+         + ["model", "description", "bogus", "mass", "seed_"])
 _VALUES = st.recursive(
     st.none() | st.booleans() | st.integers(-10**6, 10**6) | st.floats(allow_nan=True, allow_infinity=True)
     | st.text(max_size=8),
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.sampled_from(_KEYS), inner, max_size=4),
     max_leaves=12,
 )
-_TABLES = st.dictionaries(st.sampled_from([*DEFAULTS, "model", "description", "extra"]),
+_TABLES = st.dictionaries(st.sampled_from([*TABLES, "model", "description", "extra"]),
                           st.dictionaries(st.sampled_from(_KEYS), _VALUES, max_size=4) | _VALUES, max_size=4)
 
 
@@ -103,3 +106,69 @@ def test_any_mapping_loads_or_raises_the_documented_error(raw):
     assert s["payload"]["mass_kg"] >= 0 and math.isfinite(s["payload"]["mass_kg"])
     assert len(s["estimator"]["bank_kg"]) >= 2
     assert load_scenario(s) == s  # a resolved scenario is a fixed point
+    sc = parse_scenario(raw)
+    assert sc.to_dict() == s and Scenario.from_mapping(s) == sc and hash(sc) == hash(Scenario.from_mapping(s))
+
+
+# --- the validators (mmbc_casadi.validate): one line, naming the field, saying what is allowed
+
+VALIDATOR_MESSAGES = [
+    (lambda: validate.number("x", "heavy"), "x: expected a number, got str 'heavy'"),
+    (lambda: validate.number("x", True), "x: expected a number, got bool True"),
+    (lambda: validate.number("x", None), "x: expected a number, got NoneType None"),
+    (lambda: validate.number("x", math.nan), "x: must be finite, got nan"),
+    (lambda: validate.number("x", -math.inf, 0.0), "x: must be finite, got -inf"),
+    (lambda: validate.number("x", -10**400), "x: must be finite, got an integer of 401 digits"),
+    (lambda: validate.number("x", -1, 0.0, 10.0, unit="kg"), "x: must be in [0, 10] kg, got -1"),
+    (lambda: validate.number("x", 0, 0.0, 2.0, open_low=True, unit="s"), "x: must be in (0, 2] s, got 0"),
+    (lambda: validate.number("x", 1.0, 0.0, 1.0, open_high=True), "x: must be in [0, 1), got 1"),
+    (lambda: validate.number("x", -0.5, 0.0), "x: must be >= 0, got -0.5"),
+    (lambda: validate.number("x", 0.0, 0.0, open_low=True, unit="kg"), "x: must be > 0 kg, got 0"),
+    (lambda: validate.number("x", 3.0, high=2.0), "x: must be <= 2, got 3"),
+    (lambda: validate.integer("n", 2.0, 1, 10), "n: expected an integer, got float 2.0"),
+    (lambda: validate.integer("n", False, 0, 1), "n: expected an integer, got bool False"),
+    (lambda: validate.integer("n", 0, 1, 1000), "n: must be in [1, 1000], got 0"),
+    (lambda: validate.integer("n", -1, 0), "n: must be >= 0, got -1"),
+    (lambda: validate.boolean("b", 1), "b: expected true or false, got 1"),
+    (lambda: validate.one_of("p", "quintc", ("quintic", "cubic")),
+     "p: got 'quintc' (did you mean 'quintic'?); allowed: quintic, cubic"),
+    (lambda: validate.one_of("p", 3, ("quintic", "cubic")), "p: got 3; allowed: quintic, cubic"),
+    (lambda: validate.items("v", "abc"), "v: expected a list, got str 'abc'"),
+    (lambda: validate.items("v", [1, 2], 3), "v: expected 3 values, got 2"),
+    (lambda: validate.items("v", [], min_len=1), "v: expected at least 1 values, got 0"),
+    (lambda: validate.numbers("v", [1.0, "a"]), "v[1]: expected a number, got str 'a'"),
+    (lambda: validate.numbers("v", [1.0, 20.0], low=0.0, high=10.0, unit="kg"), "v[1]: must be in [0, 10] kg, got 20"),
+    (lambda: validate.vector("q", "abc", 3), "q: expected 3 numbers, got 'abc'"),
+    (lambda: validate.vector("q", [[0.0], [0.0], [0.0]], 3), "q: expected shape (3,), got (3, 1)"),
+    (lambda: validate.vector("q", [0.0, math.inf, 0.0], 3), "q: must be finite, got [0.0, inf, 0.0]"),
+]
+
+
+@pytest.mark.parametrize(("call", "message"), VALIDATOR_MESSAGES, ids=[m for _, m in VALIDATOR_MESSAGES])
+def test_validator_messages(call, message):
+    with pytest.raises(ValidationError) as err:
+        call()
+    assert str(err.value) == message and err.value.field == message.split(":", 1)[0]
+
+
+def test_validators_return_canonical_types():
+    assert type(validate.number("x", 2)) is float and validate.number("x", 0.0, 0.0) == 0.0
+    assert validate.integer("n", 2**63 - 1, 0, 2**63 - 1) == 2**63 - 1
+    assert validate.numbers("v", (1, 2.5)) == [1.0, 2.5] and validate.items("v", (1, "a")) == [1, "a"]
+    assert validate.vector("q", (1, 2, 3), 3).dtype == float
+
+
+_BOUND = st.floats(-1e3, 1e3) | st.just(-math.inf) | st.just(math.inf)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=3), _BOUND, _BOUND,
+       st.booleans(), st.booleans())
+def test_number_returns_a_value_in_range_or_raises_one_line(value, low, high, open_low, open_high):
+    try:
+        x = validate.number("f", value, low, high, open_low=open_low, open_high=open_high, unit="kg")
+    except ValidationError as exc:
+        assert str(exc).startswith("f: ") and "\n" not in str(exc)
+        return
+    assert math.isfinite(x) and low <= x <= high
+    assert not (open_low and x == low) and not (open_high and x == high)
