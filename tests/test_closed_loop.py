@@ -95,7 +95,7 @@ def test_python_api_returns_arrays_and_metrics(fig2):
 
 def test_keyword_overrides(model):
     r = mmbc_casadi.simulate(payload__mass_kg=1.0, controller__controllers=["smbc"], model=model)
-    assert r.scenario["payload"]["mass_kg"] == 1.0 and list(r.runs) == ["smbc"]
+    assert r.scenario.payload.mass_kg == 1.0 and list(r.runs) == ["smbc"]
 
 
 def test_infeasible_trajectory_is_rejected_before_running(model):

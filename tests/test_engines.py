@@ -76,3 +76,22 @@ def test_a_nan_measurement_stops_the_run(model, engine, monkeypatch):
 def test_unknown_controller_is_named():
     with pytest.raises(ValidationError, match=r"controller\.controllers: unknown controller 'mmcb' \(did you mean"):
         lookup("mmcb")
+
+
+def test_a_users_estimator_runs_from_a_scenario_file(model, tmp_path):
+    """An estimator in the user's own file, named in a scenario as 'file.py:Class', runs in the loop."""
+    (tmp_path / "halfway.py").write_text(
+        "from mmbc_casadi.estimators import Estimator\n\n\n"
+        "class Halfway(Estimator):\n"
+        "    '''a_hat moves half-way to the true payload each sample (an informed toy).'''\n\n"
+        "    @classmethod\n"
+        "    def from_setup(cls, setup):\n"
+        "        return cls()\n\n"
+        "    def update(self, sample):\n"
+        "        self.estimate += 0.5 * (sample.payload_true - self.estimate)\n"
+        "        return self.estimate\n")
+    (tmp_path / "s.toml").write_text('[controller]\ncontrollers = ["halfway.py:Halfway", "smbc-informed"]\n')
+    result = mmbc_casadi.simulate(tmp_path / "s.toml", model=model)
+    name = f"{tmp_path / 'halfway.py'}:Halfway"
+    a = result.runs[name].payload_estimate
+    assert a[0] == 0.0 and a[1] == pytest.approx(2.3 / 2) and a[-1] == pytest.approx(2.3)

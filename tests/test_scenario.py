@@ -11,7 +11,6 @@ import pytest
 from mmbc_casadi.arm.params import load_params
 from mmbc_casadi.config import scenario as sc_mod
 from mmbc_casadi.config.scenario import (
-    CONTROLLERS,
     TABLES,
     Payload,
     PayloadEvent,
@@ -23,6 +22,7 @@ from mmbc_casadi.config.scenario import (
     set_dotted,
 )
 from mmbc_casadi.errors import ValidationError
+from mmbc_casadi.estimators import registered
 
 SCENARIOS = Path(sc_mod.__file__).parent / "scenarios"
 
@@ -214,9 +214,30 @@ def test_a_relative_model_file_is_found_beside_the_scenario(tmp_path):
     assert sc.model == str(tmp_path / "arm.toml") and sc.payload.mass_kg == 2.3
 
 
-def test_the_controller_names_are_one_constant():
-    assert sc_mod.allowed_controllers() == CONTROLLERS
+def test_the_controller_names_are_the_registry():
+    assert sc_mod.allowed_controllers() == registered()
+    builtin = ("mmbc", "mmbc-centroid", "slotine-li", "akf", "imm", "smbc", "smbc-informed")
+    assert registered()[:len(builtin)] == builtin
     doc = next(f.metadata["doc"] for f in dataclasses.fields(TABLES["controller"]) if f.name == "controllers")
-    assert doc.endswith(", ".join(CONTROLLERS))
-    for name in CONTROLLERS:
+    assert f"any of {', '.join(builtin)}, or" in doc
+    for name in builtin:
         assert parse_scenario(overrides={"controller.controllers": [name]}).controller.controllers == (name,)
+
+
+def test_an_estimator_file_beside_the_scenario_is_found_and_checked(tmp_path):
+    (tmp_path / "mine.py").write_text("from mmbc_casadi.estimators import Estimator\n\n"
+                                      "class Mine(Estimator):\n"
+                                      "    @classmethod\n"
+                                      "    def from_setup(cls, setup):\n"
+                                      "        return cls()\n\n"
+                                      "    def update(self, sample):\n"
+                                      "        return self.estimate\n\n"
+                                      "NotOne = dict\n")
+    (tmp_path / "s.toml").write_text('[controller]\ncontrollers = ["mine.py:Mine", "smbc"]\n')
+    assert parse_scenario(tmp_path / "s.toml").controller.controllers == (f"{tmp_path / 'mine.py'}:Mine", "smbc")
+    (tmp_path / "bad.toml").write_text('[controller]\ncontrollers = ["mine.py:NotOne"]\n')
+    with pytest.raises(ValidationError, match=r"controller\.controllers: .*NotOne' is not an .*Estimator subclass"):
+        parse_scenario(tmp_path / "bad.toml")
+    (tmp_path / "gone.toml").write_text('[controller]\ncontrollers = ["nothere.py:Mine"]\n')
+    with pytest.raises(ValidationError, match=r"controller\.controllers: cannot load .*nothere\.py:Mine"):
+        parse_scenario(tmp_path / "gone.toml")

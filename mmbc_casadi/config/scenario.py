@@ -24,12 +24,11 @@ from typing import Any, Literal, get_args, overload
 
 from mmbc_casadi.arm.params import BUILTIN_MODELS, ArmParams, load_params
 from mmbc_casadi.errors import ValidationError, did_you_mean, reject_unknown
+from mmbc_casadi.estimators.base import lookup, registered
 from mmbc_casadi.sim.trajectory import PROFILES
 from mmbc_casadi.validate import boolean, integer, items, number, numbers, one_of
 
-# The controller names a scenario may list: the one place they are spelled out (to become a
-# lookup in a registry of controllers).
-CONTROLLERS = ("mmbc", "smbc", "smbc-informed", "slotine-li", "akf", "imm", "mmbc-centroid")
+# The controllers the paper compares: the default of ``controller.controllers``.
 PAPER_CONTROLLERS = ("mmbc", "smbc", "smbc-informed")
 
 Reading = Literal["absolute", "incremental"]
@@ -49,8 +48,8 @@ NOISE = "N^2 m^2 s"  # the unit of a torque noise strength
 
 
 def allowed_controllers() -> tuple[str, ...]:
-    """The controller names ``controller.controllers`` may list."""
-    return CONTROLLERS
+    """The registered controller names (:mod:`mmbc_casadi.estimators`); ``module:Class`` names are allowed too."""
+    return registered()
 
 
 def _doc(text: str) -> dict[str, str]:
@@ -214,7 +213,8 @@ class Controller:
         default=0.0, metadata=_doc("the SMBC's constant payload estimate (kg); 0 is the paper's worst case"))
     controllers: tuple[str, ...] = field(
         default=PAPER_CONTROLLERS,
-        metadata=_doc(f"which controllers to run: any of {', '.join(allowed_controllers())}"))
+        metadata=_doc(f"which controllers to run: any of {', '.join(allowed_controllers())}, or an estimator of "
+                      "your own as 'module:Class' or 'file.py:Class' (a path relative to the scenario file)"))
 
     def _checked(self, arm: _Arm, sim: Simulation) -> Controller:
         """Validated: natural frequency up to pi times the sample rate (rad/s), known controllers, once each."""
@@ -230,14 +230,17 @@ class Controller:
         )
         names = items("controller.controllers", self.controllers, min_len=1)
         for i, c in enumerate(names):
-            one_of(f"controller.controllers[{i}]", c, allowed_controllers())
+            if isinstance(c, str) and ":" in c:
+                lookup(c)  # imports and checks it
+            else:
+                one_of(f"controller.controllers[{i}]", c, allowed_controllers())
         if len(set(names)) != len(names):
             raise ValidationError("controller.controllers", f"lists a controller twice: {names}")
         return Controller(**kw, controllers=tuple(names))
 
 
 @dataclass(frozen=True, kw_only=True)
-class Estimator:
+class EstimatorSpec:
     """``[estimator]``: the Delta-MMAE bank (and the mmbc-centroid bank)."""
 
     bank_kg: tuple[float, ...] = field(
@@ -266,7 +269,7 @@ class Estimator:
         default=(1, 2, 3), metadata=_doc("joints (1-based) whose encoders feed the estimators; [2] is the paper's "
                                          "single-joint bank"))
 
-    def _checked(self, arm: _Arm) -> Estimator:
+    def _checked(self, arm: _Arm) -> EstimatorSpec:
         """Validated, with the cross-field rules: reading/direction/estimate, floor below 1/K, distinct banks."""
         reading = one_of("estimator.reading", self.reading, READINGS)
         direction = one_of("estimator.direction", self.direction, DIRECTIONS)
@@ -300,7 +303,7 @@ class Estimator:
         noise = (tuple(numbers("estimator.process_noise", qn, arm.n, low=0.0, high=1e6, open_low=True, unit=NOISE))
                  if isinstance(qn, (list, tuple)) else
                  number("estimator.process_noise", qn, 0.0, 1e6, open_low=True, unit=NOISE))
-        return Estimator(bank_kg=bank, probability_floor=floor, reading=reading, direction=direction,
+        return EstimatorSpec(bank_kg=bank, probability_floor=floor, reading=reading, direction=direction,
                          forcing=forcing, process_noise=noise, model_payload=model_payload,
                          estimate=estimate, likelihood_memory_s=memory, centroid_bank_kg=masses,
                          centroid_bank_m=offsets, measured_joints=measured)
@@ -354,7 +357,7 @@ class Scenario:
     simulation: Simulation = field(default_factory=Simulation, metadata=_doc("simulated time, rates and plant noise"))
     controller: Controller = field(
         default_factory=Controller, metadata=_doc("PD design, initial estimates, which controllers run"))
-    estimator: Estimator = field(default_factory=Estimator, metadata=_doc("the Delta-MMAE bank"))
+    estimator: EstimatorSpec = field(default_factory=EstimatorSpec, metadata=_doc("the Delta-MMAE bank"))
     comparators: Comparators = field(default_factory=Comparators, metadata=_doc("options of the comparison schemes"))
 
     def __post_init__(self) -> None:
@@ -477,10 +480,22 @@ def read_toml(path: str | Path) -> dict[str, Any]:
 
 
 def _model_relative_to(raw: Mapping[str, Any], source: str | Path) -> Mapping[str, Any]:
-    """``raw`` with a relative ``model`` parameter-file path taken relative to ``source``'s folder."""
+    """``raw`` with relative paths taken relative to ``source``'s folder: a ``model`` parameter file, and
+    the ``file.py`` of a ``controller.controllers`` entry ``file.py:Class``."""
+    folder = Path(source).parent
     model = raw.get("model")
     if isinstance(model, str) and model.endswith(".toml") and not Path(model).is_absolute():
-        return {**raw, "model": str(Path(source).parent / model)}
+        raw = {**raw, "model": str(folder / model)}
+    ctl = raw.get("controller")
+    names = ctl.get("controllers") if isinstance(ctl, Mapping) else None
+    if isinstance(names, list) and any(isinstance(c, str) and ".py:" in c for c in names):
+        def rooted(c: object) -> object:
+            if not (isinstance(c, str) and ".py:" in c):
+                return c
+            path, _, cls = c.rpartition(":")
+            return c if Path(path).is_absolute() else f"{folder / path}:{cls}"
+
+        raw = {**raw, "controller": {**ctl, "controllers": [rooted(c) for c in names]}}
     return raw
 
 

@@ -14,7 +14,7 @@ Adding an estimator::
     class MyEstimator(Estimator):
         @classmethod
         def from_setup(cls, setup):
-            return cls(initial_kg=setup.scenario["controller"]["initial_estimate_kg"])
+            return cls(initial_kg=setup.scenario.controller.initial_estimate_kg)
 
         def __init__(self, *, initial_kg):
             self.estimate = initial_kg

@@ -53,8 +53,8 @@ class SlotineLi(Estimator):
     def from_setup(cls, setup: Setup) -> SlotineLi:
         """Gain ``comparators.slotine_li_gain``."""
         sc = setup.scenario
-        return cls(model=setup.model, gains=setup.gains, gamma=sc["comparators"]["slotine_li_gain"],
-                   friction=sc["simulation"]["friction"], initial_estimate=sc["controller"]["initial_estimate_kg"],
+        return cls(model=setup.model, gains=setup.gains, gamma=sc.comparators.slotine_li_gain,
+                   friction=sc.simulation.friction, initial_estimate=sc.controller.initial_estimate_kg,
                    dt=setup.dt)
 
     def __init__(self, *, model: Model, gains: Gains, gamma: float, friction: bool, initial_estimate: float,
@@ -132,11 +132,11 @@ class AugmentedKF(Estimator):
     def from_setup(cls, setup: Setup) -> AugmentedKF:
         """``estimator.process_noise`` and the ``comparators.akf_*`` fields."""
         sc = setup.scenario
-        cmp_, est = sc["comparators"], sc["estimator"]
-        return cls(model=setup.model, gains=setup.gains, process_noise=est["process_noise"],
-                   payload_noise=cmp_["akf_payload_noise"], prior_sd=cmp_["akf_prior_sd_kg"], dt=setup.dt,
-                   friction=sc["simulation"]["friction"], initial_estimate=sc["controller"]["initial_estimate_kg"],
-                   measured_joints=est["measured_joints"])
+        cmp_, est = sc.comparators, sc.estimator
+        return cls(model=setup.model, gains=setup.gains, process_noise=est.process_noise,
+                   payload_noise=cmp_.akf_payload_noise, prior_sd=cmp_.akf_prior_sd_kg, dt=setup.dt,
+                   friction=sc.simulation.friction, initial_estimate=sc.controller.initial_estimate_kg,
+                   measured_joints=est.measured_joints)
 
     def __init__(self, *, model: Model, gains: Gains, process_noise: float | list[float], payload_noise: float,
                  prior_sd: float, dt: float, friction: bool, initial_estimate: float,
@@ -210,11 +210,11 @@ class IMM(Estimator):
     def from_setup(cls, setup: Setup) -> IMM:
         """``estimator.bank_kg`` and ``comparators.imm_stay_probability``."""
         sc = setup.scenario
-        est = sc["estimator"]
-        return cls(model=setup.model, gains=setup.gains, bank_kg=est["bank_kg"],
-                   stay=sc["comparators"]["imm_stay_probability"], process_noise=est["process_noise"], dt=setup.dt,
-                   friction=sc["simulation"]["friction"], initial_estimate=sc["controller"]["initial_estimate_kg"],
-                   measured_joints=est["measured_joints"])
+        est = sc.estimator
+        return cls(model=setup.model, gains=setup.gains, bank_kg=est.bank_kg,
+                   stay=sc.comparators.imm_stay_probability, process_noise=est.process_noise, dt=setup.dt,
+                   friction=sc.simulation.friction, initial_estimate=sc.controller.initial_estimate_kg,
+                   measured_joints=est.measured_joints)
 
     def __init__(self, *, model: Model, gains: Gains, bank_kg: list[float], stay: float,
                  process_noise: float | list[float], dt: float, friction: bool, initial_estimate: float,

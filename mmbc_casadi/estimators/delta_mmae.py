@@ -225,13 +225,13 @@ class DeltaMMAE(Estimator):
     @classmethod
     def from_setup(cls, setup: Setup) -> DeltaMMAE:
         """The bank the scenario's ``estimator`` table describes (see :meth:`Estimator.from_setup`)."""
-        est, sc = setup.scenario["estimator"], setup.scenario
-        return cls(model=setup.model, gains=setup.gains, bank_kg=est["bank_kg"], dt=setup.dt,
-                   initial_estimate=sc["controller"]["initial_estimate_kg"],
-                   probability_floor=est["probability_floor"], process_noise=est["process_noise"],
-                   friction=sc["simulation"]["friction"], reading=est["reading"], direction=est["direction"],
-                   forcing=est["forcing"], model_payload=est["model_payload"], estimate=est["estimate"],
-                   likelihood_memory_s=est["likelihood_memory_s"], measured_joints=est["measured_joints"])
+        est, sc = setup.scenario.estimator, setup.scenario
+        return cls(model=setup.model, gains=setup.gains, bank_kg=est.bank_kg, dt=setup.dt,
+                   initial_estimate=sc.controller.initial_estimate_kg,
+                   probability_floor=est.probability_floor, process_noise=est.process_noise,
+                   friction=sc.simulation.friction, reading=est.reading, direction=est.direction,
+                   forcing=est.forcing, model_payload=est.model_payload, estimate=est.estimate,
+                   likelihood_memory_s=est.likelihood_memory_s, measured_joints=est.measured_joints)
 
     def __init__(self, *, model: Model, gains: Gains, bank_kg: list[float], dt: float, initial_estimate: float = 0.0,
                  probability_floor: float = 1e-3, process_noise: float | list[float] = 0.5, friction: bool = True,

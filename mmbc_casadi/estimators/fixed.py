@@ -23,7 +23,7 @@ class FixedEstimate(Estimator):
     @classmethod
     def from_setup(cls, setup: Setup) -> FixedEstimate:
         """The scenario's ``controller.fixed_estimate_kg``."""
-        return cls(estimate_kg=setup.scenario["controller"]["fixed_estimate_kg"])
+        return cls(estimate_kg=setup.scenario.controller.fixed_estimate_kg)
 
     def __init__(self, *, estimate_kg: float) -> None:
         self.estimate = float(estimate_kg)
@@ -51,8 +51,8 @@ class Informed(Estimator):
     @classmethod
     def from_setup(cls, setup: Setup) -> Informed:
         """The scenario's payload at t0 and its offset."""
-        payload = setup.scenario["payload"]
-        return cls(initial_kg=float(payload_schedule(payload, np.zeros(1))[0]), offset_m=payload["offset_m"])
+        payload = setup.scenario.payload
+        return cls(initial_kg=float(payload_schedule(payload, np.zeros(1))[0]), offset_m=payload.offset_m)
 
     def __init__(self, *, initial_kg: float, offset_m: float = 0.0) -> None:
         self.estimate, self.offset_estimate = float(initial_kg), float(offset_m)

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from mmbc_casadi.config.scenario import load_scenario
+from mmbc_casadi.config.scenario import Scenario, parse_scenario
 from mmbc_casadi.errors import SimulationError, ValidationError
 from mmbc_casadi.estimators.base import lookup
 from mmbc_casadi.loop import fused, python_engine
@@ -36,14 +36,15 @@ MAX_TRACKING_ERROR = math.radians(45.0)
 ENGINES = ("auto", "python", "fused")
 
 
-def simulate(scenario: Mapping[str, Any] | str | Path | None = None, model: Model | None = None,
+def simulate(scenario: Scenario | Mapping[str, Any] | str | Path | None = None, model: Model | None = None,
              engine: str = "auto", **overrides: Any) -> Result:
     """Run every controller of a scenario.
 
     Parameters
     ----------
-    scenario : str, Path, Mapping or None
-        A scenario file, a mapping of its tables, or None for the defaults.
+    scenario : Scenario, str, Path, Mapping or None
+        A scenario, a scenario file, a mapping of its tables (validated as a file is), or None
+        for the defaults.
     model : Model, optional
         The arm, if already loaded (else the scenario's ``model``).
     engine : {"auto", "python", "fused"}
@@ -68,16 +69,15 @@ def simulate(scenario: Mapping[str, Any] | str | Path | None = None, model: Mode
     if engine not in ENGINES:
         raise ValidationError("engine", f"got {engine!r}; allowed: {', '.join(ENGINES)}")
     dotted = {k.replace("__", "."): v for k, v in overrides.items()}
-    sc = load_scenario(scenario, overrides=dotted) if not (isinstance(scenario, dict) and _is_resolved(scenario)
-                                                           and not dotted) else scenario
-    model = model or load_model(sc["model"])
-    sim, ctl = sc["simulation"], sc["controller"]
-    estimators = {name: lookup(name) for name in ctl["controllers"]}
-    dt = 1.0 / sim["sample_rate_hz"]
-    steps = round(sim["duration_s"] * sim["sample_rate_hz"])
+    sc = scenario if isinstance(scenario, Scenario) and not dotted else parse_scenario(scenario, dotted)
+    model = model or load_model(sc.model)
+    sim, ctl = sc.simulation, sc.controller
+    estimators = {name: lookup(name) for name in ctl.controllers}
+    dt = 1.0 / sim.sample_rate_hz
+    steps = round(sim.duration_s * sim.sample_rate_hz)
     t = np.arange(steps + 1) * dt
-    traj = Trajectory(np.radians(sc["trajectory"]["start_deg"]), np.radians(sc["trajectory"]["end_deg"]),
-                      sc["trajectory"]["duration_s"], sc["trajectory"]["profile"])
+    traj = Trajectory(np.radians(sc.trajectory.start_deg), np.radians(sc.trajectory.end_deg),
+                      sc.trajectory.duration_s, sc.trajectory.profile)
     desired = traj.table(t)
     check_torque_feasible(model, sc, t, *desired)
     if engine == "auto":
@@ -85,11 +85,11 @@ def simulate(scenario: Mapping[str, Any] | str | Path | None = None, model: Mode
     elif engine == "fused":
         fused.check(sc, estimators)
     run_controller = fused.run_controller if engine == "fused" else python_engine.run_controller
-    gains = design_gains(model, desired[0], ctl["natural_frequency_rad_s"], ctl["damping_ratio"])
-    truth = payload_schedule(sc["payload"], t)
+    gains = design_gains(model, desired[0], ctl.natural_frequency_rad_s, ctl.damping_ratio)
+    truth = payload_schedule(sc.payload, t)
     result = Result(sc, gains)
     for name, cls in estimators.items():
-        noise = draw_torque_noise(np.random.default_rng(sim["seed"]), steps, model.n, sim["torque_noise"], dt)
+        noise = draw_torque_noise(np.random.default_rng(sim.seed), steps, model.n, sim.torque_noise, dt)
         logs = run_controller(cls, model, sc, gains, desired, truth, noise, dt)
         check_diverged(name, t, logs.x, desired[0])
         result.runs[name] = Run(name, t, logs.x[:, :model.n], desired[0], logs.tau, truth, logs.a_hat, logs.p,
@@ -100,10 +100,10 @@ def simulate(scenario: Mapping[str, Any] | str | Path | None = None, model: Mode
 def check_torque_feasible(model: Model, scenario: Mapping[str, Any], t: np.ndarray, q: np.ndarray, qd: np.ndarray,
                           qdd: np.ndarray) -> None:
     """Reject a trajectory whose inverse dynamics exceed a joint's torque limit (heaviest payload)."""
-    a = max([scenario["payload"]["mass_kg"]] + [e["mass_kg"] for e in scenario["payload"]["events"]])
+    a = max([scenario.payload.mass_kg] + [e.mass_kg for e in scenario.payload.events])
     limit = model.params.array("torque_limit_nm")
     (tau,) = model.along("inverse_dynamics", q=q, qdot=qd, qddot=qdd, payload=a,
-                         friction=scenario["simulation"]["friction"])
+                         friction=scenario.simulation.friction)
     over = np.argwhere(np.abs(tau) > limit)
     if len(over):
         k, i = (int(v) for v in over[0])
@@ -133,6 +133,3 @@ def check_diverged(name: str, t: np.ndarray, x: np.ndarray, q_des: np.ndarray) -
     raise SimulationError(f"{name}: the simulation diverged at t = {t[k]:.4f} s ({cause}); "
                           "check the gains and the sample rate")
 
-
-def _is_resolved(s: Mapping[str, Any]) -> bool:
-    return all(k in s for k in ("trajectory", "payload", "simulation", "controller", "estimator"))

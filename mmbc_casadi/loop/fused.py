@@ -39,21 +39,21 @@ def unsupported(scenario: Mapping[str, Any], estimators: Mapping[str, type[Estim
     str or None
         The first reason, naming the field.
     """
-    est = scenario["estimator"]
-    if scenario["simulation"]["substeps"] != PLANT_SUBSTEPS:
+    est = scenario.estimator
+    if scenario.simulation.substeps != PLANT_SUBSTEPS:
         return f"simulation.substeps must be {PLANT_SUBSTEPS}"
-    if scenario["payload"]["offset_m"]:
+    if scenario.payload.offset_m:
         return "payload.offset_m must be 0"
     others = [name for name, cls in estimators.items() if cls.fused_kernel is None]
     if others:
         return f"{', '.join(others)} run in the python engine only"
     if not any(cls.fused_kernel == "mmbc" for cls in estimators.values()):
         return None
-    if est["reading"] != "absolute":
+    if est.reading != "absolute":
         return "estimator.reading must be 'absolute'"
-    if est["model_payload"] != "estimate":
+    if est.model_payload != "estimate":
         return "estimator.model_payload must be 'estimate'"
-    if len(est["bank_kg"]) not in FUSED_BANK_SIZES:
+    if len(est.bank_kg) not in FUSED_BANK_SIZES:
         return f"the bank must have K in {FUSED_BANK_SIZES} hypotheses, not {len(est['bank_kg'])}"
     return None
 
@@ -75,7 +75,7 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Mapping[str, An
     SimulationError
         When the bank's likelihood stops being finite (e.g. a NaN measurement), naming the time.
     """
-    sim, ctl, est = sc["simulation"], sc["controller"], sc["estimator"]
+    sim, ctl, est = sc.simulation, sc.controller, sc.estimator
     q_des, qd_des, qdd_des = desired
     n, steps = model.n, len(q_des) - 1
     kind = estimator.fused_kernel
@@ -93,7 +93,7 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Mapping[str, An
     tau, tau_prev = padded((n,))
     qdd, qdd_prev = padded((n,))
     qdd[:] = qdd_des
-    a0 = {"mmbc": ctl["initial_estimate_kg"], "smbc": ctl["fixed_estimate_kg"]}.get(kind, 0.0)
+    a0 = {"mmbc": ctl.initial_estimate_kg, "smbc": ctl.fixed_estimate_kg}.get(kind, 0.0)
     a_hat, a_prev = padded((), a0)
     first = np.zeros(steps + 1)
     first[0] = 1.0
@@ -104,8 +104,8 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Mapping[str, An
                   "payload_true": np.ascontiguousarray(truth, dtype=float), "first": first, "q_prev": q_prev,
                   "noise": np.vstack([noise, np.zeros((1, n))])}  # the last sample integrates a period nobody logs
     common = {"kp": np.array(gains.kp, dtype=float), "kv": np.array(gains.kv, dtype=float), "dt": np.array([dt]),
-              "friction_scale": np.array([1.0 if sim["friction"] else 0.0]), "quantum": model.params.quantum.copy(),
-              "quantize": np.array([1.0 if sim["quantization"] else 0.0]),
+              "friction_scale": np.array([1.0 if sim.friction else 0.0]), "quantum": model.params.quantum.copy(),
+              "quantize": np.array([1.0 if sim.quantization else 0.0]),
               "limit": model.params.array("torque_limit_nm")}
     logs = Logs(x=x, a_hat=a_hat, tau=tau, offset=np.zeros(steps + 1) if estimator.uses_offset else None)
 
@@ -117,7 +117,7 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Mapping[str, An
         logs.saturated = int(sat.sum())
         return logs
 
-    bank = np.array(est["bank_kg"], dtype=float)
+    bank = np.array(est.bank_kg, dtype=float)
     kk = len(bank)
     p = np.zeros((steps + 1, kk))
     # The bank's state is logged too: sample k reads row k - 1 and writes row k, so no state is copied.
@@ -131,10 +131,10 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Mapping[str, An
     sup_prev[0] = start["support"]
     valid = np.zeros(steps + 1)
     const = {**common,
-             **bank_constants(bank, est["probability_floor"], est["likelihood_memory_s"], dt,
-                              est["estimate"] == "interpolated"),
-             **filter_constants(model, gains, est["process_noise"], dt, sim["friction"], est["measured_joints"]),
-             "forcing": np.array([1.0 if est["forcing"] else 0.0])}
+             **bank_constants(bank, est.probability_floor, est.likelihood_memory_s, dt,
+                              est.estimate == "interpolated"),
+             **filter_constants(model, gains, est.process_noise, dt, sim.friction, est.measured_joints),
+             "forcing": np.array([1.0 if est.forcing else 0.0])}
     mmbc = model.kernels.fresh(f"sample_mmbc_k{kk}", **const)
     mmbc.schedule({**per_sample, "qd_prev": qd_prev, "tau_prev": tau_prev, "qdd_des_prev": qdd_prev,
                    "payload": a_prev, "payload_new": a_hat, "probabilities": p, "bank_xhat": xh_prev,

@@ -50,13 +50,13 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Mapping[str, An
     Logs
         The run's state, estimate, torque, probabilities, offset estimate and saturation count.
     """
-    sim = sc["simulation"]
+    sim = sc.simulation
     q_des, qd_des, qdd_des = desired
     n, steps = model.n, len(q_des) - 1
     est = estimator.from_setup(Setup(model=model, gains=gains, dt=dt, scenario=sc))
-    plant = Plant(model, q_des[0], dt, sim["substeps"], sim["friction"], sim["quantization"], noise,
-                  sc["payload"]["offset_m"])
-    law = ControlLaw(model, gains, sim["friction"], with_offset=est.uses_offset)
+    plant = Plant(model, q_des[0], dt, sim.substeps, sim.friction, sim.quantization, noise,
+                  sc.payload.offset_m)
+    law = ControlLaw(model, gains, sim.friction, with_offset=est.uses_offset)
     velocity = model.kernels.fresh("velocity_estimate", dt=np.array([dt]), first=np.ones(1))
     q_meas, q_prev, qd_est = velocity.inp["q_meas"], velocity.inp["q_prev"], velocity.out["qd_est"]
     sample = Sample(t=0.0, z=plant.z, q=np.zeros(n), qd=np.zeros(n), tau=np.zeros(n), qdd_des=np.zeros(n))

@@ -101,15 +101,15 @@ class Result:
 
     Attributes
     ----------
-    scenario : dict
-        The resolved scenario (as written to ``metrics.json``).
+    scenario : Scenario
+        The resolved scenario (:class:`mmbc_casadi.config.scenario.Scenario`).
     gains : Gains
         The PD gains every controller used.
     runs : dict of str to Run
         Each controller's time series, in the scenario's order.
     """
 
-    scenario: dict[str, Any]
+    scenario: Any
     gains: Gains
     runs: dict[str, Run] = field(default_factory=dict)
 
@@ -123,8 +123,9 @@ class Result:
             (deg), the payload estimate's final value and lock time (s), each event's recovery
             time (s) and the saturated samples.
         """
-        events = self.scenario["payload"]["events"]
-        return {"scenario": self.scenario,
+        scenario = self.scenario.to_dict()
+        events = scenario["payload"]["events"]
+        return {"scenario": scenario,
                 "gains": {"kp_nm_rad": self.gains.kp.tolist(), "kv_nm_s_rad": self.gains.kv.tolist(),
                           "j_min_kg_m2": self.gains.j_min.tolist()},
                 "controllers": {name: run.metrics(events) for name, run in self.runs.items()}}

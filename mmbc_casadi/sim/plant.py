@@ -9,7 +9,6 @@ same ones the fused engine's sample kernels call.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -47,13 +46,14 @@ def draw_torque_noise(rng: np.random.Generator, steps: int, n: int, strength: fl
     return np.sqrt(strength / dt) * rng.standard_normal((steps, n))
 
 
-def payload_schedule(payload: Mapping[str, Any], t: np.ndarray) -> np.ndarray:
+def payload_schedule(payload: Any, t: np.ndarray) -> np.ndarray:
     """True payload (kg) at each time of ``t``.
 
     Parameters
     ----------
-    payload : Mapping
-        The scenario's ``payload`` table: ``mass_kg`` at t0, then each of ``events`` ({time_s, mass_kg}).
+    payload : Payload
+        The scenario's ``payload`` table (:class:`mmbc_casadi.config.scenario.Payload`): ``mass_kg`` at
+        t0, then each of ``events`` (``time_s``, ``mass_kg``).
     t : ndarray
         Sample times (s).
 
@@ -62,9 +62,9 @@ def payload_schedule(payload: Mapping[str, Any], t: np.ndarray) -> np.ndarray:
     ndarray
         The mass carried at each time (kg).
     """
-    mass = np.full(len(t), payload["mass_kg"], dtype=float)
-    for ev in payload["events"]:
-        mass[t >= ev["time_s"] - EVENT_TIME_TOLERANCE_S] = ev["mass_kg"]
+    mass = np.full(len(t), payload.mass_kg, dtype=float)
+    for ev in payload.events:
+        mass[t >= ev.time_s - EVENT_TIME_TOLERANCE_S] = ev.mass_kg
     return mass
 
 

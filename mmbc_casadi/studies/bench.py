@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from mmbc_casadi.arm.params import load_params
-from mmbc_casadi.config.scenario import load_scenario
+from mmbc_casadi.config.scenario import Scenario, load_scenario, parse_scenario
 from mmbc_casadi.estimators.base import Sample
 from mmbc_casadi.estimators.delta_mmae import DeltaMMAE, bank_constants, filter_constants, initial_bank_state
 from mmbc_casadi.files import shipped, write_atomic
@@ -105,28 +105,28 @@ def _c_array(values: np.ndarray) -> str:
     return "{" + ", ".join(repr(float(v)) for v in np.ravel(values, order="F")) + "}"
 
 
-def example_header(scenario: dict, model: Model) -> str:
+def example_header(scenario: Scenario, model: Model) -> str:
     """``example_params.h`` for ``codegen/closed_loop_example.c``, from a resolved scenario."""
     from mmbc_casadi.loop.closed_loop import LOCK_TOLERANCE_KG
 
-    sim, ctl, est, tr = scenario["simulation"], scenario["controller"], scenario["estimator"], scenario["trajectory"]
-    bank = np.array(est["bank_kg"], dtype=float)
-    dt = 1.0 / sim["sample_rate_hz"]
-    const = bank_constants(bank, est["probability_floor"], est["likelihood_memory_s"], dt,
-                           est["estimate"] == "interpolated")
-    filt = filter_constants(model, None, est["process_noise"], dt, sim["friction"], est["measured_joints"])
+    sim, ctl, est, tr = scenario.simulation, scenario.controller, scenario.estimator, scenario.trajectory
+    bank = np.array(est.bank_kg, dtype=float)
+    dt = 1.0 / sim.sample_rate_hz
+    const = bank_constants(bank, est.probability_floor, est.likelihood_memory_s, dt,
+                           est.estimate == "interpolated")
+    filt = filter_constants(model, None, est.process_noise, dt, sim.friction, est.measured_joints)
     defs = {
         "N_DOF": model.n, "BANK_K": len(bank), "DT": repr(dt),
-        "STEPS": round(sim["duration_s"] * sim["sample_rate_hz"]),
-        "START": _c_array(np.radians(tr["start_deg"])), "END": _c_array(np.radians(tr["end_deg"])),
-        "DURATION": repr(tr["duration_s"]), "WN": repr(ctl["natural_frequency_rad_s"]),
-        "ZETA": repr(ctl["damping_ratio"]), "LIMIT": _c_array(model.params.array("torque_limit_nm")),
-        "QUANTUM": _c_array(model.params.quantum), "QUANTIZE": "1.0" if sim["quantization"] else "0.0",
+        "STEPS": round(sim.duration_s * sim.sample_rate_hz),
+        "START": _c_array(np.radians(tr.start_deg)), "END": _c_array(np.radians(tr.end_deg)),
+        "DURATION": repr(tr.duration_s), "WN": repr(ctl.natural_frequency_rad_s),
+        "ZETA": repr(ctl.damping_ratio), "LIMIT": _c_array(model.params.array("torque_limit_nm")),
+        "QUANTUM": _c_array(model.params.quantum), "QUANTIZE": "1.0" if sim.quantization else "0.0",
         "BANK": _c_array(const["bank_kg"]), "FIT": _c_array(const["fit"]), "FLOOR": repr(float(const["floor"][0])),
         "MEMORY": repr(float(const["memory"][0])), "INTERPOLATE": repr(float(const["interpolate"][0])),
         "QW": _c_array(filt["qw"]), "RVAR": _c_array(filt["r_var"]), "FRICTION": repr(float(filt["friction_scale"][0])),
-        "FORCING": "1.0" if est["forcing"] else "0.0",
-        "PAYLOAD": repr(scenario["payload"]["mass_kg"]), "A0": repr(ctl["initial_estimate_kg"]),
+        "FORCING": "1.0" if est.forcing else "0.0",
+        "PAYLOAD": repr(scenario.payload.mass_kg), "A0": repr(ctl.initial_estimate_kg),
         "LOCK_TOLERANCE": repr(LOCK_TOLERANCE_KG),
     }
     lines = [f"static const double {k}[] = {v};\n" if str(v).startswith("{") else f"#define {k} {v}\n"
@@ -134,13 +134,13 @@ def example_header(scenario: dict, model: Model) -> str:
     return "/* Written by mmbc_casadi.bench.example_header; do not edit. */\n" + "".join(lines)
 
 
-def example_scenario() -> dict:
+def example_scenario() -> Scenario:
     """The C example's scenario: figure 2, MMBC only, no torque noise (the C program draws none)."""
-    return load_scenario(load_scenario(scenario_file("fig2.toml")),
-                         overrides={"simulation.torque_noise": 0.0, "controller.controllers": ["mmbc"]})
+    return parse_scenario(scenario_file("fig2.toml"),
+                          overrides={"simulation.torque_noise": 0.0, "controller.controllers": ["mmbc"]})
 
 
-def run_c_example(model: Model, scenario: dict | None = None) -> dict:
+def run_c_example(model: Model, scenario: Scenario | None = None) -> dict:
     """Build and run ``codegen/closed_loop_example.c``; return its JSON line."""
     scenario = scenario or example_scenario()
     with tempfile.TemporaryDirectory() as tmp:

@@ -28,7 +28,7 @@ def label(controller: str, scenario: dict) -> str:
     if controller == "smbc-informed":
         return "SMBC with full payload information"
     if controller == "smbc":
-        a = scenario["controller"]["fixed_estimate_kg"]
+        a = scenario.controller.fixed_estimate_kg
         return "SMBC w/o payload information (â = 0)" if a == 0 else f"SMBC with fixed â = {a:g} kg"
     return "MMBC (Δ-MMAE estimate)"
 
@@ -54,8 +54,8 @@ def _time_axis(ax: plt.Axes, t_end: float) -> None:
 
 
 def _events(ax: plt.Axes, scenario: dict) -> None:
-    for ev in scenario["payload"]["events"]:
-        ax.axvline(ev["time_s"], color="0.5", linewidth=0.8)
+    for ev in scenario.payload.events:
+        ax.axvline(ev.time_s, color="0.5", linewidth=0.8)
 
 
 def tracking_figure(result: Result, title: str, stem: Path, joint: int = 1, probabilities: bool = True) -> list[Path]:
@@ -64,7 +64,7 @@ def tracking_figure(result: Result, title: str, stem: Path, joint: int = 1, prob
     rows = 3 if probabilities and "mmbc" in result.runs else 2
     fig, axes = plt.subplots(rows, 1, figsize=(8, 2.6 * rows + 0.6), sharex=True,
                              gridspec_kw={"height_ratios": [2, 1, 1][:rows]})
-    t_end = sc["simulation"]["duration_s"]
+    t_end = sc.simulation.duration_s
     ax = axes[0]
     for name, run in result.runs.items():
         ax.plot(run.t, np.degrees(run.error[:, joint]), label=label(name, sc), **STYLE[name])
@@ -85,11 +85,11 @@ def tracking_figure(result: Result, title: str, stem: Path, joint: int = 1, prob
     if rows == 3:
         ax = axes[2]
         mm = result.runs["mmbc"]
-        for j, a in enumerate(sc["estimator"]["bank_kg"]):
+        for j, a in enumerate(sc.estimator.bank_kg):
             ax.plot(mm.t, mm.probabilities[:, j], label=f"p({a:g} kg)")  # type: ignore[index]
         ax.set_ylabel("hypothesis\nprobability")
         ax.set_ylim(-0.02, 1.02)
-        ax.legend(loc="center right", fontsize=7, ncol=min(5, len(sc["estimator"]["bank_kg"])))
+        ax.legend(loc="center right", fontsize=7, ncol=min(5, len(sc.estimator.bank_kg)))
         _events(ax, sc)
         _time_axis(ax, t_end)
     axes[-1].set_xlabel("time (s)")
@@ -182,7 +182,7 @@ def compare_figure(fig2: Result, fig4: Result, names: tuple[str, ...], stem: Pat
         axes[1, col].set_xlabel("time (s)")
         for ax in axes[:, col]:
             _events(ax, res.scenario)
-            _time_axis(ax, res.scenario["simulation"]["duration_s"])
+            _time_axis(ax, res.scenario.simulation.duration_s)
     axes[0, 0].legend(fontsize=8)
     fig.tight_layout()
     return save(fig, stem)
