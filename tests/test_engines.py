@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -95,3 +96,14 @@ def test_a_users_estimator_runs_from_a_scenario_file(model, tmp_path):
     name = f"{tmp_path / 'halfway.py'}:Halfway"
     a = result.runs[name].payload_estimate
     assert a[0] == 0.0 and a[1] == pytest.approx(2.3 / 2) and a[-1] == pytest.approx(2.3)
+
+
+def test_the_readmes_estimator_example_runs():
+    """The README's 'estimator of your own' snippet, executed as written."""
+    readme = Path(__file__).resolve().parents[1] / "README.md"
+    block = next(b for b in readme.read_text("utf-8").split("```python\n")[1:] if "@register(" in b)
+    namespace: dict = {}
+    exec(compile("import mmbc_casadi\n" + block.split("```")[0], "README.md", "exec"), namespace)
+    from mmbc_casadi.estimators import lookup as find
+
+    assert find("halfway").__name__ == "Halfway"
