@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from mmbc_casadi.arm.params import load_params
-from mmbc_casadi.config.scenario import Scenario, load_scenario, parse_scenario
+from mmbc_casadi.config.scenario import Scenario, parse_scenario
 from mmbc_casadi.estimators.base import Sample
 from mmbc_casadi.estimators.delta_mmae import DeltaMMAE, bank_constants, filter_constants, initial_bank_state
 from mmbc_casadi.files import shipped, write_atomic
@@ -152,7 +152,7 @@ def run_c_example(model: Model, scenario: Scenario | None = None) -> dict:
 
 def _replay(model: Model) -> dict:
     """Inputs of every figure-2 MMBC sample, recorded from a run, to time one step on real data."""
-    sc = load_scenario(scenario_file("fig2.toml"))
+    sc = parse_scenario(scenario_file("fig2.toml"))
     run = simulate(sc, model=model, engine="python", controller__controllers=["mmbc"]).runs["mmbc"]
     return {"scenario": sc, "run": run}
 
@@ -161,15 +161,15 @@ def step_figures(model: Model, bank_sizes: tuple[int, ...] = (3,)) -> dict:
     """Microseconds per MMBC control step (controller + bank), per engine and bank size K."""
     rec = _replay(model)
     sc, run = rec["scenario"], rec["run"]
-    dt = 1.0 / sc["simulation"]["sample_rate_hz"]
-    gains = design_gains(model, run.q_des, sc["controller"]["natural_frequency_rad_s"],
-                         sc["controller"]["damping_ratio"])
+    dt = 1.0 / sc.simulation.sample_rate_hz
+    gains = design_gains(model, run.q_des, sc.controller.natural_frequency_rad_s, sc.controller.damping_ratio)
     n_samples = len(run.t)
     out: dict = {"python": {}, "fused_python": {}}
     for k in bank_sizes:
         bank = list(np.linspace(0.0, 5.0, k)) if k > 1 else [2.5]
-        est = {**sc["estimator"], "bank_kg": bank, "estimate": "interpolated" if k >= 3 else "mean",
-               "probability_floor": min(sc["estimator"]["probability_floor"], 0.5 / k)}
+        est = {"bank_kg": bank, "estimate": "interpolated" if k >= 3 else "mean",
+               "probability_floor": min(sc.estimator.probability_floor, 0.5 / k),
+               "process_noise": sc.estimator.process_noise, "likelihood_memory_s": sc.estimator.likelihood_memory_s}
         filt = DeltaMMAE(model=model, gains=gains, bank_kg=est["bank_kg"], dt=dt,
                          probability_floor=est["probability_floor"], process_noise=est["process_noise"],
                          estimate=est["estimate"], likelihood_memory_s=est["likelihood_memory_s"])
@@ -207,8 +207,11 @@ def step_figures(model: Model, bank_sizes: tuple[int, ...] = (3,)) -> dict:
 
 
 def run_figures(model: Model, vm_model: Model) -> dict:
-    """Milliseconds per figure-2 run (2 s at 142 Hz, three controllers): each engine, compiled and VM."""
-    sc = load_scenario(scenario_file("fig2.toml"))
+    """Milliseconds per figure-2 run (2 s at 142 Hz, three controllers): each engine, compiled and VM.
+
+    The scenario is parsed once: the runs time the simulation, not the validation of a file (about 0.7 ms).
+    """
+    sc = parse_scenario(scenario_file("fig2.toml"))
 
     def ms(m: Model, engine: str, repeats: int) -> float:
         return time_call(lambda: simulate(sc, model=m, engine=engine), repeats=repeats, min_time=0.2)[0] * 1e3
@@ -221,8 +224,8 @@ def substep_figures(model: Model) -> dict[int, float]:
     """Milliseconds per figure-2 MMBC run (Python loop) for each number of RK4 sub-steps."""
     out = {}
     for n in SUBSTEPS:
-        sc = load_scenario(load_scenario(scenario_file("fig2.toml")),
-                           overrides={"simulation.substeps": n, "controller.controllers": ["mmbc"]})
+        sc = parse_scenario(scenario_file("fig2.toml"),
+                            overrides={"simulation.substeps": n, "controller.controllers": ["mmbc"]})
         out[n] = time_call(lambda sc=sc: simulate(sc, model=model, engine="python"), repeats=5, min_time=0.1)[0] * 1e3
     return out
 
