@@ -12,7 +12,7 @@ from mmbc_casadi.arm.params import load_params
 from mmbc_casadi.kernels import generate as codegen
 from mmbc_casadi.kernels.declaration import KERNELS
 
-REPO_GENERATED = Path(__file__).resolve().parents[1] / "generated"
+REPO_GENERATED = Path(__file__).resolve().parents[2] / "generated"
 
 
 @pytest.fixture(scope="module")

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import random_state
-from lagrangian import lagrangian_functions
-from oracle import mass_matrix as rne_mass_matrix
-from oracle import payload_position as fk_payload_position
-from oracle import potential, rne
+from helpers.lagrangian import lagrangian_functions
+from helpers.oracle import mass_matrix as rne_mass_matrix
+from helpers.oracle import payload_position as fk_payload_position
+from helpers.oracle import potential, rne
+from helpers.states import random_state
 from scipy.linalg import expm
 
 N_SAMPLES = 40
