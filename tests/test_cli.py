@@ -47,3 +47,13 @@ def test_bad_scenario_exits_2_with_one_line_and_writes_nothing(tmp_path):
 def test_bad_set_value(tmp_path):
     res = mmbc("simulate", "--set", "payload.mass_kg=-3", "--out", str(tmp_path / "o"))
     assert res.returncode == 2 and "payload.mass_kg" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_cli_bad_sweep_exits_2_and_writes_nothing(tmp_path):
+    spec = tmp_path / "bad.toml"
+    spec.write_text('[axes]\n"estimator.bank_kg" = [[0.0]]\n')
+    out = tmp_path / "out"
+    res = subprocess.run([sys.executable, "-m", "mmbc_casadi", "sweep", str(spec), "--out", str(out)],
+                         capture_output=True, text=True, cwd=tempfile.gettempdir(), timeout=120)
+    assert res.returncode == 2 and "estimator.bank_kg" in res.stderr and "Traceback" not in res.stderr
+    assert not out.exists()

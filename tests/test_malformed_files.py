@@ -1,16 +1,10 @@
-"""Bad input never gives a traceback or a half-written folder; the loader accepts or rejects, nothing else."""
+"""Malformed scenario and sweep files through the CLI: exit 2, one line, no traceback, nothing written."""
 
 from __future__ import annotations
 
-import math
-
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 from mmbc_casadi import cli
-from mmbc_casadi.config.scenario import DEFAULTS, load_scenario
-from mmbc_casadi.errors import ValidationError
 
 S = "scenario"
 W = "sweep"
@@ -79,27 +73,3 @@ def test_malformed_file_exits_2_with_one_line(kind, content, needle, tmp_path, c
     assert needle in err
     assert "Traceback" not in err
     assert not out.exists()
-
-
-_KEYS = [k for t in DEFAULTS.values() for k in t] + ["model", "description", "bogus", "mass", "seed_"]
-_VALUES = st.recursive(
-    st.none() | st.booleans() | st.integers(-10**6, 10**6) | st.floats(allow_nan=True, allow_infinity=True)
-    | st.text(max_size=8),
-    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.sampled_from(_KEYS), inner, max_size=4),
-    max_leaves=12,
-)
-_TABLES = st.dictionaries(st.sampled_from([*DEFAULTS, "model", "description", "extra"]),
-                          st.dictionaries(st.sampled_from(_KEYS), _VALUES, max_size=4) | _VALUES, max_size=4)
-
-
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(_TABLES)
-def test_any_mapping_loads_or_raises_the_documented_error(raw):
-    try:
-        s = load_scenario(raw)
-    except ValidationError as exc:
-        assert str(exc).split(":", 1)[0]  # names a field
-        return
-    assert s["payload"]["mass_kg"] >= 0 and math.isfinite(s["payload"]["mass_kg"])
-    assert len(s["estimator"]["bank_kg"]) >= 2
-    assert load_scenario(s) == s  # a resolved scenario is a fixed point

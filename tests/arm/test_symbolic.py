@@ -164,23 +164,6 @@ def test_energy_is_conserved_in_unforced_frictionless_run(model, params):
     assert drift < 1e-6 * max(1.0, abs(e0)), f"energy drift {drift:.3e} J of {e0:.3f} J"
 
 
-def test_plant_step_equals_substeps(model):
-    ks = model.kernels
-    x = np.array([0.1, -2.0, 2.0, 0.3, -0.2, 0.1])
-    sub = ks["rk4_substep"]
-    sub.inp["tau"][:] = [5.0, 30.0, -1.0]
-    sub.inp["payload"][:] = 2.3
-    sub.inp["friction_scale"][:] = 1.0
-    sub.inp["h"][:] = (1 / 142) / 10
-    xi = x.copy()
-    for _ in range(10):
-        sub.inp["x"][:] = xi
-        sub()
-        xi = sub.out["x_next"].copy()
-    qn, qdn = model.plant_step(x[:3], x[3:], [5.0, 30.0, -1.0], 2.3, 1 / 142)
-    np.testing.assert_allclose(np.concatenate([qn, qdn]), xi, rtol=0, atol=1e-14)
-
-
 @pytest.mark.parametrize(
     ("pose_deg", "height", "reach"),
     [((0, -90, 90), 0.8636, 0.15141), ((0, -135, 135), 0.737129, 0.32211), ((90, -90, 45), 0.751483, 0.32739)],

@@ -1,10 +1,14 @@
-"""Scenario loading and validation: every bad field is named."""
+"""Scenario loading and validation: every bad field is named; any mapping loads or raises the documented error."""
 
 from __future__ import annotations
 
-import pytest
+import math
 
-from mmbc_casadi.config.scenario import defaults, load_scenario
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mmbc_casadi.config.scenario import DEFAULTS, defaults, load_scenario
 from mmbc_casadi.errors import ValidationError
 
 BAD = [
@@ -81,3 +85,45 @@ def test_unreadable_files(tmp_path):
         load_scenario(trunc)
     with pytest.raises(ValidationError, match="cannot read"):
         load_scenario(tmp_path / "missing.toml")
+
+
+@pytest.mark.parametrize(("field", "value"), [("comparators.imm_stay_probability", 1.0),
+                                               ("comparators.imm_stay_probability", 0.0),
+                                               ("comparators.slotine_li_gain", -1.0),
+                                               ("comparators.akf_prior_sd_kg", 0.0)])
+def test_bad_comparator_options(field, value):
+    with pytest.raises(ValidationError) as err:
+        load_scenario(overrides={field: value})
+    assert err.value.field == field
+
+
+def test_measured_joints_are_checked():
+    for bad, field in (([0], "estimator.measured_joints[0]"), ([2, 2], "estimator.measured_joints"),
+                       ([], "estimator.measured_joints")):
+        with pytest.raises(ValidationError) as err:
+            load_scenario(overrides={"estimator.measured_joints": bad})
+        assert err.value.field == field
+
+
+_KEYS = [k for t in DEFAULTS.values() for k in t] + ["model", "description", "bogus", "mass", "seed_"]
+_VALUES = st.recursive(
+    st.none() | st.booleans() | st.integers(-10**6, 10**6) | st.floats(allow_nan=True, allow_infinity=True)
+    | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.sampled_from(_KEYS), inner, max_size=4),
+    max_leaves=12,
+)
+_TABLES = st.dictionaries(st.sampled_from([*DEFAULTS, "model", "description", "extra"]),
+                          st.dictionaries(st.sampled_from(_KEYS), _VALUES, max_size=4) | _VALUES, max_size=4)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_TABLES)
+def test_any_mapping_loads_or_raises_the_documented_error(raw):
+    try:
+        s = load_scenario(raw)
+    except ValidationError as exc:
+        assert str(exc).split(":", 1)[0]  # names a field
+        return
+    assert s["payload"]["mass_kg"] >= 0 and math.isfinite(s["payload"]["mass_kg"])
+    assert len(s["estimator"]["bank_kg"]) >= 2
+    assert load_scenario(s) == s  # a resolved scenario is a fixed point

@@ -142,13 +142,3 @@ def test_bad_sweep_files_are_rejected_before_running(spec, field, tmp_path):
     with pytest.raises(ValidationError) as err:
         sweep.load_sweep(spec)
     assert err.value.field == field, str(err.value)
-
-
-def test_cli_bad_sweep_exits_2_and_writes_nothing(tmp_path):
-    spec = tmp_path / "bad.toml"
-    spec.write_text('[axes]\n"estimator.bank_kg" = [[0.0]]\n')
-    out = tmp_path / "out"
-    res = subprocess.run([sys.executable, "-m", "mmbc_casadi", "sweep", str(spec), "--out", str(out)],
-                         capture_output=True, text=True, cwd=tempfile.gettempdir(), timeout=120)
-    assert res.returncode == 2 and "estimator.bank_kg" in res.stderr and "Traceback" not in res.stderr
-    assert not out.exists()

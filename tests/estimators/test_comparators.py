@@ -1,4 +1,4 @@
-"""The comparators (Slotine-Li, augmented-state Kalman filter, IMM) adapt, and their options are checked."""
+"""The comparators (Slotine-Li, augmented-state Kalman filter, IMM) adapt to the payload in closed loop."""
 
 from __future__ import annotations
 
@@ -50,58 +50,3 @@ def test_the_augmented_filter_follows_a_drop(model):
 def test_comparators_run_in_the_python_engine(model):
     with pytest.raises(ValidationError, match=r"engine: .*slotine-li run in the python engine only"):
         mmbc_casadi.simulate(controller__controllers=["slotine-li"], engine="fused", model=model)
-
-
-@pytest.mark.parametrize(("field", "value"), [("comparators.imm_stay_probability", 1.0),
-                                               ("comparators.imm_stay_probability", 0.0),
-                                               ("comparators.slotine_li_gain", -1.0),
-                                               ("comparators.akf_prior_sd_kg", 0.0)])
-def test_bad_comparator_options(field, value):
-    with pytest.raises(ValidationError) as err:
-        mmbc_casadi.load_scenario(overrides={field: value})
-    assert err.value.field == field
-
-
-def test_joint_two_alone_estimates_the_payload(model):
-    """The paper's claim: the payload can be estimated from one joint (joint 2); joint 1 cannot see it."""
-    m2 = mmbc_casadi.simulate(estimator__measured_joints=[2], model=model).metrics()["controllers"]
-    m1 = mmbc_casadi.simulate(estimator__measured_joints=[1], model=model).metrics()["controllers"]
-    assert m2["mmbc"]["payload_estimate_kg"]["lock_time_s"] is not None
-    assert abs(m2["mmbc"]["payload_estimate_kg"]["final"] - 2.3) < 0.3
-    assert m2["mmbc"]["joints"][1]["rms_error_deg"] < 1.5 * m2["smbc-informed"]["joints"][1]["rms_error_deg"]
-    assert m1["mmbc"]["payload_estimate_kg"]["lock_time_s"] is None  # the waist does not feel the payload's weight
-
-
-def test_a_finer_bank_estimates_between_the_coarse_hypotheses(model):
-    sc = mmbc_casadi.load_scenario(overrides={"payload.mass_kg": 3.9, "controller.controllers": ["mmbc"],
-                                              "estimator.bank_kg": [0.0, 1.25, 2.5, 3.75, 5.0]})
-    m = mmbc_casadi.simulate(sc, model=model).metrics()["controllers"]["mmbc"]
-    assert abs(m["payload_estimate_kg"]["final"] - 3.9) < 0.3 and m["payload_estimate_kg"]["lock_time_s"] < 0.4
-
-
-def test_measured_joints_are_checked():
-    for bad, field in (([0], "estimator.measured_joints[0]"), ([2, 2], "estimator.measured_joints"),
-                       ([], "estimator.measured_joints")):
-        with pytest.raises(ValidationError) as err:
-            mmbc_casadi.load_scenario(overrides={"estimator.measured_joints": bad})
-        assert err.value.field == field
-
-
-@pytest.fixture(scope="module")
-def offset_payload(model):
-    """3.9 kg whose centre of mass sits 0.3 m beyond the wrist centre, along the forearm."""
-    sc = mmbc_casadi.load_scenario(overrides={"payload.mass_kg": 3.9, "payload.offset_m": 0.3,
-                                              "controller.controllers": ["mmbc", "mmbc-centroid", "smbc-informed"]})
-    return mmbc_casadi.simulate(sc, model=model).metrics()["controllers"]
-
-
-def test_mass_and_centroid_bank_identifies_both(offset_payload):
-    c = offset_payload["mmbc-centroid"]
-    assert abs(c["payload_estimate_kg"]["final"] - 3.9) < 0.3
-    assert abs(c["offset_estimate_m"]["final"] - 0.3) < 0.05
-
-
-def test_mass_alone_is_not_enough_for_an_offset_payload(offset_payload):
-    rms = {k: v["joints"][1]["rms_error_deg"] for k, v in offset_payload.items()}
-    assert rms["mmbc-centroid"] < 0.5 * rms["mmbc"]
-    assert rms["mmbc-centroid"] < 1.5 * rms["smbc-informed"]

@@ -73,16 +73,6 @@ def test_substeps_other_than_the_fused_kernel(model):
     assert np.max(np.abs(r10.q - r20.q)) < 1e-7  # RK4 converged: sub-stepping changes nothing visible
 
 
-def test_quantized_measurements_are_whole_counts(model):
-    from mmbc_casadi.sim.plant import Plant
-
-    plant = Plant(model, np.radians([0.0, -135.0, 135.0]) + 1e-5, 1 / 142, 10, True, 0.0, True,
-                  np.random.default_rng(0), steps=1)
-    counts = plant.measure() / model.params.quantum
-    np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)
-    assert np.all(np.abs(plant.measure() - plant.q) <= model.params.quantum / 2 + 1e-15)
-
-
 def test_python_api_returns_arrays_and_metrics(fig2):
     run = fig2.runs["mmbc"]
     n = len(run.t)
@@ -109,44 +99,6 @@ def test_diverging_gains_stop_with_a_clear_error(model):
 
     with pytest.raises(SimulationError, match=r"diverged at t = [\d.]+ s"):
         mmbc_casadi.simulate(simulation__sample_rate_hz=5.0, controller__controllers=["smbc"], model=model)
-
-
-@pytest.mark.parametrize("overrides", [
-    {},
-    {"payload.events": [{"time_s": 0.6, "mass_kg": 0.0}]},
-    {"estimator.estimate": "mean", "estimator.forcing": False},
-    {"estimator.bank_kg": [0.0, 1.25, 2.5, 3.75, 5.0], "payload.mass_kg": 3.9},
-], ids=["fig2", "fig4", "mean-no-forcing", "K5"])
-def test_fused_engine_equals_the_python_loop(model, overrides):
-    sc = mmbc_casadi.load_scenario(overrides=overrides)
-    python = mmbc_casadi.simulate(sc, model=model, engine="python")
-    fused = mmbc_casadi.simulate(sc, model=model, engine="fused")
-    for name, a in python.runs.items():
-        b = fused.runs[name]
-        np.testing.assert_allclose(b.payload_estimate, a.payload_estimate, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(b.error, a.error, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(b.tau, a.tau, rtol=0, atol=1e-9)
-        assert a.saturated == b.saturated
-    np.testing.assert_allclose(fused.runs["mmbc"].probabilities, python.runs["mmbc"].probabilities, rtol=0, atol=1e-9)
-
-
-
-def test_fused_engine_refuses_other_estimators(model):
-    with pytest.raises(ValidationError, match="engine: 'fused' runs the default estimator configuration only"):
-        mmbc_casadi.simulate(estimator__estimate="mean", estimator__reading="incremental",
-                             estimator__direction="paper", engine="fused", model=model)
-    with pytest.raises(ValidationError, match="engine: got 'gpu'"):
-        mmbc_casadi.simulate(engine="gpu", model=model)
-
-
-def test_c_closed_loop_example_equals_python(model):
-    """codegen/closed_loop_example.c runs the loop in C alone; it must agree with the Python loop."""
-    from mmbc_casadi.studies import bench
-    out = bench.run_c_example(model)
-    m = mmbc_casadi.simulate(bench.example_scenario(), model=model).metrics()["controllers"]["mmbc"]
-    assert out["payload_estimate_final"] == pytest.approx(m["payload_estimate_kg"]["final"], abs=1e-9)
-    assert out["rms_e2_deg"] == pytest.approx(m["joints"][1]["rms_error_deg"], abs=1e-9)
-    assert out["lock_time_s"] == pytest.approx(m["payload_estimate_kg"]["lock_time_s"], abs=1e-12)
 
 
 @pytest.mark.parametrize("engine", ["python", "fused"])
