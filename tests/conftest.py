@@ -1,9 +1,43 @@
+"""Fixtures shared by every test folder.
+
+The kernel library is compiled at most once per session, into the session's kernel cache:
+``$MMBC_CACHE_DIR`` as given (CI gives a fresh folder, so it compiles there like a new user)
+or the default ``~/.cache/mmbc_casadi``.  The variable is set for the whole session, so every
+subprocess (the CLI, sweep workers, a Dask cluster) finds that one build.  A test that needs
+a cache folder of its own gets a copy of the finished library (``seed_cache``); a test that
+compiles the generated C itself, because a cold compile is its point, is marked ``cold``.
+"""
+
 from __future__ import annotations
 
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
 import pytest
+from helpers.cold import library_folder_name
 
 import mmbc_casadi
 from mmbc_casadi.arm.params import load_params
+from mmbc_casadi.runtime import compiler, loader
+
+
+@pytest.fixture(scope="session", autouse=True)
+def session_cache() -> Iterator[Path]:
+    """The session's kernel cache folder, exported as ``MMBC_CACHE_DIR`` to every subprocess."""
+    folder = compiler.cache_dir().absolute()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MMBC_CACHE_DIR", str(folder))
+        yield folder
+
+
+@pytest.fixture(scope="session")
+def kernel_library(session_cache) -> Path:
+    """The built-in arm's compiled kernel library in the session cache: built here, once, if not there yet.
+
+    Tests that run the package in a subprocess ask for it, so that the subprocess finds a warm cache.
+    """
+    return loader.load_kernels(load_params("puma560"), "compiled").library
 
 
 @pytest.fixture(scope="session")
@@ -12,7 +46,7 @@ def params():
 
 
 @pytest.fixture(scope="session")
-def model():
+def model(kernel_library):
     return mmbc_casadi.load_model("puma560", backend="compiled")
 
 
@@ -20,3 +54,18 @@ def model():
 def vm_model():
     return mmbc_casadi.load_model("puma560", backend="vm")
 
+
+@pytest.fixture
+def seed_cache(kernel_library):
+    """``seed(folder, flags=None)``: a copy of the session's library where the loader looks in cache ``folder``.
+
+    Returns the copied library's path.  ``flags``: the ``MMBC_CFLAGS`` the reading process will
+    use, when not the configured ones (the copy then stands where that build would be).
+    """
+
+    def seed(folder: Path, flags: str | None = None) -> Path:
+        target = folder / "lib" / (kernel_library.parent.name if flags is None else library_folder_name(flags))
+        shutil.copytree(kernel_library.parent, target)
+        return target / kernel_library.name
+
+    return seed

@@ -8,6 +8,8 @@ import subprocess
 import sys
 import tempfile
 
+import pytest
+
 
 def mmbc(*args):
     """Run the CLI from outside the checkout, so the installed package is what runs."""
@@ -15,6 +17,7 @@ def mmbc(*args):
                           cwd=tempfile.gettempdir(), timeout=600)
 
 
+@pytest.mark.usefixtures("kernel_library")  # the subprocess finds the session's build
 def test_simulate_writes_metrics_and_timeseries(tmp_path):
     out = tmp_path / "run"
     res = mmbc("simulate", "--out", str(out), "--set", "simulation.duration_s=1.0",

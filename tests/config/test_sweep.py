@@ -45,7 +45,7 @@ def test_shipped_fig3_sweep():
 
 
 @pytest.fixture(scope="module")
-def serial(tmp_path_factory):
+def serial(tmp_path_factory, kernel_library):  # the pool's and the cluster's workers find the session's build
     out = tmp_path_factory.mktemp("serial")
     _, cases = sweep.load_sweep(SWEEP)
     res = sweep.run_sweep(cases, out, None, progress=False)
@@ -91,6 +91,7 @@ def test_interrupted_sweep_resumes_without_loss_or_duplicates(serial, tmp_path, 
     assert sorted(p.name for p in (tmp_path / "cases").iterdir()) == sorted(c.id for c in cases)
 
 
+@pytest.mark.usefixtures("kernel_library")  # the subprocess finds the session's build
 def test_terminated_process_resumes(tmp_path):
     spec = tmp_path / "sweep.toml"
     spec.write_text(f'base = "{scenario_file("fig2.toml")}"\nseeds = 4\n[axes]\n"payload.mass_kg" = [0.9, 2.9]\n')
@@ -113,6 +114,7 @@ def test_terminated_process_resumes(tmp_path):
     assert f"{len(cases) - partial} run, {partial} already done" in res.stdout or partial == len(cases)
 
 
+@pytest.mark.usefixtures("kernel_library")  # the subprocess finds the session's build
 def test_a_failing_case_is_recorded_and_counted(tmp_path):
     spec = {"base": {}, "axes": {"simulation.sample_rate_hz": [142.0, 5.0]}}  # 5 Hz diverges at run time
     _, cases = sweep.load_sweep(spec)

@@ -1,19 +1,25 @@
-"""Loading kernels: cache, VM fallback, broken environments, concurrent cold starts."""
+"""Loading kernels: cache, VM fallback, broken environments, concurrent cold starts.
+
+A probe process loads the model; its cache is a copy of the session's library unless a cold
+compile is the point of the test.
+"""
 
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 import tempfile
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.cold import FAST_CFLAGS
 
 from mmbc_casadi.arm.params import load_params
 from mmbc_casadi.errors import KernelError
+from mmbc_casadi.runtime import compiler
 from mmbc_casadi.runtime import loader as runtime
 
 PROBE = textwrap.dedent("""
@@ -45,13 +51,6 @@ def reference(model):
     return model.inverse_dynamics(q, [0.1, 0.2, 0.3], [1.0, -1.0, 0.5], 2.3), model.kernels.library
 
 
-def _seed_cache(tmp_path, library):
-    """A cache folder holding a copy of the already compiled library (no recompilation)."""
-    lib_dir = tmp_path / "cache" / "lib"
-    shutil.copytree(library.parent, lib_dir / library.parent.name)
-    return tmp_path / "cache", lib_dir / library.parent.name / library.name
-
-
 def test_no_compiler_falls_back_to_vm_with_one_warning(reference, tmp_path):
     tau, _ = reference
     res = run_probe({"MMBC_CC": "", "MMBC_CACHE_DIR": str(tmp_path)})
@@ -67,43 +66,65 @@ def test_failing_compiler_falls_back_to_vm(reference, tmp_path):
     np.testing.assert_allclose(res["tau"], tau, rtol=1e-12, atol=1e-12)
 
 
-def test_cached_library_is_reused(reference, tmp_path):
-    tau, library = reference
-    cache, lib = _seed_cache(tmp_path, library)
+def test_cached_library_is_reused(reference, tmp_path, seed_cache):
+    tau, _ = reference
+    cache = tmp_path / "cache"
+    lib = seed_cache(cache)
     res = run_probe({"MMBC_CACHE_DIR": str(cache)})
     assert res["backend"] == "compiled" and res["library"] == str(lib) and res["warnings"] == []
     np.testing.assert_allclose(res["tau"], tau, rtol=0, atol=0)
 
 
-def test_corrupt_cached_library_is_rebuilt(reference, tmp_path):
-    tau, library = reference
-    cache, lib = _seed_cache(tmp_path, library)
+@pytest.mark.cold
+def test_corrupt_cached_library_is_rebuilt(reference, tmp_path, seed_cache):
+    """A truncated copy of the session's library, where the loader looks, is detected and compiled anew.
+
+    The rebuild is a real compile; at FAST_CFLAGS, so the copy is seeded where that build goes.
+    """
+    tau, _ = reference
+    cache = tmp_path / "cache"
+    lib = seed_cache(cache, FAST_CFLAGS)
     lib.write_bytes(lib.read_bytes()[:4096])  # truncated
-    res = run_probe({"MMBC_CACHE_DIR": str(cache)})
+    res = run_probe({"MMBC_CACHE_DIR": str(cache), "MMBC_CFLAGS": FAST_CFLAGS})
     assert res["backend"] == "compiled"
     assert any("corrupt" in w for w in res["warnings"])
     np.testing.assert_allclose(res["tau"], tau, rtol=0, atol=0)
+    assert res["library"] == str(lib) and compiler.is_intact(lib)  # rebuilt in place
+
+
+def fallback_env(tmp_path, seed_cache) -> tuple[dict[str, str], Path]:
+    """A private temporary folder for the loader's fallback (``$TMPDIR/mmbc_casadi-<uid>``), seeded with a copy
+    of the session's library: the bypass is tested without a compile, and never touches the machine's /tmp."""
+    tmpdir = tmp_path / "tmpdir"
+    lib = seed_cache(tmpdir / f"mmbc_casadi-{os.getuid()}")
+    return {"TMPDIR": str(tmpdir)}, lib
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root ignores file permissions")
-def test_read_only_cache_is_bypassed(reference, tmp_path):
+def test_read_only_cache_is_bypassed(reference, tmp_path, seed_cache):
     cache = tmp_path / "ro"
     cache.mkdir()
     cache.chmod(0o500)
-    res = run_probe({"MMBC_CACHE_DIR": str(cache)})
+    env, lib = fallback_env(tmp_path, seed_cache)
+    res = run_probe({**env, "MMBC_CACHE_DIR": str(cache)})
     assert res["backend"] == "compiled" and any("not writable" in w for w in res["warnings"])
+    assert res["library"] == str(lib)
 
 
-def test_cache_path_that_cannot_be_created_is_bypassed(reference, tmp_path):
+def test_cache_path_that_cannot_be_created_is_bypassed(reference, tmp_path, seed_cache):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
-    res = run_probe({"MMBC_CACHE_DIR": str(blocker / "cache")})
+    env, lib = fallback_env(tmp_path, seed_cache)
+    res = run_probe({**env, "MMBC_CACHE_DIR": str(blocker / "cache")})
     assert res["backend"] == "compiled" and any("not writable" in w for w in res["warnings"])
     np.testing.assert_allclose(res["tau"], reference[0], rtol=0, atol=0)
+    assert res["library"] == str(lib)
 
 
+@pytest.mark.cold
 def test_two_cold_processes_share_one_library(reference, tmp_path):
-    env = {**os.environ, "MMBC_CACHE_DIR": str(tmp_path)}
+    """Both compile into an empty cache at once (at FAST_CFLAGS); one library is renamed into place."""
+    env = {**os.environ, "MMBC_CACHE_DIR": str(tmp_path), "MMBC_CFLAGS": FAST_CFLAGS}
     procs = [subprocess.Popen([sys.executable, "-c", PROBE], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                               text=True, env=env, cwd=tempfile.gettempdir()) for _ in range(2)]
     outs = [p.communicate(timeout=600) for p in procs]

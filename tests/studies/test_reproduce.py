@@ -7,6 +7,8 @@ import math
 import subprocess
 import sys
 
+import pytest
+
 from mmbc_casadi.studies.reproduce import STUDIES
 
 
@@ -20,6 +22,7 @@ def _finite(obj) -> bool:
     return True
 
 
+@pytest.mark.usefixtures("kernel_library")  # the subprocess finds the session's build
 def test_reproduce_quick_writes_every_study(tmp_path):
     out = tmp_path / "results"
     res = subprocess.run([sys.executable, "-m", "mmbc_casadi", "reproduce", "--quick", "--no-progress",
