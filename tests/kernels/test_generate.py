@@ -20,6 +20,19 @@ def rendered():
     return codegen.render(load_params("puma560"))
 
 
+@pytest.fixture
+def render_once(monkeypatch, rendered):
+    """``codegen.main`` given the module's rendering instead of a new one per call (0.7 s each).
+
+    Rendering is deterministic (tested below), so main's checking and writing see the same files.
+    """
+    def render(params):
+        assert params.name == "puma560" and params.source_text == load_params("puma560").source_text
+        return rendered
+
+    monkeypatch.setattr(codegen, "render", render)
+
+
 def test_render_is_deterministic(rendered):
     again = codegen.render(load_params("puma560"))
     assert again.keys() == rendered.keys()
@@ -40,7 +53,7 @@ def test_manifest_lists_every_declared_kernel(rendered):
         assert [p[0] for p in k["inputs"]] == list(spec.inputs)
 
 
-def test_check_catches_a_hand_edit(tmp_path, capsys):
+def test_check_catches_a_hand_edit(tmp_path, capsys, render_once):
     out = tmp_path / "generated"
     shutil.copytree(REPO_GENERATED, out)
     assert codegen.main(["--check", "--out", str(out)]) == 0
@@ -52,7 +65,7 @@ def test_check_catches_a_hand_edit(tmp_path, capsys):
     assert codegen.main(["--check", "--out", str(out)]) == 0
 
 
-def test_check_catches_a_missing_file(tmp_path, capsys):
+def test_check_catches_a_missing_file(tmp_path, capsys, render_once):
     out = tmp_path / "generated"
     shutil.copytree(REPO_GENERATED, out)
     (out / "manifest.json").unlink()
