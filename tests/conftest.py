@@ -4,8 +4,9 @@ The kernel library is compiled at most once per session, into the session's kern
 ``$MMBC_CACHE_DIR`` as given (CI gives a fresh folder, so it compiles there like a new user)
 or the default ``~/.cache/mmbc_casadi``.  The variable is set for the whole session, so every
 subprocess (the CLI, sweep workers, a Dask cluster) finds that one build.  A test that needs
-a cache folder of its own gets a copy of the finished library (``seed_cache``); a test that
-compiles the generated C itself, because a cold compile is its point, is marked ``cold``.
+a cache folder of its own gets a copy of the finished library (``seed_cache``).  A test that
+compiles the generated C itself is marked ``cold``: a cold cache or a rebuild is its point, or
+(the C closed-loop example) its program cannot link the library.
 """
 
 from __future__ import annotations
