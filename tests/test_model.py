@@ -54,19 +54,6 @@ def test_unknown_backend():
         mmbc_casadi.load_model(backend="gpu")
 
 
-@pytest.mark.parametrize(("payload", "text"), [
-    (-1.0, "payload: must be in [0, 10] kg, got -1"),
-    (np.nan, "payload: must be finite, got nan"),
-    (True, "payload: expected a number, got bool True"),
-    ("2.5", "payload: expected a number, got str '2.5'"),
-    (np.array([2.0]), "payload: expected a number, got ndarray"),
-])
-def test_scalar_arguments_are_real_numbers(model, payload, text):
-    with pytest.raises(ValidationError) as err:
-        model.gravity(Q, payload)
-    assert str(err.value).startswith(text) and "\n" not in str(err.value)
-
-
 def test_numpy_scalars_are_numbers(model):
     g = model.gravity(Q, 2.3)
     for a in (np.float64(2.3), np.float32(2.3), np.array(2.3), np.int64(2)):
@@ -92,3 +79,16 @@ def test_parameter_file_numbers_name_the_field(params):
         with pytest.raises(ValidationError) as err:
             parse_params(text.replace(old, new, 1))
         assert str(err.value) == message
+
+
+@pytest.mark.parametrize(("payload", "text"), [
+    (-1.0, "payload: must be in [0, 10] kg, got -1"),
+    (np.nan, "payload: must be finite, got nan"),
+    (True, "payload: expected a number, got bool True"),
+    ("2.5", "payload: expected a number, got str '2.5'"),
+    (np.array([2.0]), "payload: expected a number, got ndarray"),
+])
+def test_scalar_arguments_are_real_numbers(model, payload, text):
+    with pytest.raises(ValidationError) as err:
+        model.gravity(Q, payload)
+    assert str(err.value).startswith(text) and "\n" not in str(err.value)

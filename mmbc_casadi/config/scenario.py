@@ -348,6 +348,25 @@ class Scenario:
     tuples, :class:`PayloadEvent`).  Build one from file data with :meth:`from_mapping`,
     change it by dotted names with :meth:`with_overrides`, and get the plain form recorded
     in ``metrics.json`` with :meth:`to_dict`.
+
+    Attributes
+    ----------
+    model : str
+        The arm: a built-in name or a parameter file.
+    description : str
+        Free text.
+    trajectory : TrajectorySpec
+        The commanded move.
+    payload : Payload
+        The true payload and its changes.
+    simulation : Simulation
+        Simulated time, rates and plant noise.
+    controller : Controller
+        PD design, initial estimates, which controllers run.
+    estimator : EstimatorSpec
+        The Delta-MMAE bank.
+    comparators : Comparators
+        Options of the comparison schemes.
     """
 
     model: str = field(default="puma560", metadata=_doc("arm model: built-in name or parameter file"))
@@ -389,6 +408,11 @@ class Scenario:
             The file ``raw`` was read from: a relative ``model`` path is taken relative to
             its folder.
 
+        Returns
+        -------
+        Scenario
+            Validated, every missing field at its default.
+
         Raises
         ------
         ValidationError
@@ -404,11 +428,33 @@ class Scenario:
         return cls(model=s["model"], description=s["description"], **{k: t(**s[k]) for k, t in TABLES.items()})
 
     def to_dict(self) -> dict[str, Any]:
-        """The resolved scenario as plain data (dicts and lists): what ``metrics.json`` records."""
+        """The resolved scenario as plain data.
+
+        Returns
+        -------
+        dict
+            Dicts and lists of every table and field: what ``metrics.json`` records.
+        """
         return _plain(self)
 
     def with_overrides(self, dotted: Mapping[str, Any]) -> Scenario:
-        """A validated copy with fields replaced by dotted name (``{"payload.mass_kg": 3.0}``)."""
+        """A validated copy with fields replaced by dotted name.
+
+        Parameters
+        ----------
+        dotted : Mapping
+            ``{"payload.mass_kg": 3.0, ...}``.
+
+        Returns
+        -------
+        Scenario
+            The new scenario.
+
+        Raises
+        ------
+        ValidationError
+            A bad field or value, named.
+        """
         return Scenario.from_mapping(set_dotted(self.to_dict(), dotted))
 
 

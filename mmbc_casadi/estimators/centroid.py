@@ -50,7 +50,18 @@ class CentroidMMAE(Estimator):
 
     @classmethod
     def from_setup(cls, setup: Setup) -> CentroidMMAE:
-        """The bank of the scenario's ``centroid_bank_kg`` x ``centroid_bank_m`` grid."""
+        """The bank of the scenario's ``centroid_bank_kg`` x ``centroid_bank_m`` grid.
+
+        Parameters
+        ----------
+        setup : Setup
+            The arm, gains, period and scenario of the run.
+
+        Returns
+        -------
+        CentroidMMAE
+            A fresh estimator at its initial estimate.
+        """
         est, sc = setup.scenario.estimator, setup.scenario
         return cls(model=setup.model, gains=setup.gains, bank_kg=est.centroid_bank_kg,
                    offsets_m=est.centroid_bank_m, dt=setup.dt,
@@ -89,7 +100,18 @@ class CentroidMMAE(Estimator):
             t.inp["payload"][0], t.inp["payload_offset"][0] = self.mass[j], self.offset[j]
 
     def update(self, sample: Sample) -> float:
-        """As :meth:`DeltaMMAE.update`; also updates ``offset_estimate`` (m)."""
+        """As :meth:`DeltaMMAE.update`; also updates ``offset_estimate`` (m).
+
+        Parameters
+        ----------
+        sample : Sample
+            This sample's error and the previous sample's state.
+
+        Returns
+        -------
+        float
+            The new payload estimate a_hat (kg).
+        """
         est = self._torque[-1]
         est.inp["payload"][0], est.inp["payload_offset"][0] = self.estimate, self.offset_estimate
         for k in self._torque:

@@ -224,7 +224,18 @@ class DeltaMMAE(Estimator):
 
     @classmethod
     def from_setup(cls, setup: Setup) -> DeltaMMAE:
-        """The bank the scenario's ``estimator`` table describes (see :meth:`Estimator.from_setup`)."""
+        """The bank the scenario's ``estimator`` table describes.
+
+        Parameters
+        ----------
+        setup : Setup
+            The arm, gains, period and scenario of the run.
+
+        Returns
+        -------
+        DeltaMMAE
+            A fresh estimator at its initial estimate.
+        """
         est, sc = setup.scenario.estimator, setup.scenario
         return cls(model=setup.model, gains=setup.gains, bank_kg=est.bank_kg, dt=setup.dt,
                    initial_estimate=sc.controller.initial_estimate_kg,
@@ -302,7 +313,13 @@ class DeltaMMAE(Estimator):
         return self._posterior.log_p.copy()
 
     def hypotheses(self) -> tuple[np.ndarray, np.ndarray]:
-        """(payload each filter assumes, its mismatch against a_hat used for the forcing) in kg."""
+        """What each filter assumes now.
+
+        Returns
+        -------
+        (ndarray, ndarray), each shape (K,)
+            The payload each filter assumes, and its mismatch against a_hat used for the forcing (kg).
+        """
         if self.reading == "absolute":
             pay = self.bank.copy()
         else:
@@ -311,7 +328,18 @@ class DeltaMMAE(Estimator):
         return pay, mismatch
 
     def update(self, sample: Sample) -> float:
-        """Run the K filters on ``sample`` and update the probabilities and a_hat (see :meth:`Estimator.update`)."""
+        """Run the K filters on ``sample``, then update the probabilities and a_hat.
+
+        Parameters
+        ----------
+        sample : Sample
+            This sample's error and the previous sample's state.
+
+        Returns
+        -------
+        float
+            The new payload estimate a_hat (kg).
+        """
         yk = self._yp
         yk.inp["q"][:] = sample.q
         yk.inp["qd"][:] = sample.qd

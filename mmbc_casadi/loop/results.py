@@ -63,7 +63,19 @@ class Run:
         return self.q_des - self.q
 
     def metrics(self, events: list[dict]) -> dict[str, Any]:
-        """This controller's numbers; ``events`` are the scenario's payload events (for recovery times)."""
+        """This controller's numbers, as in ``metrics.json``.
+
+        Parameters
+        ----------
+        events : list of dict
+            The scenario's payload events (``time_s``, ``mass_kg``), for the recovery times.
+
+        Returns
+        -------
+        dict
+            ``joints`` (peak, RMS and final error per joint, deg), ``payload_estimate_kg`` (final,
+            lock time in s), ``events`` (each with its ``recovery_time_s``), ``saturated_samples``.
+        """
         e = np.degrees(self.error)
         joints = [{"peak_abs_error_deg": float(np.max(np.abs(e[:, i]))),
                    "rms_error_deg": float(np.sqrt(np.mean(e[:, i] ** 2))),
@@ -131,7 +143,14 @@ class Result:
                 "controllers": {name: run.metrics(events) for name, run in self.runs.items()}}
 
     def timeseries_csv(self) -> str:
-        """Every run's time series as CSV text, one row per controller and sample (degrees, N m, kg)."""
+        """Every run's time series as CSV text.
+
+        Returns
+        -------
+        str
+            One row per controller and sample: time (s), positions and errors (deg), torques (N m),
+            true and estimated payload (kg), the hypothesis probabilities where there are some.
+        """
         n = next(iter(self.runs.values())).q.shape[1]
         k = max((r.probabilities.shape[1] for r in self.runs.values() if r.probabilities is not None), default=0)
         header = (["t_s", "controller"] + [f"q{i + 1}_deg" for i in range(n)] + [f"e{i + 1}_deg" for i in range(n)]

@@ -154,7 +154,12 @@ class Plant:
         return self._measure.out["z"]
 
     def actuate(self, tau_command: np.ndarray) -> bool:
-        """Saturate ``tau_command`` (N m) into ``applied`` and add this period's noise.
+        """Saturate the command into ``applied`` and add this period's noise (the ``actuate`` kernel).
+
+        Parameters
+        ----------
+        tau_command : ndarray, shape (n,)
+            The controller's torque (N m).
 
         Returns
         -------
@@ -167,7 +172,13 @@ class Plant:
         return bool(self._actuate.out["saturated"][0])
 
     def integrate(self, payload: float) -> None:
-        """Integrate one control period with the actuated torque held and ``payload`` (kg) carried."""
+        """Integrate one control period with the actuated torque held.
+
+        Parameters
+        ----------
+        payload : float
+            The payload carried over the period (kg).
+        """
         k = self._k
         k.inp["payload"][0] = payload
         k.inp["x"][:] = self.x
@@ -178,7 +189,20 @@ class Plant:
         self._period += 1
 
     def step(self, tau_command: np.ndarray, payload: float) -> bool:
-        """:meth:`actuate` then :meth:`integrate`: one control period.  Returns whether it saturated."""
+        """:meth:`actuate` then :meth:`integrate`: one control period.
+
+        Parameters
+        ----------
+        tau_command : ndarray, shape (n,)
+            The controller's torque (N m).
+        payload : float
+            The payload carried over the period (kg).
+
+        Returns
+        -------
+        bool
+            Whether any joint's command exceeded its limit.
+        """
         saturated = self.actuate(tau_command)
         self.integrate(payload)
         return saturated

@@ -1,12 +1,16 @@
-"""Scenario loading and validation: every bad field is named."""
+"""Scenario loading and validation: every bad field is named; any mapping loads or raises the documented error."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
+from dataclasses import fields
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from mmbc_casadi.arm.params import load_params
 from mmbc_casadi.config import scenario as sc_mod
@@ -23,8 +27,6 @@ from mmbc_casadi.config.scenario import (
 )
 from mmbc_casadi.errors import ValidationError
 from mmbc_casadi.estimators import registered
-
-SCENARIOS = Path(sc_mod.__file__).parent / "scenarios"
 
 BAD = [
     ({"payload": {"mas_kg": 1.0}}, "payload.mas_kg", "did you mean 'mass_kg'"),
@@ -103,8 +105,51 @@ def test_unreadable_files(tmp_path):
         load_scenario(tmp_path / "missing.toml")
 
 
-# What load_scenario returned for the defaults before the scenario was typed (f0ca887), as the
-# JSON metrics.json records: key order and int/float types included.
+@pytest.mark.parametrize(("field", "value"), [("comparators.imm_stay_probability", 1.0),
+                                               ("comparators.imm_stay_probability", 0.0),
+                                               ("comparators.slotine_li_gain", -1.0),
+                                               ("comparators.akf_prior_sd_kg", 0.0)])
+def test_bad_comparator_options(field, value):
+    with pytest.raises(ValidationError) as err:
+        load_scenario(overrides={field: value})
+    assert err.value.field == field
+
+
+def test_measured_joints_are_checked():
+    for bad, field in (([0], "estimator.measured_joints[0]"), ([2, 2], "estimator.measured_joints"),
+                       ([], "estimator.measured_joints")):
+        with pytest.raises(ValidationError) as err:
+            load_scenario(overrides={"estimator.measured_joints": bad})
+        assert err.value.field == field
+
+
+_KEYS = ([f.name for t in (*TABLES.values(), PayloadEvent) for f in fields(t)]
+         + ["model", "description", "bogus", "mass", "seed_"])
+_VALUES = st.recursive(
+    st.none() | st.booleans() | st.integers(-10**6, 10**6) | st.floats(allow_nan=True, allow_infinity=True)
+    | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.sampled_from(_KEYS), inner, max_size=4),
+    max_leaves=12,
+)
+_TABLES = st.dictionaries(st.sampled_from([*TABLES, "model", "description", "extra"]),
+                          st.dictionaries(st.sampled_from(_KEYS), _VALUES, max_size=4) | _VALUES, max_size=4)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_TABLES)
+def test_any_mapping_loads_or_raises_the_documented_error(raw):
+    try:
+        s = load_scenario(raw)
+    except ValidationError as exc:
+        assert str(exc).split(":", 1)[0]  # names a field
+        return
+    assert s["payload"]["mass_kg"] >= 0 and math.isfinite(s["payload"]["mass_kg"])
+    assert len(s["estimator"]["bank_kg"]) >= 2
+    assert load_scenario(s) == s  # a resolved scenario is a fixed point
+    sc = parse_scenario(raw)
+    assert sc.to_dict() == s and Scenario.from_mapping(s) == sc and hash(sc) == hash(Scenario.from_mapping(s))
+
+
 DEFAULT_JSON = """{"model": "puma560", "description": "",
 "trajectory": {"start_deg": [0.0, -135.0, 135.0], "end_deg": [90.0, -90.0, 45.0], "duration_s": 1.5,
                "profile": "quintic"},
@@ -121,6 +166,9 @@ DEFAULT_JSON = """{"model": "puma560", "description": "",
                 "imm_stay_probability": 0.99}}"""
 
 
+SCENARIOS = Path(sc_mod.__file__).parent / "scenarios"
+
+
 def _before(name: str) -> dict:
     """The resolved shipped scenario ``name`` as load_scenario returned it before (f0ca887)."""
     out = json.loads(DEFAULT_JSON)
@@ -133,21 +181,31 @@ def _before(name: str) -> dict:
     return out
 
 
-@pytest.mark.parametrize("name", ["defaults", "fig2", "fig4"])
-def test_to_dict_is_the_resolved_dict_of_before(name):
-    source = None if name == "defaults" else SCENARIOS / f"{name}.toml"
-    sc = parse_scenario(source)
-    expected = json.dumps(_before(name), indent=2)
-    assert json.dumps(sc.to_dict(), indent=2) == expected  # metrics.json's "scenario", byte for byte
-    assert json.dumps(load_scenario(source), indent=2) == expected
-    assert Scenario.from_mapping(sc.to_dict()) == sc and parse_scenario(sc) == sc
+def test_a_relative_model_file_is_found_beside_the_scenario(tmp_path):
+    (tmp_path / "arm.toml").write_text(load_params().source_text, "utf-8")
+    (tmp_path / "s.toml").write_text('model = "arm.toml"\n')
+    assert parse_scenario(tmp_path / "s.toml").model == str(tmp_path / "arm.toml")
+    sc = Scenario.from_mapping({"model": "arm.toml"}, source=tmp_path / "s.toml")
+    assert sc.model == str(tmp_path / "arm.toml") and sc.payload.mass_kg == 2.3
 
 
-def test_every_shipped_scenario_file_loads():
-    for path in SCENARIOS.glob("*.toml"):
-        raw = sc_mod.read_toml(path)
-        if "axes" not in raw:  # a sweep file has a base and axes; a scenario has tables
-            assert parse_scenario(path).to_dict() == load_scenario(path)
+def test_an_estimator_file_beside_the_scenario_is_found_and_checked(tmp_path):
+    (tmp_path / "mine.py").write_text("from mmbc_casadi.estimators import Estimator\n\n"
+                                      "class Mine(Estimator):\n"
+                                      "    @classmethod\n"
+                                      "    def from_setup(cls, setup):\n"
+                                      "        return cls()\n\n"
+                                      "    def update(self, sample):\n"
+                                      "        return self.estimate\n\n"
+                                      "NotOne = dict\n")
+    (tmp_path / "s.toml").write_text('[controller]\ncontrollers = ["mine.py:Mine", "smbc"]\n')
+    assert parse_scenario(tmp_path / "s.toml").controller.controllers == (f"{tmp_path / 'mine.py'}:Mine", "smbc")
+    (tmp_path / "bad.toml").write_text('[controller]\ncontrollers = ["mine.py:NotOne"]\n')
+    with pytest.raises(ValidationError, match=r"controller\.controllers: .*NotOne' is not an .*Estimator subclass"):
+        parse_scenario(tmp_path / "bad.toml")
+    (tmp_path / "gone.toml").write_text('[controller]\ncontrollers = ["nothere.py:Mine"]\n')
+    with pytest.raises(ValidationError, match=r"controller\.controllers: cannot load .*nothere\.py:Mine"):
+        parse_scenario(tmp_path / "gone.toml")
 
 
 @pytest.mark.parametrize("cls", [Scenario, PayloadEvent, *TABLES.values()], ids=lambda c: c.__name__)
@@ -169,20 +227,11 @@ def test_every_field_has_a_type_a_default_and_a_doc():
     assert [f.name for f in dataclasses.fields(Scenario)] == list(defaults())
 
 
-def test_the_readme_scenario_reference_is_describe():
-    readme = next(p / "README.md" for p in Path(__file__).resolve().parents if (p / "README.md").exists())
-    text = readme.read_text("utf-8")
-    ref = describe()
-    assert ref.startswith("`[trajectory]`") and ref in text, "README's scenario reference: paste describe()"
-
-
-def test_the_typed_scenario_holds_canonical_types():
-    sc = parse_scenario(SCENARIOS / "fig4.toml", overrides={"estimator.process_noise": [1, 2, 3]})
-    assert sc.payload.events == (PayloadEvent(time_s=0.6, mass_kg=0.0),)
-    assert sc.estimator.bank_kg == (0.0, 2.5, 5.0) and sc.estimator.process_noise == (1.0, 2.0, 3.0)
-    assert all(type(v) is float for v in sc.estimator.process_noise)
-    assert sc.controller.controllers == ("mmbc", "smbc", "smbc-informed") and sc.simulation.seed == 0
-    assert hash(sc) == hash(parse_scenario(sc.to_dict()))
+def test_every_shipped_scenario_file_loads():
+    for path in SCENARIOS.glob("*.toml"):
+        raw = sc_mod.read_toml(path)
+        if "axes" not in raw:  # a sweep file has a base and axes; a scenario has tables
+            assert parse_scenario(path).to_dict() == load_scenario(path)
 
 
 def test_replace_and_overrides_are_validated():
@@ -206,14 +255,6 @@ def test_replace_and_overrides_are_validated():
     assert err.value.field == "trajectory.duration_s"
 
 
-def test_a_relative_model_file_is_found_beside_the_scenario(tmp_path):
-    (tmp_path / "arm.toml").write_text(load_params().source_text, "utf-8")
-    (tmp_path / "s.toml").write_text('model = "arm.toml"\n')
-    assert parse_scenario(tmp_path / "s.toml").model == str(tmp_path / "arm.toml")
-    sc = Scenario.from_mapping({"model": "arm.toml"}, source=tmp_path / "s.toml")
-    assert sc.model == str(tmp_path / "arm.toml") and sc.payload.mass_kg == 2.3
-
-
 def test_the_controller_names_are_the_registry():
     assert sc_mod.allowed_controllers() == registered()
     builtin = ("mmbc", "mmbc-centroid", "slotine-li", "akf", "imm", "smbc", "smbc-informed")
@@ -224,20 +265,27 @@ def test_the_controller_names_are_the_registry():
         assert parse_scenario(overrides={"controller.controllers": [name]}).controller.controllers == (name,)
 
 
-def test_an_estimator_file_beside_the_scenario_is_found_and_checked(tmp_path):
-    (tmp_path / "mine.py").write_text("from mmbc_casadi.estimators import Estimator\n\n"
-                                      "class Mine(Estimator):\n"
-                                      "    @classmethod\n"
-                                      "    def from_setup(cls, setup):\n"
-                                      "        return cls()\n\n"
-                                      "    def update(self, sample):\n"
-                                      "        return self.estimate\n\n"
-                                      "NotOne = dict\n")
-    (tmp_path / "s.toml").write_text('[controller]\ncontrollers = ["mine.py:Mine", "smbc"]\n')
-    assert parse_scenario(tmp_path / "s.toml").controller.controllers == (f"{tmp_path / 'mine.py'}:Mine", "smbc")
-    (tmp_path / "bad.toml").write_text('[controller]\ncontrollers = ["mine.py:NotOne"]\n')
-    with pytest.raises(ValidationError, match=r"controller\.controllers: .*NotOne' is not an .*Estimator subclass"):
-        parse_scenario(tmp_path / "bad.toml")
-    (tmp_path / "gone.toml").write_text('[controller]\ncontrollers = ["nothere.py:Mine"]\n')
-    with pytest.raises(ValidationError, match=r"controller\.controllers: cannot load .*nothere\.py:Mine"):
-        parse_scenario(tmp_path / "gone.toml")
+def test_the_readme_scenario_reference_is_describe():
+    readme = next(p / "README.md" for p in Path(__file__).resolve().parents if (p / "README.md").exists())
+    text = readme.read_text("utf-8")
+    ref = describe()
+    assert ref.startswith("`[trajectory]`") and ref in text, "README's scenario reference: paste describe()"
+
+
+def test_the_typed_scenario_holds_canonical_types():
+    sc = parse_scenario(SCENARIOS / "fig4.toml", overrides={"estimator.process_noise": [1, 2, 3]})
+    assert sc.payload.events == (PayloadEvent(time_s=0.6, mass_kg=0.0),)
+    assert sc.estimator.bank_kg == (0.0, 2.5, 5.0) and sc.estimator.process_noise == (1.0, 2.0, 3.0)
+    assert all(type(v) is float for v in sc.estimator.process_noise)
+    assert sc.controller.controllers == ("mmbc", "smbc", "smbc-informed") and sc.simulation.seed == 0
+    assert hash(sc) == hash(parse_scenario(sc.to_dict()))
+
+
+@pytest.mark.parametrize("name", ["defaults", "fig2", "fig4"])
+def test_to_dict_is_the_resolved_dict_of_before(name):
+    source = None if name == "defaults" else SCENARIOS / f"{name}.toml"
+    sc = parse_scenario(source)
+    expected = json.dumps(_before(name), indent=2)
+    assert json.dumps(sc.to_dict(), indent=2) == expected  # metrics.json's "scenario", byte for byte
+    assert json.dumps(load_scenario(source), indent=2) == expected
+    assert Scenario.from_mapping(sc.to_dict()) == sc and parse_scenario(sc) == sc

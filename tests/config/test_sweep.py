@@ -1,5 +1,4 @@
-"""Sweeps: expansion (config.sweep), executors (serial, process pool, Dask), resume, failures, bad files
-(studies.sweeps)."""
+"""Sweeps: expansion, executors (serial, process pool, Dask), resume, failures, bad files."""
 
 from __future__ import annotations
 
@@ -51,7 +50,7 @@ def test_shipped_fig3_sweep():
 
 
 @pytest.fixture(scope="module")
-def serial(tmp_path_factory):
+def serial(tmp_path_factory, kernel_library):  # the pool's and the cluster's workers find the session's build
     out = tmp_path_factory.mktemp("serial")
     _, cases = sweep.load_sweep(SWEEP)
     res = sweeps.run_sweep(cases, out, None, progress=False)
@@ -97,6 +96,7 @@ def test_interrupted_sweep_resumes_without_loss_or_duplicates(serial, tmp_path, 
     assert sorted(p.name for p in (tmp_path / "cases").iterdir()) == sorted(c.id for c in cases)
 
 
+@pytest.mark.usefixtures("kernel_library")  # the subprocess finds the session's build
 def test_terminated_process_resumes(tmp_path):
     spec = tmp_path / "sweep.toml"
     spec.write_text(f'base = "{scenario_file("fig2.toml")}"\nseeds = 4\n[axes]\n"payload.mass_kg" = [0.9, 2.9]\n')
@@ -119,6 +119,7 @@ def test_terminated_process_resumes(tmp_path):
     assert f"{len(cases) - partial} run, {partial} already done" in res.stdout or partial == len(cases)
 
 
+@pytest.mark.usefixtures("kernel_library")  # the subprocess finds the session's build
 def test_a_failing_case_is_recorded_and_counted(tmp_path):
     spec = {"base": {}, "axes": {"simulation.sample_rate_hz": [142.0, 5.0]}}  # 5 Hz diverges at run time
     _, cases = sweep.load_sweep(spec)
@@ -150,19 +151,24 @@ def test_bad_sweep_files_are_rejected_before_running(spec, field, tmp_path):
     assert err.value.field == field, str(err.value)
 
 
-def test_cli_bad_sweep_exits_2_and_writes_nothing(tmp_path):
-    spec = tmp_path / "bad.toml"
-    spec.write_text('[axes]\n"estimator.bank_kg" = [[0.0]]\n')
-    out = tmp_path / "out"
-    res = subprocess.run([sys.executable, "-m", "mmbc_casadi", "sweep", str(spec), "--out", str(out)],
-                         capture_output=True, text=True, cwd=tempfile.gettempdir(), timeout=120)
-    assert res.returncode == 2 and "estimator.bank_kg" in res.stderr and "Traceback" not in res.stderr
-    assert not out.exists()
+CLI_REFUSED = [
+    ('seeds = 3\n[axes]\n"simulation.seed" = [0, 5, 9]\n', "seeds: give either seeds = N or an axis over "
+     "simulation.seed, not both"),
+    ('[axes]\n"payload.mass_kg" = [1.0, 1.0, 1.0]\n', "axes.payload.mass_kg: the value 1.0 is repeated"),
+    ('[axes]\n"payload.mass_kg" = [1, 1.0]\n', "axes.payload.mass_kg: the values 1 and 1.0"),
+    ('[axes]\n"payload.mass_kg" = {start = "0", stop = "1", step = "0.5"}\n', "axes.payload.mass_kg.start"),
+]
 
-
-# --- an axis over the seed, repeated values, ranges of numbers only ---------------------------
 
 SHORT = SWEEP["base"]
+
+
+def test_a_seed_range_gives_integer_seeds():
+    _, cases = sweep.load_sweep({"axes": {"simulation.seed": {"start": 3, "stop": 7, "step": 2},
+                                          "payload.mass_kg": [1.0, 2.0]}})
+    assert [c.labels["seed"] for c in cases] == [3, 3, 5, 5, 7, 7]
+    assert all(isinstance(c.labels["seed"], int) for c in cases)
+    assert list(cases[0].labels) == ["payload.mass_kg", "seed"]
 
 
 def test_an_axis_over_the_seed_runs_each_seed(tmp_path):
@@ -178,74 +184,6 @@ def test_an_axis_over_the_seed_runs_each_seed(tmp_path):
     direct = simulate(load_scenario(SHORT, overrides={"simulation.seed": 5}))
     assert json.loads(json.dumps(direct.metrics()["controllers"])) == got[cases[1].id]["controllers"]
     assert got[cases[0].id]["controllers"] != got[cases[1].id]["controllers"]
-
-
-def test_a_seed_range_gives_integer_seeds():
-    _, cases = sweep.load_sweep({"axes": {"simulation.seed": {"start": 3, "stop": 7, "step": 2},
-                                          "payload.mass_kg": [1.0, 2.0]}})
-    assert [c.labels["seed"] for c in cases] == [3, 3, 5, 5, 7, 7]
-    assert all(isinstance(c.labels["seed"], int) for c in cases)
-    assert list(cases[0].labels) == ["payload.mass_kg", "seed"]
-
-
-@pytest.mark.parametrize(("spec", "seeds"), [
-    ({"seeds": 3, "axes": {"simulation.seed": [0, 1]}}, None),
-    ({"axes": {"simulation.seed": [0, 1]}}, 2),  # the --seeds override
-    ({"seeds": 2, "axes": {"simulation": [{"seed": 4}, {"seed": 8}]}}, None),
-])
-def test_seeds_and_an_axis_over_the_seed_are_refused(spec, seeds):
-    with pytest.raises(ValidationError) as err:
-        sweep.load_sweep(spec, seeds=seeds)
-    assert err.value.field == "seeds"
-    assert "give either seeds = N or an axis over simulation.seed, not both" in str(err.value)
-    assert "\n" not in str(err.value)
-
-
-def test_seeds_1_with_an_axis_over_the_seed_is_accepted():
-    _, cases = sweep.load_sweep({"seeds": 1, "axes": {"simulation.seed": [2, 4]}})
-    assert [c.scenario["simulation"]["seed"] for c in cases] == [2, 4]
-
-
-@pytest.mark.parametrize(("axes", "field", "needle"), [
-    ({"payload.mass_kg": [1.0, 1.0, 1.0]}, "axes.payload.mass_kg", "the value 1.0 is repeated"),
-    ({"payload.mass_kg": [1, 1.0]}, "axes.payload.mass_kg", "the values 1 and 1.0"),
-    ({"payload.mass_kg": [0.5, 2.0], "simulation.seed": [3, 3]}, "axes.simulation.seed", "the value 3 is repeated"),
-    ({"estimator.bank_kg": [[0, 2.5, 5], [0.0, 2.5, 5.0]]}, "axes.estimator.bank_kg",
-     "[0, 2.5, 5] and [0.0, 2.5, 5.0]"),
-    ({"trajectory": [{"duration_s": 1.5}, {"duration_s": 1.5, "profile": "quintic"}]}, "axes.trajectory",
-     "give the same scenario"),
-])
-def test_repeated_axis_values_are_refused(axes, field, needle):
-    with pytest.raises(ValidationError) as err:
-        sweep.load_sweep({"axes": axes})
-    assert err.value.field == field, str(err.value)
-    assert needle in str(err.value) and "\n" not in str(err.value)
-
-
-def test_overlapping_axes_are_refused():
-    with pytest.raises(ValidationError) as err:
-        sweep.load_sweep({"axes": {"trajectory": [{"duration_s": 1.0}], "trajectory.duration_s": [1.2]}})
-    assert err.value.field == "axes.trajectory.duration_s"
-
-
-@pytest.mark.parametrize(("rng", "field"), [
-    ({"start": "0", "stop": "1", "step": "0.5"}, "axes.payload.mass_kg.start"),
-    ({"start": 0.0, "stop": "1", "step": 0.5}, "axes.payload.mass_kg.stop"),
-    ({"start": 0.0, "stop": 1.0, "step": True}, "axes.payload.mass_kg.step"),
-])
-def test_ranges_of_strings_are_refused(rng, field):
-    with pytest.raises(ValidationError) as err:
-        sweep.load_sweep({"axes": {"payload.mass_kg": rng}})
-    assert err.value.field == field and "expected a number" in str(err.value)
-
-
-CLI_REFUSED = [
-    ('seeds = 3\n[axes]\n"simulation.seed" = [0, 5, 9]\n', "seeds: give either seeds = N or an axis over "
-     "simulation.seed, not both"),
-    ('[axes]\n"payload.mass_kg" = [1.0, 1.0, 1.0]\n', "axes.payload.mass_kg: the value 1.0 is repeated"),
-    ('[axes]\n"payload.mass_kg" = [1, 1.0]\n', "axes.payload.mass_kg: the values 1 and 1.0"),
-    ('[axes]\n"payload.mass_kg" = {start = "0", stop = "1", step = "0.5"}\n', "axes.payload.mass_kg.start"),
-]
 
 
 @pytest.mark.parametrize(("content", "needle"), CLI_REFUSED)
@@ -269,13 +207,6 @@ def test_cli_seed_conflict_in_a_subprocess(tmp_path):
     assert res.stderr.startswith(f"mmbc: error: {CLI_REFUSED[0][1]}") and not out.exists()
 
 
-def test_loading_sweep_files_imports_nothing_of_the_loop_or_the_studies():
-    code = ("import sys, mmbc_casadi.config.sweep as s; s.load_sweep({'axes': {'payload.mass_kg': [1.0, 2.0]}}); "
-            "print(sorted(m for m in sys.modules if m.startswith(('mmbc_casadi.loop', 'mmbc_casadi.studies'))))")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
-    assert res.stdout.strip() == "[]"
-
-
 def test_load_results_gives_each_case_its_metrics_as_run(serial, tmp_path):
     cases, expect = serial
     sweeps.run_sweep(cases[:2], tmp_path, None, progress=False, timeseries=True)
@@ -283,6 +214,30 @@ def test_load_results_gives_each_case_its_metrics_as_run(serial, tmp_path):
     assert [c.id for c, _ in got] == [c.id for c in cases[:2]]  # in sweep order, the unfinished left out
     assert got[1][1] == json.loads(json.dumps(sweeps.run_case(cases[1])["metrics"]))
     assert {c.id: m["controllers"] for c, m in got} == {c.id: expect[c.id] for c in cases[:2]}
+
+
+def test_loading_sweep_files_imports_nothing_of_the_loop_or_the_studies():
+    code = ("import sys, mmbc_casadi.config.sweep as s; s.load_sweep({'axes': {'payload.mass_kg': [1.0, 2.0]}}); "
+            "print(sorted(m for m in sys.modules if m.startswith(('mmbc_casadi.loop', 'mmbc_casadi.studies'))))")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert res.stdout.strip() == "[]"
+
+
+def test_overlapping_axes_are_refused():
+    with pytest.raises(ValidationError) as err:
+        sweep.load_sweep({"axes": {"trajectory": [{"duration_s": 1.0}], "trajectory.duration_s": [1.2]}})
+    assert err.value.field == "axes.trajectory.duration_s"
+
+
+@pytest.mark.parametrize(("rng", "field"), [
+    ({"start": "0", "stop": "1", "step": "0.5"}, "axes.payload.mass_kg.start"),
+    ({"start": 0.0, "stop": "1", "step": 0.5}, "axes.payload.mass_kg.stop"),
+    ({"start": 0.0, "stop": 1.0, "step": True}, "axes.payload.mass_kg.step"),
+])
+def test_ranges_of_strings_are_refused(rng, field):
+    with pytest.raises(ValidationError) as err:
+        sweep.load_sweep({"axes": {"payload.mass_kg": rng}})
+    assert err.value.field == field and "expected a number" in str(err.value)
 
 
 def test_read_timeseries_reads_back_what_the_run_wrote(tmp_path):
@@ -305,3 +260,37 @@ def test_read_timeseries_reads_back_what_the_run_wrote(tmp_path):
             assert np.isnan(probs).all()
         else:
             assert np.allclose(probs, run.probabilities, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.parametrize(("axes", "field", "needle"), [
+    ({"payload.mass_kg": [1.0, 1.0, 1.0]}, "axes.payload.mass_kg", "the value 1.0 is repeated"),
+    ({"payload.mass_kg": [1, 1.0]}, "axes.payload.mass_kg", "the values 1 and 1.0"),
+    ({"payload.mass_kg": [0.5, 2.0], "simulation.seed": [3, 3]}, "axes.simulation.seed", "the value 3 is repeated"),
+    ({"estimator.bank_kg": [[0, 2.5, 5], [0.0, 2.5, 5.0]]}, "axes.estimator.bank_kg",
+     "[0, 2.5, 5] and [0.0, 2.5, 5.0]"),
+    ({"trajectory": [{"duration_s": 1.5}, {"duration_s": 1.5, "profile": "quintic"}]}, "axes.trajectory",
+     "give the same scenario"),
+])
+def test_repeated_axis_values_are_refused(axes, field, needle):
+    with pytest.raises(ValidationError) as err:
+        sweep.load_sweep({"axes": axes})
+    assert err.value.field == field, str(err.value)
+    assert needle in str(err.value) and "\n" not in str(err.value)
+
+
+def test_seeds_1_with_an_axis_over_the_seed_is_accepted():
+    _, cases = sweep.load_sweep({"seeds": 1, "axes": {"simulation.seed": [2, 4]}})
+    assert [c.scenario["simulation"]["seed"] for c in cases] == [2, 4]
+
+
+@pytest.mark.parametrize(("spec", "seeds"), [
+    ({"seeds": 3, "axes": {"simulation.seed": [0, 1]}}, None),
+    ({"axes": {"simulation.seed": [0, 1]}}, 2),  # the --seeds override
+    ({"seeds": 2, "axes": {"simulation": [{"seed": 4}, {"seed": 8}]}}, None),
+])
+def test_seeds_and_an_axis_over_the_seed_are_refused(spec, seeds):
+    with pytest.raises(ValidationError) as err:
+        sweep.load_sweep(spec, seeds=seeds)
+    assert err.value.field == "seeds"
+    assert "give either seeds = N or an axis over simulation.seed, not both" in str(err.value)
+    assert "\n" not in str(err.value)

@@ -100,7 +100,7 @@ def test_a_users_estimator_runs_from_a_scenario_file(model, tmp_path):
 
 def test_the_readmes_estimator_example_runs():
     """The README's 'estimator of your own' snippet, executed as written."""
-    readme = Path(__file__).resolve().parents[1] / "README.md"
+    readme = Path(__file__).resolve().parents[2] / "README.md"
     block = next(b for b in readme.read_text("utf-8").split("```python\n")[1:] if "@register(" in b)
     namespace: dict = {}
     exec(compile("import mmbc_casadi\n" + block.split("```")[0], "README.md", "exec"), namespace)

@@ -1,16 +1,14 @@
-"""Bad input never gives a traceback or a half-written folder; the loader accepts or rejects, nothing else."""
+"""Malformed scenario and sweep files through the CLI: exit 2, one line, no traceback, nothing written."""
 
 from __future__ import annotations
 
 import math
-from dataclasses import fields
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mmbc_casadi import cli, validate
-from mmbc_casadi.config.scenario import TABLES, PayloadEvent, Scenario, load_scenario, parse_scenario
 from mmbc_casadi.errors import ValidationError
 
 S = "scenario"
@@ -83,35 +81,6 @@ def test_malformed_file_exits_2_with_one_line(kind, content, needle, tmp_path, c
     assert not out.exists()
 
 
-_KEYS = ([f.name for t in (*TABLES.values(), PayloadEvent) for f in fields(t)]
-         + ["model", "description", "bogus", "mass", "seed_"])
-_VALUES = st.recursive(
-    st.none() | st.booleans() | st.integers(-10**6, 10**6) | st.floats(allow_nan=True, allow_infinity=True)
-    | st.text(max_size=8),
-    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.sampled_from(_KEYS), inner, max_size=4),
-    max_leaves=12,
-)
-_TABLES = st.dictionaries(st.sampled_from([*TABLES, "model", "description", "extra"]),
-                          st.dictionaries(st.sampled_from(_KEYS), _VALUES, max_size=4) | _VALUES, max_size=4)
-
-
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(_TABLES)
-def test_any_mapping_loads_or_raises_the_documented_error(raw):
-    try:
-        s = load_scenario(raw)
-    except ValidationError as exc:
-        assert str(exc).split(":", 1)[0]  # names a field
-        return
-    assert s["payload"]["mass_kg"] >= 0 and math.isfinite(s["payload"]["mass_kg"])
-    assert len(s["estimator"]["bank_kg"]) >= 2
-    assert load_scenario(s) == s  # a resolved scenario is a fixed point
-    sc = parse_scenario(raw)
-    assert sc.to_dict() == s and Scenario.from_mapping(s) == sc and hash(sc) == hash(Scenario.from_mapping(s))
-
-
-# --- the validators (mmbc_casadi.validate): one line, naming the field, saying what is allowed
-
 VALIDATOR_MESSAGES = [
     (lambda: validate.number("x", "heavy"), "x: expected a number, got str 'heavy'"),
     (lambda: validate.number("x", True), "x: expected a number, got bool True"),
@@ -144,20 +113,6 @@ VALIDATOR_MESSAGES = [
 ]
 
 
-@pytest.mark.parametrize(("call", "message"), VALIDATOR_MESSAGES, ids=[m for _, m in VALIDATOR_MESSAGES])
-def test_validator_messages(call, message):
-    with pytest.raises(ValidationError) as err:
-        call()
-    assert str(err.value) == message and err.value.field == message.split(":", 1)[0]
-
-
-def test_validators_return_canonical_types():
-    assert type(validate.number("x", 2)) is float and validate.number("x", 0.0, 0.0) == 0.0
-    assert validate.integer("n", 2**63 - 1, 0, 2**63 - 1) == 2**63 - 1
-    assert validate.numbers("v", (1, 2.5)) == [1.0, 2.5] and validate.items("v", (1, "a")) == [1, "a"]
-    assert validate.vector("q", (1, 2, 3), 3).dtype == float
-
-
 _BOUND = st.floats(-1e3, 1e3) | st.just(-math.inf) | st.just(math.inf)
 
 
@@ -172,3 +127,17 @@ def test_number_returns_a_value_in_range_or_raises_one_line(value, low, high, op
         return
     assert math.isfinite(x) and low <= x <= high
     assert not (open_low and x == low) and not (open_high and x == high)
+
+
+@pytest.mark.parametrize(("call", "message"), VALIDATOR_MESSAGES, ids=[m for _, m in VALIDATOR_MESSAGES])
+def test_validator_messages(call, message):
+    with pytest.raises(ValidationError) as err:
+        call()
+    assert str(err.value) == message and err.value.field == message.split(":", 1)[0]
+
+
+def test_validators_return_canonical_types():
+    assert type(validate.number("x", 2)) is float and validate.number("x", 0.0, 0.0) == 0.0
+    assert validate.integer("n", 2**63 - 1, 0, 2**63 - 1) == 2**63 - 1
+    assert validate.numbers("v", (1, 2.5)) == [1.0, 2.5] and validate.items("v", (1, "a")) == [1, "a"]
+    assert validate.vector("q", (1, 2, 3), 3).dtype == float
