@@ -93,7 +93,9 @@ int main(void) {
 
   /* Loop state, twice: sample k reads one copy and writes the other (ping-pong). */
   double x[2][2 * N], qm[2][N], qdest[2][N], applied[2][N];
-  double xh[2][2 * N * BANK_K], cov[2][4 * N * N], logp[2][BANK_K], sup[2][BANK_K], best[2], ahat[2];
+  double xh[2][2 * N * BANK_K], cov[2][4 * N * N], logp[2][BANK_K], sup[2][BANK_K], win[2][BANK_K * N_WINDOWS];
+  double best[2];
+  double ahat[2];
   memset(x, 0, sizeof x);
   memset(qm, 0, sizeof qm);
   memset(qdest, 0, sizeof qdest);
@@ -101,11 +103,14 @@ int main(void) {
   memset(xh, 0, sizeof xh);
   memset(cov, 0, sizeof cov);
   memset(sup, 0, sizeof sup);
+  memset(win, 0, sizeof win);
+  memcpy(cov[0], P0, sizeof cov[0]);
   for (int j = 0; j < BANK_K; ++j) logp[0][j] = -log((double)BANK_K);
   best[0] = -1.0;
   ahat[0] = A0;
   for (int j = 0; j < N; ++j) x[0][j] = qdes[0][j];
   double dt = DT, fr = FRICTION, floor_ = FLOOR, memory = MEMORY, forcing = FORCING, interp = INTERPOLATE;
+  double gamma = WINDOW_GAMMA;
   double quantize = QUANTIZE, payload = PAYLOAD, first = 1.0, valid = 1.0, saturated = 0.0;
   double noise[N] = {0}, prob[BANK_K];
 
@@ -116,10 +121,10 @@ int main(void) {
     int o = 1 - side;
     const double *qdd_prev = ades[k > 0 ? k - 1 : 0];
     const casadi_real *in[] = {x[side], qm[side], qdest[side], applied[side], qdd_prev, qdes[k], vdes[k], ades[k],
-                               xh[side], cov[side], logp[side], sup[side], &best[side], &ahat[side], BANK, FIT,
-                               kp, kv, QW, &dt, RVAR, &fr, &floor_, &memory, &forcing, &interp, &first,
-                               &payload, noise, QUANTUM, &quantize, LIMIT};
-    casadi_real *out[] = {xh[o], cov[o], logp[o], sup[o], &best[o], &ahat[o], prob, qdest[o], &valid,
+                               xh[side], cov[side], logp[side], sup[side], &best[side], win[side], &ahat[side],
+                               BANK, FIT, kp, kv, QW, &dt, RVAR, &fr, &floor_, &memory, WINDOW_MEMORIES, &gamma,
+                               &forcing, &interp, &first, &payload, noise, QUANTUM, &quantize, LIMIT};
+    casadi_real *out[] = {xh[o], cov[o], logp[o], sup[o], win[o], &best[o], &ahat[o], prob, qdest[o], &valid,
                           x[o], qm[o], applied[o], &saturated};
     memcpy(step.arg, in, sizeof in);
     memcpy(step.res, out, sizeof out);

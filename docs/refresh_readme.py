@@ -1,9 +1,12 @@
-"""Copy the tables of ``docs/bench.md`` into the README's marked blocks.
+"""Copy the tables of ``docs/bench.md`` and the scenario reference into the README.
 
     mmbc bench all --json docs/bench.json > docs/bench.md && python docs/refresh_readme.py
+    python docs/refresh_readme.py --reference     # the scenario reference only
 
 Each README block between ``<!-- bench:NAME -->`` and ``<!-- /bench:NAME -->`` is replaced
-by the benchmark table whose header starts as listed in HEADERS.
+by the benchmark table whose header starts as listed in HEADERS; the scenario reference (from
+``[trajectory]`` to the last field of ``[comparators]``) by
+:func:`mmbc_casadi.config.scenario.describe`.
 """
 
 from __future__ import annotations
@@ -16,7 +19,23 @@ HEADERS = {"kernels": "| kernel |", "steps": "| one MMBC", "runs": "| figure-2 r
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def refresh_reference(readme: str) -> str:
+    """``readme`` with its scenario reference replaced by ``describe()``."""
+    from mmbc_casadi.config.scenario import describe
+
+    lines = readme.split("\n")
+    start = lines.index("`[trajectory]`")
+    end = next(i for i in range(start, len(lines)) if lines[i].startswith("- `imm_stay_probability`"))
+    lines[start:end + 1] = describe().split("\n")
+    return "\n".join(lines)
+
+
 def main() -> None:
+    import sys
+
+    if sys.argv[1:] == ["--reference"]:
+        (ROOT / "README.md").write_text(refresh_reference((ROOT / "README.md").read_text()))
+        return
     bench = (ROOT / "docs" / "bench.md").read_text()
     tables = [b.strip() for b in bench.split("\n\n") if b.strip().startswith("|")]
     readme = (ROOT / "README.md").read_text()
@@ -26,7 +45,7 @@ def main() -> None:
         readme, count = pattern.subn(lambda m, table=table: m.group(1) + table + m.group(2), readme)
         if count != 1:
             raise SystemExit(f"README has {count} blocks named bench:{name}")
-    (ROOT / "README.md").write_text(readme)
+    (ROOT / "README.md").write_text(refresh_reference(readme))
 
 
 if __name__ == "__main__":

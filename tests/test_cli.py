@@ -29,7 +29,7 @@ def test_simulate_writes_metrics_and_timeseries(tmp_path):
         c = m["controllers"][name]
         assert len(c["joints"]) == 3
         assert set(c["joints"][0]) == {"peak_abs_error_deg", "rms_error_deg", "final_error_deg"}
-        assert set(c["payload_estimate_kg"]) == {"final", "lock_time_s"}
+        assert set(c["payload_estimate_kg"]) == {"final", "lock_time_s", "hold_bias_kg", "hold_abs_error_kg"}
     rows = list(csv.DictReader((out / "timeseries.csv").open()))
     assert len(rows) == 3 * 143
     assert list(rows[0])[:2] == ["t_s", "controller"] and "p3" in rows[0] and "tau3_nm" in rows[0]

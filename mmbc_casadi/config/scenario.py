@@ -20,25 +20,30 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from pathlib import Path
-from typing import Any, Literal, get_args, overload
+from typing import Any, overload
 
 from mmbc_casadi.arm.params import BUILTIN_MODELS, ArmParams, load_params
 from mmbc_casadi.errors import ValidationError, did_you_mean, reject_unknown
 from mmbc_casadi.estimators.base import lookup, registered
+from mmbc_casadi.estimators.delta_mmae import (
+    DIRECTIONS,
+    ESTIMATES,
+    MODEL_PAYLOADS,
+    READINGS,
+    START_COVARIANCES,
+    Direction,
+    Estimate,
+    ModelPayload,
+    Reading,
+    StartCovariance,
+)
+from mmbc_casadi.kernels.declaration import WINDOWS
 from mmbc_casadi.sim.trajectory import PROFILES
 from mmbc_casadi.validate import boolean, integer, items, number, numbers, one_of
 
 # The controllers the paper compares: the default of ``controller.controllers``.
 PAPER_CONTROLLERS = ("mmbc", "smbc", "smbc-informed")
 
-Reading = Literal["absolute", "incremental"]
-Direction = Literal["none", "paper", "score"]
-ModelPayload = Literal["estimate", "hypothesis"]
-Estimate = Literal["interpolated", "mean"]
-READINGS: tuple[str, ...] = get_args(Reading)
-DIRECTIONS: tuple[str, ...] = get_args(Direction)
-MODEL_PAYLOADS: tuple[str, ...] = get_args(ModelPayload)
-ESTIMATES: tuple[str, ...] = get_args(Estimate)
 
 MAX_SAMPLE_RATE_HZ = 10_000.0
 MAX_SUBSTEPS = 1000
@@ -261,6 +266,14 @@ class EstimatorSpec:
         default="interpolated", metadata=_doc(f"one of {', '.join(ESTIMATES)}: how a_hat is formed (absolute reading)"))
     likelihood_memory_s: float = field(
         default=0.3, metadata=_doc("memory of the interpolated estimate's log-likelihood sums (s)"))
+    window_memories_s: tuple[float, ...] = field(
+        default=(0.04, 0.08, 0.16, 0.32, 0.64),
+        metadata=_doc(f"the windowed estimate's {WINDOWS} memories (s), short to long"))
+    window_gamma: float = field(
+        default=2.0, metadata=_doc("the windowed estimate's confidence intervals, +- this many standard deviations"))
+    start_covariance: StartCovariance = field(
+        default="zero", metadata=_doc(f"one of {', '.join(START_COVARIANCES)}: the filters' position covariance at "
+                                      "t0: zero (the paper's P(t0) = 0) or the encoder's rounding variance q^2/12"))
     centroid_bank_kg: tuple[float, ...] = field(
         default=(0.0, 1.0, 2.0, 3.0, 4.0, 5.0), metadata=_doc("mmbc-centroid: the masses of its two-dimensional bank"))
     centroid_bank_m: tuple[float, ...] = field(
@@ -299,14 +312,26 @@ class EstimatorSpec:
             raise ValidationError("estimator.measured_joints", f"lists a joint twice: {joints}")
         memory = number("estimator.likelihood_memory_s", self.likelihood_memory_s, 0.0, MAX_DURATION_S,
                         open_low=True, unit="s")
+        windows = tuple(numbers("estimator.window_memories_s", self.window_memories_s, WINDOWS, low=0.0,
+                                high=MAX_DURATION_S, open_low=True, unit="s"))
+        if list(windows) != sorted(set(windows)):
+            raise ValidationError("estimator.window_memories_s", f"must increase from short to long, got {windows}")
+        gamma = number("estimator.window_gamma", self.window_gamma, 0.0, 100.0, open_low=True)
+        if estimate == "windowed" and reading != "absolute":
+            raise ValidationError("estimator.estimate", "'windowed' needs reading = 'absolute'")
+        if estimate == "windowed" and len(bank) < 3:
+            raise ValidationError("estimator.estimate", f"'windowed' fits quadratics and needs at least 3 "
+                                  f"hypotheses, got {len(bank)}; use 'mean'")
+        start = one_of("estimator.start_covariance", self.start_covariance, START_COVARIANCES)
         qn = self.process_noise
         noise = (tuple(numbers("estimator.process_noise", qn, arm.n, low=0.0, high=1e6, open_low=True, unit=NOISE))
                  if isinstance(qn, (list, tuple)) else
                  number("estimator.process_noise", qn, 0.0, 1e6, open_low=True, unit=NOISE))
         return EstimatorSpec(bank_kg=bank, probability_floor=floor, reading=reading, direction=direction,
                          forcing=forcing, process_noise=noise, model_payload=model_payload,
-                         estimate=estimate, likelihood_memory_s=memory, centroid_bank_kg=masses,
-                         centroid_bank_m=offsets, measured_joints=measured)
+                         estimate=estimate, likelihood_memory_s=memory, window_memories_s=windows,
+                         window_gamma=gamma, start_covariance=start,
+                         centroid_bank_kg=masses, centroid_bank_m=offsets, measured_joints=measured)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -79,7 +79,7 @@ class CentroidMMAE(Estimator):
         self.mass = np.array([g[0] for g in grid])
         self.offset = np.array([g[1] for g in grid])
         self.estimate, self.offset_estimate = float(initial_estimate), 0.0
-        self._posterior = BankPosterior(model, self.mass, probability_floor, 1.0, dt, False,
+        self._posterior = BankPosterior(model, self.mass, probability_floor, 1.0, dt, "mean",
                                         [f"{a:g} kg at {c:g} m" for a, c in grid])
         self.probabilities, self.loglik = self._posterior.probabilities, self._posterior.loglik
         self._x = np.zeros((2, self.K, 2 * n))

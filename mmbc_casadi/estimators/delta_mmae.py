@@ -35,22 +35,30 @@ Readings of the hypotheses:
 
 from __future__ import annotations
 
+from typing import Any, Literal, get_args
+
 import numpy as np
 
 from mmbc_casadi.arm.params import ArmParams
 from mmbc_casadi.errors import SimulationError, ValidationError
 from mmbc_casadi.estimators.base import Estimator, Sample, Setup, register
-from mmbc_casadi.kernels.declaration import MAX_BANK_SIZE
+from mmbc_casadi.kernels.declaration import MAX_BANK_SIZE, WINDOWS
 from mmbc_casadi.model import Model
 from mmbc_casadi.sim.controller import Gains
 
 UNMEASURED_VARIANCE = 1e6
 """rad^2: the measurement variance given to a joint the estimator is not fed (it carries no information)."""
 
-READINGS = ("absolute", "incremental")
-DIRECTIONS = ("none", "paper", "score")
-MODEL_PAYLOADS = ("estimate", "hypothesis")
-ESTIMATES = ("interpolated", "mean")
+Reading = Literal["absolute", "incremental"]
+Direction = Literal["none", "paper", "score"]
+ModelPayload = Literal["estimate", "hypothesis"]
+Estimate = Literal["interpolated", "windowed", "mean"]
+StartCovariance = Literal["zero", "quantization"]
+READINGS: tuple[str, ...] = get_args(Reading)
+DIRECTIONS: tuple[str, ...] = get_args(Direction)
+MODEL_PAYLOADS: tuple[str, ...] = get_args(ModelPayload)
+ESTIMATES: tuple[str, ...] = get_args(Estimate)
+START_COVARIANCES: tuple[str, ...] = get_args(StartCovariance)
 
 
 def measurement_variance(params: ArmParams, measured_joints: list[int] | None = None) -> np.ndarray:
@@ -74,22 +82,54 @@ def filter_constants(model: Model, gains: Gains | None, process_noise: float | l
             "friction_scale": np.array([1.0 if friction else 0.0])}
 
 
+ESTIMATE_MODES = {"mean": 0.0, "interpolated": 1.0, "windowed": 2.0}
+"""The ``interpolate`` input of the bank kernels for each estimate rule."""
+
+DEFAULT_WINDOWS_S = (0.04, 0.08, 0.16, 0.32, 0.64)
+
+
 def bank_constants(bank_kg: np.ndarray, probability_floor: float, likelihood_memory_s: float, dt: float,
-                   interpolate: bool) -> dict[str, np.ndarray]:
+                   estimate: str, window_memories_s: tuple[float, ...] = DEFAULT_WINDOWS_S,
+                   window_gamma: float = 2.0) -> dict[str, np.ndarray]:
     """The ``bank_update_k<K>`` inputs that stay fixed over a run (also the fused step's).
 
-    ``fit`` is the least-squares quadratic through the hypotheses (coefficients = fit @ S), zero for K < 3.
+    ``fit`` is the least-squares quadratic through the hypotheses (coefficients = fit @ S), zero for
+    K < 3; ``estimate`` one of ESTIMATE_MODES.
     """
     bank = np.asarray(bank_kg, dtype=float)
     fit = np.linalg.pinv(np.vander(bank, 3)) if len(bank) >= 3 else np.zeros((3, len(bank)))
     return {"bank_kg": bank.copy(), "fit": np.asfortranarray(fit), "floor": np.array([probability_floor]),
             "memory": np.array([np.exp(-dt / likelihood_memory_s)]),
-            "interpolate": np.array([1.0 if interpolate else 0.0])}
+            "window_memories": np.exp(-dt / np.asarray(window_memories_s, dtype=float)),
+            "window_gamma": np.array([window_gamma]), "interpolate": np.array([ESTIMATE_MODES[estimate]])}
+
+
+def spec_bank_constants(spec: Any, dt: float) -> dict[str, np.ndarray]:
+    """:func:`bank_constants` of a scenario's ``estimator`` table (its ``bank_kg`` bank)."""
+    return bank_constants(spec.bank_kg, spec.probability_floor, spec.likelihood_memory_s, dt,
+                          spec.estimate if spec.reading == "absolute" else "mean", spec.window_memories_s,
+                          spec.window_gamma)
 
 
 def initial_bank_state(k: int) -> dict[str, np.ndarray]:
     """The bank's state at t0: uniform probabilities (as logarithms), no likelihood sums, no best hypothesis."""
-    return {"log_p": np.full(k, -np.log(k)), "support": np.zeros(k), "best": np.array([-1.0])}
+    return {"log_p": np.full(k, -np.log(k)), "support": np.zeros(k), "best": np.array([-1.0]),
+            "windows": np.zeros((k, WINDOWS), order="F")}
+
+
+def initial_covariance(params: ArmParams, start: str, measured_joints: list[int] | None = None) -> np.ndarray:
+    """The filters' P(t0), (2n, 2n), Fortran order.
+
+    ``"zero"``: the paper's P(t0) = 0.  ``"quantization"``: the start's position error is known
+    only to the encoder's rounding, so its block is R = diag(q^2 / 12) (the velocity block stays
+    0: the arm starts at rest).  Otherwise the first innovation covariance is exactly R and the
+    start pose's own rounding reads as sharp evidence.
+    """
+    n = params.dof
+    p0 = np.zeros((2 * n, 2 * n), order="F")
+    if start == "quantization":
+        p0[:n, :n] = np.diag(measurement_variance(params, measured_joints))
+    return p0
 
 
 class BankPosterior:
@@ -107,10 +147,14 @@ class BankPosterior:
         Memory of the interpolated estimate's log-likelihood sums (s).
     dt : float
         Control period (s).
-    interpolate : bool
-        Interpolated estimate (K >= 3) rather than the eq.-15 mean.
     names : list of str
         A name per filter, for error messages.
+    estimate : {"mean", "interpolated", "windowed"}
+        How the estimate is formed (see the ``bank_update`` kernel).
+    window_memories_s : tuple of float
+        The windowed estimate's memories (s), short to long.
+    window_gamma : float
+        Its confidence intervals' half-width (standard deviations).
 
     Attributes
     ----------
@@ -118,10 +162,13 @@ class BankPosterior:
         Inputs: each filter's log-likelihood and r' A^-1 r of the sample, written by the filters.
     probabilities : ndarray, shape (K,)
         The posterior probabilities after the last :meth:`update`.
+    window : ndarray, shape (1,)
+        The windowed estimate's chosen window at the last update (-1 for the other rules).
     """
 
     def __init__(self, model: Model, bank_kg: np.ndarray, probability_floor: float, likelihood_memory_s: float,
-                 dt: float, interpolate: bool, names: list[str]) -> None:
+                 dt: float, estimate: str, names: list[str], window_memories_s: tuple[float, ...] = DEFAULT_WINDOWS_S,
+                 window_gamma: float = 2.0) -> None:
         k = len(bank_kg)
         if k > MAX_BANK_SIZE:
             raise ValidationError("estimator", f"a bank of {k} hypotheses is more than the {MAX_BANK_SIZE} the "
@@ -131,11 +178,15 @@ class BankPosterior:
         self.probabilities = np.full(k, 1.0 / k)
         self._estimate, self._mean, self._valid = np.zeros(1), np.zeros(1), np.ones(1)
         start = initial_bank_state(k)
-        self._state = [{p: v.copy() for p, v in start.items()}, {p: np.zeros_like(v) for p, v in start.items()}]
-        const = bank_constants(bank_kg, probability_floor, likelihood_memory_s, dt, interpolate)
+        self._state = [{p: v.copy(order="F") for p, v in start.items()},
+                       {p: np.zeros_like(v) for p, v in start.items()}]
+        const = bank_constants(bank_kg, probability_floor, likelihood_memory_s, dt, estimate, window_memories_s,
+                               window_gamma)
+        self.window = np.zeros(1)
         self._bindings = [model.kernels.fresh(
             f"bank_update_k{k}", **const, loglik=self.loglik, mahalanobis=self.mahalanobis,
             probabilities=self.probabilities, payload_new=self._estimate, mean=self._mean, valid=self._valid,
+            window=self.window,
             **self._state[side], **{f"{p}_new": v for p, v in self._state[1 - side].items()}) for side in (0, 1)]
         self._side = 0
 
@@ -207,6 +258,10 @@ class DeltaMMAE(Estimator):
         Memory of the interpolated estimate's log-likelihood sums (s).
     measured_joints : list of int, optional
         Joints (1-based) whose encoders feed the bank; all by default.
+    window_memories_s, window_gamma
+        The windowed estimate's memories (s) and interval half-width (see :class:`BankPosterior`).
+    start_covariance : {"zero", "quantization"}
+        P(t0) (see :func:`initial_covariance`).
 
     Attributes
     ----------
@@ -242,16 +297,21 @@ class DeltaMMAE(Estimator):
                    probability_floor=est.probability_floor, process_noise=est.process_noise,
                    friction=sc.simulation.friction, reading=est.reading, direction=est.direction,
                    forcing=est.forcing, model_payload=est.model_payload, estimate=est.estimate,
-                   likelihood_memory_s=est.likelihood_memory_s, measured_joints=est.measured_joints)
+                   likelihood_memory_s=est.likelihood_memory_s, measured_joints=est.measured_joints,
+                   window_memories_s=est.window_memories_s, window_gamma=est.window_gamma,
+                   start_covariance=est.start_covariance)
 
     def __init__(self, *, model: Model, gains: Gains, bank_kg: list[float], dt: float, initial_estimate: float = 0.0,
                  probability_floor: float = 1e-3, process_noise: float | list[float] = 0.5, friction: bool = True,
                  reading: str = "absolute", direction: str = "none", forcing: bool = True,
                  model_payload: str = "estimate", estimate: str = "interpolated", likelihood_memory_s: float = 0.3,
-                 measured_joints: list[int] | None = None) -> None:
+                 measured_joints: list[int] | None = None,
+                 window_memories_s: tuple[float, ...] = DEFAULT_WINDOWS_S, window_gamma: float = 2.0,
+                 start_covariance: str = "zero") -> None:
         for name, value, allowed in (("reading", reading, READINGS), ("direction", direction, DIRECTIONS),
                                      ("model_payload", model_payload, MODEL_PAYLOADS),
-                                     ("estimate", estimate, ESTIMATES)):
+                                     ("estimate", estimate, ESTIMATES),
+                                     ("start_covariance", start_covariance, START_COVARIANCES)):
             if value not in allowed:
                 raise ValidationError(f"estimator.{name}", f"got {value!r}; allowed: {', '.join(allowed)}")
         n = self.n = model.n
@@ -264,9 +324,9 @@ class DeltaMMAE(Estimator):
         self.sign = 1.0
         self._middle = self.K // 2
         self._nearest_zero = int(np.argmin(np.abs(self.bank)))
-        interpolate = reading == "absolute" and estimate == "interpolated"
-        self._posterior = BankPosterior(model, self.bank, probability_floor, likelihood_memory_s, dt, interpolate,
-                                        [f"{a:g} kg" for a in self.bank.tolist()])
+        self._posterior = BankPosterior(model, self.bank, probability_floor, likelihood_memory_s, dt,
+                                        estimate if reading == "absolute" else "mean",
+                                        [f"{a:g} kg" for a in self.bank.tolist()], window_memories_s, window_gamma)
         self.probabilities = self._posterior.probabilities
         self.loglik, self.mahalanobis = self._posterior.loglik, self._posterior.mahalanobis
         self.residuals = np.zeros((self.K, n))
@@ -284,7 +344,8 @@ class DeltaMMAE(Estimator):
         # Two bindings per filter, one reading state 0 and writing state 1, one the reverse
         # (ping-pong): a step moves no filter state through Python.
         self._xs = np.zeros((2, self.K, 2 * n))
-        self._ps = [[np.zeros((2 * n, 2 * n), order="F") for _ in range(self.K)] for _ in range(2)]
+        p0 = initial_covariance(model.params, start_covariance, measured_joints)
+        self._ps = [[p0.copy(order="F") for _ in range(self.K)] for _ in range(2)]
         self._bindings: list[list] = [[], []]
         for side in (0, 1):
             for j in range(self.K):

@@ -19,6 +19,9 @@ PLANT_SUBSTEPS = 10
 MAX_BANK_SIZE = 32
 """The largest bank (hypotheses K) of the Python engine: ``bank_update_k<K>`` exists for K = 1..32."""
 
+WINDOWS = 5
+"""Memories of the windowed estimate (the ``W`` of the bank kernels' shapes)."""
+
 BANK_SIZES = tuple(range(1, MAX_BANK_SIZE + 1))
 """Bank sizes K for which ``bank_update_k<K>`` (probabilities and estimate) is generated."""
 
@@ -63,8 +66,11 @@ INPUTS: dict[str, tuple[str, str, str]] = {
     "fit": ("3", "K", "least-squares quadratic fit through the hypotheses: coefficients = fit @ support"),
     "floor": ("1", "1", "probability floor"),
     "memory": ("1", "1", "exp(-dt / likelihood memory)"),
+    "windows": ("K", "W", "the windowed estimate's log-likelihood sums, one column per memory (short to long)"),
+    "window_memories": ("W", "1", "exp(-dt / each window's memory), short to long"),
+    "window_gamma": ("1", "1", "half-width of the windows' confidence intervals, in standard deviations"),
     "forcing": ("1", "1", "1 = the filters include their payload forcing, 0 = not"),
-    "interpolate": ("1", "1", "1 = interpolated estimate, 0 = eq. 15 mean"),
+    "interpolate": ("1", "1", "how a_hat is formed: 0 = eq. 15 mean, 1 = interpolated, 2 = windowed"),
     "loglik": ("K", "1", "each filter's Gaussian log-likelihood of this sample's residual"),
     "mahalanobis": ("K", "1", "each filter's r' A^-1 r of this sample"),
     # whole control samples: measurement, controller, saturation, noise and plant period
@@ -174,10 +180,14 @@ KERNELS: tuple[Kernel, ...] = (
         f"bank_update_k{k}",
         f"the bank's probabilities and estimate, K = {k}: eq. 14 in logarithms (log-sum-exp), floor and"
         " renormalisation; the interpolated estimate (vertex of the quadratic through the decaying"
-        " log-likelihood sums, restarted when the most probable hypothesis changes) or the eq.-15 mean;"
-        " valid = 0 where a likelihood is not finite",
-        ("log_p", "loglik", "mahalanobis", "support", "best", "bank_kg", "fit", "floor", "memory", "interpolate"),
+        " log-likelihood sums, restarted when the most probable hypothesis changes), the windowed estimate"
+        " (the same vertex for W memories, the longest whose confidence interval meets all shorter ones'"
+        " chosen, the longer ones restarted from it) or the eq.-15 mean; valid = 0 where a likelihood is not"
+        " finite",
+        ("log_p", "loglik", "mahalanobis", "support", "best", "windows", "bank_kg", "fit", "floor", "memory",
+         "window_memories", "window_gamma", "interpolate"),
         (("log_p_new", "K", "1"), ("probabilities", "K", "1"), ("support_new", "K", "1"), ("best_new", "1", "1"),
+         ("windows_new", "K", "W"), ("window", "1", "1"),
          ("payload_new", "1", "1"), ("mean", "1", "1"), ("valid", "1", "1")),
         bank_size=k,
     ) for k in BANK_SIZES),
@@ -186,9 +196,10 @@ KERNELS: tuple[Kernel, ...] = (
         f"the controller's side of one MMBC sample after the first, K = {k}: velocity_estimate, the bank"
         f" (absolute reading, F and G at a_hat, shared covariance), bank_update_k{k} and the eq.-18 torque",
         ("q_meas", "q_prev", "qd_prev", "tau_prev", "qdd_des_prev", "q_des", "qd_des", "qdd_des", "bank_xhat", "P",
-         "log_p", "support", "best", "payload", "bank_kg", "fit", "kp", "kv", "qw", "dt", "r_var", "friction_scale",
-         "floor", "memory", "forcing", "interpolate"),
+         "log_p", "support", "best", "windows", "payload", "bank_kg", "fit", "kp", "kv", "qw", "dt", "r_var",
+         "friction_scale", "floor", "memory", "window_memories", "window_gamma", "forcing", "interpolate"),
         (("bank_xhat_new", "2n", "K"), ("P_new", "2n", "2n"), ("log_p_new", "K", "1"), ("support_new", "K", "1"),
+         ("windows_new", "K", "W"),
          ("best_new", "1", "1"), ("payload_new", "1", "1"), ("probabilities", "K", "1"), ("qd_est", "n", "1"),
          ("tau", "n", "1"), ("valid", "1", "1")),
         bank_size=k,
@@ -207,9 +218,11 @@ KERNELS: tuple[Kernel, ...] = (
         f"one control sample of MMBC, K = {k}: measure, then mmbc_step_k{k} (at the first sample instead: the"
         " bank keeps its state and eq. 18 uses the given a_hat with no velocity estimate), actuate and plant_step",
         ("x", "q_prev", "qd_prev", "tau_prev", "qdd_des_prev", "q_des", "qd_des", "qdd_des", "bank_xhat", "P",
-         "log_p", "support", "best", "payload", "bank_kg", "fit", "kp", "kv", "qw", "dt", "r_var", "friction_scale",
-         "floor", "memory", "forcing", "interpolate", "first", "payload_true", "noise", "quantum", "quantize", "limit"),
+         "log_p", "support", "best", "windows", "payload", "bank_kg", "fit", "kp", "kv", "qw", "dt", "r_var",
+         "friction_scale", "floor", "memory", "window_memories", "window_gamma", "forcing", "interpolate", "first",
+         "payload_true", "noise", "quantum", "quantize", "limit"),
         (("bank_xhat_new", "2n", "K"), ("P_new", "2n", "2n"), ("log_p_new", "K", "1"), ("support_new", "K", "1"),
+         ("windows_new", "K", "W"),
          ("best_new", "1", "1"), ("payload_new", "1", "1"), ("probabilities", "K", "1"), ("qd_est", "n", "1"),
          ("valid", "1", "1"), ("x_next", "2n", "1"), ("q_meas", "n", "1"), ("tau_applied", "n", "1"),
          ("saturated", "1", "1")),
@@ -226,6 +239,8 @@ def dim(expr: str, n: int, bank_size: int | None = None) -> int:
         if bank_size is None:
             raise ValueError("shape 'K' outside a bank kernel")
         return bank_size
+    if expr == "W":
+        return WINDOWS
     return {"2n": 2 * n, "2n+1": 2 * n + 1, "n": n}.get(expr) or int(expr)
 
 

@@ -233,13 +233,31 @@ def _first_argmax(values: list) -> tuple:
     return best, top
 
 
+def _quadratic(fit: ca.SX, support: list, k: int) -> tuple:
+    """(c2, c1) of the least-squares quadratic c2 a^2 + c1 a + c0 through (a_j, support_j)."""
+    return sum(fit[0, j] * support[j] for j in range(k)), sum(fit[1, j] * support[j] for j in range(k))
+
+
+def _vertex(c2: ca.SX, c1: ca.SX, lo: ca.SX, hi: ca.SX) -> ca.SX:
+    """The maximum of the quadratic on [lo, hi] when it is concave (c2 < 0), else nan-free garbage (masked)."""
+    return ca.fmin(ca.fmax(-c1 / (2 * ca.if_else(c2 < 0, c2, -1)), lo), hi)
+
+
 def _bank_update(s: dict, k: int) -> list:
-    """Eqs. 13-15 and the interpolated estimate, for a bank of K filters.
+    """Eqs. 13-15 and the interpolated and windowed estimates, for a bank of K filters.
 
     Probabilities: log p_j + loglik_j normalised by log-sum-exp, floored at ``floor`` and
-    renormalised.  Estimate: the eq.-15 mean, or (``interpolate``, K >= 3) the vertex of the
-    least-squares quadratic through (a_j, S_j), S_j = memory S_j - r_j' A_j^-1 r_j / 2 summed since the
-    most probable hypothesis last changed, clipped to the bank's range (the mean while it is not concave).
+    renormalised.  Estimates (K >= 3), chosen by ``interpolate``:
+
+    * 0, the eq.-15 mean;
+    * 1, interpolated: the vertex of the least-squares quadratic through (a_j, S_j),
+      S_j = memory S_j - r_j' A_j^-1 r_j / 2, clipped to the bank's range (the mean while it is
+      not concave); S restarts when the most probable hypothesis changes;
+    * 2, windowed: the same sums for W memories, short to long, each giving a vertex a_w and a
+      standard deviation 1 / sqrt(-2 c2_w) from its curvature.  The estimate is the vertex of the
+      longest window whose interval a_w +- gamma sd_w meets every shorter window's (the
+      intersection of confidence intervals rule): after a payload change the long windows
+      disagree with the short ones and are skipped, and restarted from the chosen window's sums.
     """
     bank, log_p, loglik, maha = s["bank_kg"], s["log_p"], s["loglik"], s["mahalanobis"]
     lp = [log_p[j] + loglik[j] for j in range(k)]
@@ -254,22 +272,61 @@ def _bank_update(s: dict, k: int) -> list:
     mean = sum(bank[j] * p[j] for j in range(k))
     if k >= 3:
         best, _ = _first_argmax(p)
-        changed = best != s["best"]
-        support = [s["memory"] * ca.if_else(changed, 0, s["support"][j]) - 0.5 * maha[j] for j in range(k)]
-        c2 = sum(s["fit"][0, j] * support[j] for j in range(k))
-        c1 = sum(s["fit"][1, j] * support[j] for j in range(k))
         lo, hi = bank[0], bank[0]
         for j in range(1, k):
             lo, hi = ca.fmin(lo, bank[j]), ca.fmax(hi, bank[j])
-        vertex = ca.fmin(ca.fmax(-c1 / (2 * ca.if_else(c2 < 0, c2, -1)), lo), hi)
-        use = s["interpolate"] > 0.5
-        estimate = ca.if_else(use, ca.if_else(c2 < 0, vertex, mean), mean)
-        support_new = ca.vertcat(*[ca.if_else(use, v, s["support"][j]) for j, v in enumerate(support)])
+        changed = best != s["best"]
+        slow = [s["memory"] * ca.if_else(changed, 0, s["support"][j]) - 0.5 * maha[j] for j in range(k)]
+        c2, c1 = _quadratic(s["fit"], slow, k)
+        interpolated = ca.if_else(c2 < 0, _vertex(c2, c1, lo, hi), mean)
+        windowed, windows_new, chosen = _windowed(s, k, maha, mean, lo, hi)
+        mode = s["interpolate"]
+        estimate = ca.if_else(mode > 1.5, windowed, ca.if_else(mode > 0.5, interpolated, mean))
+        use = ca.logic_and(mode > 0.5, mode < 1.5)
+        support_new = ca.vertcat(*[ca.if_else(use, v, s["support"][j]) for j, v in enumerate(slow)])
         best_new = ca.if_else(use, best, s["best"])
+        windows_new = ca.if_else(mode > 1.5, windows_new, s["windows"])
+        chosen = ca.if_else(mode > 1.5, chosen, -1)
     else:
-        estimate, support_new, best_new = mean, s["support"], s["best"]
+        estimate, support_new, best_new, windows_new, chosen = mean, s["support"], s["best"], s["windows"], -1
     valid = _is_finite(sum(loglik[j] for j in range(k)))
-    return [ca.vertcat(*[ca.log(v) for v in p]), ca.vertcat(*p), support_new, best_new, estimate, mean, valid]
+    return [ca.vertcat(*[ca.log(v) for v in p]), ca.vertcat(*p), support_new, best_new, windows_new, chosen,
+            estimate, mean, valid]
+
+
+def _windowed(s: dict, k: int, maha: ca.SX, mean: ca.SX, lo: ca.SX, hi: ca.SX) -> tuple:
+    """(estimate, updated window sums (K, W), the chosen window's index) of the windowed estimate."""
+    sums = s["windows"]
+    w_count = sums.shape[1]
+    cols = [[s["window_memories"][w] * sums[j, w] - 0.5 * maha[j] for j in range(k)] for w in range(w_count)]
+    gamma = s["window_gamma"]
+    low, high = -_DBL_MAX, _DBL_MAX
+    consistent = ca.SX(1)
+    chosen = ca.SX(0)
+    estimate = mean
+    for w, col in enumerate(cols):
+        c2, c1 = _quadratic(s["fit"], col, k)
+        concave = c2 < 0
+        a_w = ca.if_else(concave, _vertex(c2, c1, lo, hi), mean)
+        half = gamma / ca.sqrt(ca.if_else(concave, -2 * c2, 1e-12))
+        low, high = ca.fmax(low, a_w - half), ca.fmin(high, a_w + half)
+        consistent = ca.logic_and(consistent, low <= high)
+        if w == 0:
+            estimate = a_w
+        else:
+            estimate = ca.if_else(consistent, a_w, estimate)
+            chosen = ca.if_else(consistent, w, chosen)
+    # windows longer than the chosen one restart from its sums: their old evidence is of another payload
+    new = [[ca.if_else(w > chosen, _select(cols, chosen, j), cols[w][j]) for w in range(w_count)] for j in range(k)]
+    return estimate, ca.vertcat(*[ca.horzcat(*row) for row in new]), chosen
+
+
+def _select(cols: list, index: ca.SX, j: int) -> ca.SX:
+    """cols[index][j] for a symbolic integer index."""
+    out = cols[0][j]
+    for w in range(1, len(cols)):
+        out = ca.if_else(index == w, cols[w][j], out)
+    return out
 
 
 def _mmbc_step(s: dict, k: int, n: int, f: dict[str, ca.Function]) -> list:
@@ -290,12 +347,12 @@ def _mmbc_step(s: dict, k: int, n: int, f: dict[str, ca.Function]) -> list:
         xs.append(x_post)
         mahas.append(maha)
         lls.append(ll)
-    log_p, prob, support, best, estimate, _, valid = f[f"bank_update_k{k}"](
-        s["log_p"], ca.vertcat(*lls), ca.vertcat(*mahas), s["support"], s["best"], s["bank_kg"], s["fit"],
-        s["floor"], s["memory"], s["interpolate"])
+    log_p, prob, support, best, windows, _, estimate, _, valid = f[f"bank_update_k{k}"](
+        s["log_p"], ca.vertcat(*lls), ca.vertcat(*mahas), s["support"], s["best"], s["windows"], s["bank_kg"],
+        s["fit"], s["floor"], s["memory"], s["window_memories"], s["window_gamma"], s["interpolate"])
     tau = f["control_law"](s["q_meas"], qd_est, s["q_des"], s["qd_des"], s["qdd_des"], estimate, s["friction_scale"],
                            s["kp"], s["kv"])
-    return [ca.horzcat(*xs), p_post, log_p, support, best, estimate, prob, qd_est, tau, valid]
+    return [ca.horzcat(*xs), p_post, log_p, support, windows, best, estimate, prob, qd_est, tau, valid]
 
 
 def _mmbc_first(s: dict, f: dict[str, ca.Function]) -> list:
@@ -304,8 +361,8 @@ def _mmbc_first(s: dict, f: dict[str, ca.Function]) -> list:
     qd_est = f["velocity_estimate"](s["q_meas"], s["q_prev"], s["dt"], 1)
     tau = f["control_law"](s["q_meas"], qd_est, s["q_des"], s["qd_des"], s["qdd_des"], s["payload"],
                            s["friction_scale"], s["kp"], s["kv"])
-    return [s["bank_xhat"], s["P"], s["log_p"], s["support"], s["best"], s["payload"], ca.exp(s["log_p"]), qd_est,
-            tau, ca.SX(1.0)]
+    return [s["bank_xhat"], s["P"], s["log_p"], s["support"], s["windows"], s["best"], s["payload"],
+            ca.exp(s["log_p"]), qd_est, tau, ca.SX(1.0)]
 
 
 def _sample(s: dict, controller: ca.Function, f: dict[str, ca.Function]) -> list:
@@ -317,9 +374,9 @@ def _sample(s: dict, controller: ca.Function, f: dict[str, ca.Function]) -> list
                          s["kp"], s["kv"])
         bank_out: list = [qd_est]
     else:  # MMBC: the bank, the estimate, eq. 18
-        ports = KERNELS_BY_NAME[controller.name().replace("_or_first", "")].inputs
-        bank_out = list(controller(s["first"], *[q_meas if p == "q_meas" else s[p] for p in ports]))
-        tau = bank_out.pop(8)
+        step = KERNELS_BY_NAME[controller.name().replace("_or_first", "")]
+        bank_out = list(controller(s["first"], *[q_meas if p == "q_meas" else s[p] for p in step.inputs]))
+        tau = bank_out.pop([o[0] for o in step.outputs].index("tau"))
     applied, tau_plant, saturated = f["actuate"](tau, s["noise"], s["limit"])
     x_next = f["plant_step"](s["x"], tau_plant, s["payload_true"], s["friction_scale"], s["dt"])
     if controller.name() == "control_law":

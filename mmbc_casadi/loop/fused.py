@@ -17,7 +17,12 @@ import numpy as np
 
 from mmbc_casadi.errors import SimulationError, ValidationError
 from mmbc_casadi.estimators.base import Estimator
-from mmbc_casadi.estimators.delta_mmae import bank_constants, filter_constants, initial_bank_state
+from mmbc_casadi.estimators.delta_mmae import (
+    filter_constants,
+    initial_bank_state,
+    initial_covariance,
+    spec_bank_constants,
+)
 from mmbc_casadi.kernels.declaration import FUSED_BANK_SIZES, PLANT_SUBSTEPS
 from mmbc_casadi.loop.logs import Logs
 from mmbc_casadi.model import Model
@@ -126,20 +131,21 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Mapping[str, An
     cov, cov_prev = padded((4 * n * n,))
     log_p, log_p_prev = padded((kk,))
     sup, sup_prev = padded((kk,))
+    win, win_prev = padded((kk * start["windows"].shape[1],))
     best, best_prev = padded((), float(start["best"][0]))
-    log_p_prev[0] = start["log_p"]
-    sup_prev[0] = start["support"]
+    log_p_prev[0], sup_prev[0], win_prev[0] = start["log_p"], start["support"], start["windows"].ravel(order="F")
+    cov_prev[0] = initial_covariance(model.params, est.start_covariance, est.measured_joints).ravel(order="F")
     valid = np.zeros(steps + 1)
     const = {**common,
-             **bank_constants(bank, est.probability_floor, est.likelihood_memory_s, dt,
-                              est.estimate == "interpolated"),
+             **spec_bank_constants(est, dt),
              **filter_constants(model, gains, est.process_noise, dt, sim.friction, est.measured_joints),
              "forcing": np.array([1.0 if est.forcing else 0.0])}
     mmbc = model.kernels.fresh(f"sample_mmbc_k{kk}", **const)
     mmbc.schedule({**per_sample, "qd_prev": qd_prev, "tau_prev": tau_prev, "qdd_des_prev": qdd_prev,
                    "payload": a_prev, "payload_new": a_hat, "probabilities": p, "bank_xhat": xh_prev,
                    "bank_xhat_new": xh, "P": cov_prev, "P_new": cov, "log_p": log_p_prev, "log_p_new": log_p,
-                   "support": sup_prev, "support_new": sup, "best": best_prev, "best_new": best,
+                   "support": sup_prev, "support_new": sup, "windows": win_prev, "windows_new": win,
+                   "best": best_prev, "best_new": best,
                    "valid": valid}, 0, steps)
     bad = np.flatnonzero(valid != 1.0)
     if len(bad):

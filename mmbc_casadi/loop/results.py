@@ -62,19 +62,24 @@ class Run:
         """e = q_des - q (rad)."""
         return self.q_des - self.q
 
-    def metrics(self, events: list[dict]) -> dict[str, Any]:
+    def metrics(self, events: list[dict], hold_from_s: float | None = None) -> dict[str, Any]:
         """This controller's numbers, as in ``metrics.json``.
 
         Parameters
         ----------
         events : list of dict
             The scenario's payload events (``time_s``, ``mass_kg``), for the recovery times.
+        hold_from_s : float, optional
+            When the move ends and the arm holds its pose (s): the hold phase's estimate error is
+            reported from then on.
 
         Returns
         -------
         dict
             ``joints`` (peak, RMS and final error per joint, deg), ``payload_estimate_kg`` (final,
-            lock time in s), ``events`` (each with its ``recovery_time_s``), ``saturated_samples``.
+            lock time in s, and over the hold phase the mean of a_hat - a and of its magnitude in
+            kg, None without a hold), ``events`` (each with its ``recovery_time_s``),
+            ``saturated_samples``.
         """
         e = np.degrees(self.error)
         joints = [{"peak_abs_error_deg": float(np.max(np.abs(e[:, i]))),
@@ -88,10 +93,14 @@ class Run:
             window = (self.t >= t0) & (self.t < t1)
             settle = _settle_time(self.t[window], miss[window])
             ev_out.append({**ev, "recovery_time_s": None if settle is None else settle - t0})
+        hold = self.t >= hold_from_s if hold_from_s is not None else np.zeros(len(self.t), dtype=bool)
+        miss_kg = self.payload_estimate[hold] - self.payload_true[hold]
         return {
             "joints": joints,
             "payload_estimate_kg": {"final": float(self.payload_estimate[-1]),
-                                    "lock_time_s": _settle_time(self.t, miss)},
+                                    "lock_time_s": _settle_time(self.t, miss),
+                                    "hold_bias_kg": float(np.mean(miss_kg)) if hold.any() else None,
+                                    "hold_abs_error_kg": float(np.mean(np.abs(miss_kg))) if hold.any() else None},
             "events": ev_out,
             "saturated_samples": int(self.saturated),
             **({"offset_estimate_m": {"final": float(self.offset_estimate[-1])}}
@@ -140,7 +149,8 @@ class Result:
         return {"scenario": scenario,
                 "gains": {"kp_nm_rad": self.gains.kp.tolist(), "kv_nm_s_rad": self.gains.kv.tolist(),
                           "j_min_kg_m2": self.gains.j_min.tolist()},
-                "controllers": {name: run.metrics(events) for name, run in self.runs.items()}}
+                "controllers": {name: run.metrics(events, self.scenario.trajectory.duration_s)
+                                for name, run in self.runs.items()}}
 
     def timeseries_csv(self) -> str:
         """Every run's time series as CSV text.

@@ -27,7 +27,14 @@ import numpy as np
 from mmbc_casadi.arm.params import load_params
 from mmbc_casadi.config.scenario import Scenario, parse_scenario
 from mmbc_casadi.estimators.base import Sample
-from mmbc_casadi.estimators.delta_mmae import DeltaMMAE, bank_constants, filter_constants, initial_bank_state
+from mmbc_casadi.estimators.delta_mmae import (
+    DeltaMMAE,
+    bank_constants,
+    filter_constants,
+    initial_bank_state,
+    initial_covariance,
+    spec_bank_constants,
+)
 from mmbc_casadi.files import shipped, write_atomic
 from mmbc_casadi.kernels import generate
 from mmbc_casadi.kernels.declaration import FUSED_BANK_SIZES, KERNELS
@@ -112,8 +119,8 @@ def example_header(scenario: Scenario, model: Model) -> str:
     sim, ctl, est, tr = scenario.simulation, scenario.controller, scenario.estimator, scenario.trajectory
     bank = np.array(est.bank_kg, dtype=float)
     dt = 1.0 / sim.sample_rate_hz
-    const = bank_constants(bank, est.probability_floor, est.likelihood_memory_s, dt,
-                           est.estimate == "interpolated")
+    const = spec_bank_constants(est, dt)
+    p0 = initial_covariance(model.params, est.start_covariance, est.measured_joints)
     filt = filter_constants(model, None, est.process_noise, dt, sim.friction, est.measured_joints)
     defs = {
         "N_DOF": model.n, "BANK_K": len(bank), "DT": repr(dt),
@@ -124,6 +131,8 @@ def example_header(scenario: Scenario, model: Model) -> str:
         "QUANTUM": _c_array(model.params.quantum), "QUANTIZE": "1.0" if sim.quantization else "0.0",
         "BANK": _c_array(const["bank_kg"]), "FIT": _c_array(const["fit"]), "FLOOR": repr(float(const["floor"][0])),
         "MEMORY": repr(float(const["memory"][0])), "INTERPOLATE": repr(float(const["interpolate"][0])),
+        "WINDOW_MEMORIES": _c_array(const["window_memories"]), "WINDOW_GAMMA": repr(float(const["window_gamma"][0])),
+        "N_WINDOWS": len(const["window_memories"]), "P0": _c_array(p0),
         "QW": _c_array(filt["qw"]), "RVAR": _c_array(filt["r_var"]), "FRICTION": repr(float(filt["friction_scale"][0])),
         "FORCING": "1.0" if est.forcing else "0.0",
         "PAYLOAD": repr(scenario.payload.mass_kg), "A0": repr(ctl.initial_estimate_kg),

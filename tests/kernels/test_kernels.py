@@ -34,7 +34,15 @@ def random_input(port: str, n: int, params, rng: np.random.Generator, k: int | N
         return np.array([1e-3])
     if port == "memory":
         return np.array([0.97])
-    if port in ("forcing", "interpolate", "first"):
+    if port == "window_memories":
+        return np.exp(-(1 / 142) / np.array([0.04, 0.08, 0.16, 0.32, 0.64]))
+    if port == "window_gamma":
+        return np.array([rng.uniform(1.0, 3.0)])
+    if port == "windows":
+        return -rng.uniform(0, 50, shape) * np.linspace(0.1, 1.0, shape[1])
+    if port == "interpolate":
+        return np.array([float(rng.integers(0, 3))])
+    if port in ("forcing", "first"):
         return np.array([float(rng.integers(0, 2))])
     if port == "tau_prev":
         return rng.uniform(-80, 80, n)
