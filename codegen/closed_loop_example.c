@@ -110,7 +110,7 @@ int main(void) {
   ahat[0] = A0;
   for (int j = 0; j < N; ++j) x[0][j] = qdes[0][j];
   double dt = DT, fr = FRICTION, floor_ = FLOOR, memory = MEMORY, forcing = FORCING, interp = INTERPOLATE;
-  double gamma = WINDOW_GAMMA;
+  double gamma = WINDOW_GAMMA, closed_loop = CLOSED_LOOP;
   double quantize = QUANTIZE, payload = PAYLOAD, first = 1.0, valid = 1.0, saturated = 0.0;
   double noise[N] = {0}, prob[BANK_K];
 
@@ -119,11 +119,12 @@ int main(void) {
   int side = 0;
   for (int k = 0; k <= STEPS; ++k) {
     int o = 1 - side;
-    const double *qdd_prev = ades[k > 0 ? k - 1 : 0];
-    const casadi_real *in[] = {x[side], qm[side], qdest[side], applied[side], qdd_prev, qdes[k], vdes[k], ades[k],
+    int prev = k > 0 ? k - 1 : 0;
+    const casadi_real *in[] = {x[side], qm[side], qdest[side], applied[side], ades[prev], qdes[k], vdes[k], ades[k],
                                xh[side], cov[side], logp[side], sup[side], &best[side], win[side], &ahat[side],
                                BANK, FIT, kp, kv, QW, &dt, RVAR, &fr, &floor_, &memory, WINDOW_MEMORIES, &gamma,
-                               &forcing, &interp, &first, &payload, noise, QUANTUM, &quantize, LIMIT};
+                               &forcing, &interp, &closed_loop, qdes[prev], vdes[prev], &first, &payload,
+                               noise, QUANTUM, &quantize, LIMIT};
     casadi_real *out[] = {xh[o], cov[o], logp[o], sup[o], win[o], &best[o], &ahat[o], prob, qdest[o], &valid,
                           x[o], qm[o], applied[o], &saturated};
     memcpy(step.arg, in, sizeof in);

@@ -247,7 +247,7 @@ const casadi_int* transition_sparsity_in(casadi_int i);
 const casadi_int* transition_sparsity_out(casadi_int i);
 int transition_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int transition_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define transition_SZ_ARG 9
+#define transition_SZ_ARG 10
 #define transition_SZ_RES 3
 #define transition_SZ_IW 0
 #define transition_SZ_W 0
@@ -265,7 +265,7 @@ const casadi_int* filter_step_sparsity_in(casadi_int i);
 const casadi_int* filter_step_sparsity_out(casadi_int i);
 int filter_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define filter_step_SZ_ARG 15
+#define filter_step_SZ_ARG 17
 #define filter_step_SZ_RES 8
 #define filter_step_SZ_IW 0
 #define filter_step_SZ_W 0
@@ -1093,7 +1093,7 @@ const casadi_int* mmbc_step_k1_sparsity_in(casadi_int i);
 const casadi_int* mmbc_step_k1_sparsity_out(casadi_int i);
 int mmbc_step_k1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_step_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define mmbc_step_k1_SZ_ARG 29
+#define mmbc_step_k1_SZ_ARG 32
 #define mmbc_step_k1_SZ_RES 11
 #define mmbc_step_k1_SZ_IW 0
 #define mmbc_step_k1_SZ_W 0
@@ -1111,7 +1111,7 @@ const casadi_int* mmbc_step_k3_sparsity_in(casadi_int i);
 const casadi_int* mmbc_step_k3_sparsity_out(casadi_int i);
 int mmbc_step_k3_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_step_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define mmbc_step_k3_SZ_ARG 29
+#define mmbc_step_k3_SZ_ARG 32
 #define mmbc_step_k3_SZ_RES 11
 #define mmbc_step_k3_SZ_IW 0
 #define mmbc_step_k3_SZ_W 0
@@ -1129,7 +1129,7 @@ const casadi_int* mmbc_step_k5_sparsity_in(casadi_int i);
 const casadi_int* mmbc_step_k5_sparsity_out(casadi_int i);
 int mmbc_step_k5_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_step_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define mmbc_step_k5_SZ_ARG 29
+#define mmbc_step_k5_SZ_ARG 32
 #define mmbc_step_k5_SZ_RES 11
 #define mmbc_step_k5_SZ_IW 0
 #define mmbc_step_k5_SZ_W 0
@@ -1147,7 +1147,7 @@ const casadi_int* mmbc_step_k9_sparsity_in(casadi_int i);
 const casadi_int* mmbc_step_k9_sparsity_out(casadi_int i);
 int mmbc_step_k9_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_step_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define mmbc_step_k9_SZ_ARG 29
+#define mmbc_step_k9_SZ_ARG 32
 #define mmbc_step_k9_SZ_RES 11
 #define mmbc_step_k9_SZ_IW 0
 #define mmbc_step_k9_SZ_W 0
@@ -1165,7 +1165,7 @@ const casadi_int* mmbc_step_k17_sparsity_in(casadi_int i);
 const casadi_int* mmbc_step_k17_sparsity_out(casadi_int i);
 int mmbc_step_k17_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_step_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define mmbc_step_k17_SZ_ARG 29
+#define mmbc_step_k17_SZ_ARG 32
 #define mmbc_step_k17_SZ_RES 11
 #define mmbc_step_k17_SZ_IW 0
 #define mmbc_step_k17_SZ_W 0
@@ -1201,10 +1201,10 @@ const casadi_int* sample_mmbc_k1_sparsity_in(casadi_int i);
 const casadi_int* sample_mmbc_k1_sparsity_out(casadi_int i);
 int sample_mmbc_k1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int sample_mmbc_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define sample_mmbc_k1_SZ_ARG 94
+#define sample_mmbc_k1_SZ_ARG 103
 #define sample_mmbc_k1_SZ_RES 36
 #define sample_mmbc_k1_SZ_IW 0
-#define sample_mmbc_k1_SZ_W 420
+#define sample_mmbc_k1_SZ_W 427
 int sample_mmbc_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int sample_mmbc_k3_checkout(void);
 void sample_mmbc_k3_release(int mem);
@@ -1219,10 +1219,10 @@ const casadi_int* sample_mmbc_k3_sparsity_in(casadi_int i);
 const casadi_int* sample_mmbc_k3_sparsity_out(casadi_int i);
 int sample_mmbc_k3_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int sample_mmbc_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define sample_mmbc_k3_SZ_ARG 94
+#define sample_mmbc_k3_SZ_ARG 103
 #define sample_mmbc_k3_SZ_RES 36
 #define sample_mmbc_k3_SZ_IW 0
-#define sample_mmbc_k3_SZ_W 474
+#define sample_mmbc_k3_SZ_W 484
 int sample_mmbc_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int sample_mmbc_k5_checkout(void);
 void sample_mmbc_k5_release(int mem);
@@ -1237,10 +1237,10 @@ const casadi_int* sample_mmbc_k5_sparsity_in(casadi_int i);
 const casadi_int* sample_mmbc_k5_sparsity_out(casadi_int i);
 int sample_mmbc_k5_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int sample_mmbc_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define sample_mmbc_k5_SZ_ARG 94
+#define sample_mmbc_k5_SZ_ARG 103
 #define sample_mmbc_k5_SZ_RES 36
 #define sample_mmbc_k5_SZ_IW 0
-#define sample_mmbc_k5_SZ_W 508
+#define sample_mmbc_k5_SZ_W 518
 int sample_mmbc_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int sample_mmbc_k9_checkout(void);
 void sample_mmbc_k9_release(int mem);
@@ -1255,10 +1255,10 @@ const casadi_int* sample_mmbc_k9_sparsity_in(casadi_int i);
 const casadi_int* sample_mmbc_k9_sparsity_out(casadi_int i);
 int sample_mmbc_k9_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int sample_mmbc_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define sample_mmbc_k9_SZ_ARG 94
+#define sample_mmbc_k9_SZ_ARG 103
 #define sample_mmbc_k9_SZ_RES 36
 #define sample_mmbc_k9_SZ_IW 0
-#define sample_mmbc_k9_SZ_W 549
+#define sample_mmbc_k9_SZ_W 559
 int sample_mmbc_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int sample_mmbc_k17_checkout(void);
 void sample_mmbc_k17_release(int mem);
@@ -1273,10 +1273,10 @@ const casadi_int* sample_mmbc_k17_sparsity_in(casadi_int i);
 const casadi_int* sample_mmbc_k17_sparsity_out(casadi_int i);
 int sample_mmbc_k17_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int sample_mmbc_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define sample_mmbc_k17_SZ_ARG 94
+#define sample_mmbc_k17_SZ_ARG 103
 #define sample_mmbc_k17_SZ_RES 36
 #define sample_mmbc_k17_SZ_IW 0
-#define sample_mmbc_k17_SZ_W 677
+#define sample_mmbc_k17_SZ_W 683
 void mmbc_puma560_casadi_version(int* major, int* minor, int* patch);
 int mmbc_puma560_casadi_int_size(void);
 int mmbc_puma560_casadi_real_size(void);

@@ -60,7 +60,8 @@ def _reproduce(args: argparse.Namespace) -> int:
     from mmbc_casadi.studies.reproduce import claims_table, reproduce
 
     t0 = time.perf_counter()
-    outputs = reproduce(args.study, args.out, seeds=args.seeds, quick=args.quick, progress=not args.no_progress)
+    outputs = reproduce(args.study, args.out, seeds=args.seeds, quick=args.quick, progress=not args.no_progress,
+                        generalization_seed=args.seed, generalization_cases=args.cases)
     print(claims_table(outputs))
     print(f"wrote {args.out}/{{{','.join(o.name for o in outputs)}}} in {time.perf_counter() - t0:.1f} s")
     return 0
@@ -118,6 +119,16 @@ def _bench(args: argparse.Namespace) -> int:
     return bench.run(args.what, args.json)
 
 
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -141,9 +152,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(run=_simulate)
     r = sub.add_parser("reproduce", help="reproduce the paper's studies (figures 2-4, trajectory dependence)")
     r.add_argument("study", nargs="?", default="all",
-                   choices=["fig2", "fig3", "fig4", "trajectories", "estimators", "compare", "future", "all"])
+                   choices=["fig2", "fig3", "fig4", "trajectories", "estimators", "compare", "future",
+                            "generalization", "all"])
     r.add_argument("--out", type=Path, default=Path("results"), help="output folder (default ./results)")
     r.add_argument("--seeds", type=_positive_int, default=5, help="noise seeds per case (default 5)")
+    r.add_argument("--seed", type=_non_negative_int, default=2,
+                   help="generalization: the seed of the random scenarios (default 2, the test seed; 1 is the "
+                        "training seed the defaults were chosen on)")
+    r.add_argument("--cases", type=_positive_int, default=300,
+                   help="generalization: how many random scenarios (default 300)")
     r.add_argument("--quick", action="store_true", help="one seed, first and last value of each axis (smoke test)")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     r.set_defaults(run=_reproduce)

@@ -405,6 +405,7 @@ class Model:
             How a torque held over ``dt`` enters the state, (I dt + F dt^2/2) G.
         """
         return tuple(self._call("transition", q=q, qdot=qdot, tau=tau, payload=payload, kp=kp, kv=kv, qw=qw,
+                                closed_loop=1.0,
                                 dt=dt, friction=friction))
 
     def plant_step(self, q: np.ndarray, qdot: np.ndarray, tau: np.ndarray, payload: float, dt: float,

@@ -24,15 +24,18 @@ from typing import Any, overload
 
 from mmbc_casadi.arm.params import BUILTIN_MODELS, ArmParams, load_params
 from mmbc_casadi.errors import ValidationError, did_you_mean, reject_unknown
+from mmbc_casadi.estimators import delta_mmae as dm
 from mmbc_casadi.estimators.base import lookup, registered
 from mmbc_casadi.estimators.delta_mmae import (
     DIRECTIONS,
     ESTIMATES,
+    FILTER_MODELS,
     MODEL_PAYLOADS,
     READINGS,
     START_COVARIANCES,
     Direction,
     Estimate,
+    FilterModel,
     ModelPayload,
     Reading,
     StartCovariance,
@@ -258,22 +261,30 @@ class EstimatorSpec:
         default="none", metadata=_doc(f"one of {', '.join(DIRECTIONS)}: sign rule f(r) of eq. 16 (incremental only)"))
     forcing: bool = field(default=True, metadata=_doc("filters include their hypothesis' payload forcing term"))
     process_noise: float | tuple[float, ...] = field(
-        default=0.5, metadata=_doc("the filters' torque noise strength Q (N^2 m^2 s), scalar or per joint"))
+        default=dm.DEFAULT_PROCESS_NOISE,
+        metadata=_doc("the filters' torque noise strength Q (N^2 m^2 s), scalar or per joint"))
     model_payload: ModelPayload = field(
         default="estimate", metadata=_doc(f"one of {', '.join(MODEL_PAYLOADS)}: where each filter's F and G are "
                                           "evaluated"))
     estimate: Estimate = field(
-        default="interpolated", metadata=_doc(f"one of {', '.join(ESTIMATES)}: how a_hat is formed (absolute reading)"))
+        default=dm.DEFAULT_ESTIMATE,
+        metadata=_doc(f"one of {', '.join(ESTIMATES)}: how a_hat is formed (absolute reading; see README)"))
     likelihood_memory_s: float = field(
         default=0.3, metadata=_doc("memory of the interpolated estimate's log-likelihood sums (s)"))
     window_memories_s: tuple[float, ...] = field(
-        default=(0.04, 0.08, 0.16, 0.32, 0.64),
+        default=dm.DEFAULT_WINDOWS_S,
         metadata=_doc(f"the windowed estimate's {WINDOWS} memories (s), short to long"))
     window_gamma: float = field(
-        default=2.0, metadata=_doc("the windowed estimate's confidence intervals, +- this many standard deviations"))
+        default=dm.DEFAULT_WINDOW_GAMMA,
+        metadata=_doc("the windowed estimate's confidence intervals, +- this many standard deviations"))
+    filter_model: FilterModel = field(
+        default=dm.DEFAULT_FILTER_MODEL,
+        metadata=_doc(f"one of {', '.join(FILTER_MODELS)}: the filters' model, the paper's "
+                      "closed loop (eqs. 19-23) or the arm driven by the torque applied"))
     start_covariance: StartCovariance = field(
-        default="zero", metadata=_doc(f"one of {', '.join(START_COVARIANCES)}: the filters' position covariance at "
-                                      "t0: zero (the paper's P(t0) = 0) or the encoder's rounding variance q^2/12"))
+        default=dm.DEFAULT_START_COVARIANCE,
+        metadata=_doc(f"one of {', '.join(START_COVARIANCES)}: the filters' position covariance at "
+                      "t0: zero (the paper's P(t0) = 0) or the encoder's rounding variance q^2/12"))
     centroid_bank_kg: tuple[float, ...] = field(
         default=(0.0, 1.0, 2.0, 3.0, 4.0, 5.0), metadata=_doc("mmbc-centroid: the masses of its two-dimensional bank"))
     centroid_bank_m: tuple[float, ...] = field(
@@ -323,6 +334,7 @@ class EstimatorSpec:
             raise ValidationError("estimator.estimate", f"'windowed' fits quadratics and needs at least 3 "
                                   f"hypotheses, got {len(bank)}; use 'mean'")
         start = one_of("estimator.start_covariance", self.start_covariance, START_COVARIANCES)
+        filter_model = one_of("estimator.filter_model", self.filter_model, FILTER_MODELS)
         qn = self.process_noise
         noise = (tuple(numbers("estimator.process_noise", qn, arm.n, low=0.0, high=1e6, open_low=True, unit=NOISE))
                  if isinstance(qn, (list, tuple)) else
@@ -330,7 +342,7 @@ class EstimatorSpec:
         return EstimatorSpec(bank_kg=bank, probability_floor=floor, reading=reading, direction=direction,
                          forcing=forcing, process_noise=noise, model_payload=model_payload,
                          estimate=estimate, likelihood_memory_s=memory, window_memories_s=windows,
-                         window_gamma=gamma, start_covariance=start,
+                         window_gamma=gamma, start_covariance=start, filter_model=filter_model,
                          centroid_bank_kg=masses, centroid_bank_m=offsets, measured_joints=measured)
 
 

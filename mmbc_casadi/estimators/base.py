@@ -65,6 +65,8 @@ class Sample:
         Torque applied over the last period, after saturation and before noise (N m).
     qdd_des : ndarray, shape (n,)
         Desired acceleration at sample k - 1 (rad/s^2).
+    q_des, qd_des : ndarray, shape (n,)
+        Desired position (rad) and velocity (rad/s) at sample k - 1.
     payload_true : float
         The plant's payload now (kg).  Only the informed SMBC reads it.
     """
@@ -75,6 +77,8 @@ class Sample:
     qd: np.ndarray
     tau: np.ndarray
     qdd_des: np.ndarray
+    q_des: np.ndarray
+    qd_des: np.ndarray
     payload_true: float = 0.0
 
 

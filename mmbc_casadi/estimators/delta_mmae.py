@@ -54,11 +54,13 @@ Direction = Literal["none", "paper", "score"]
 ModelPayload = Literal["estimate", "hypothesis"]
 Estimate = Literal["interpolated", "windowed", "mean"]
 StartCovariance = Literal["zero", "quantization"]
+FilterModel = Literal["closed-loop", "torque"]
 READINGS: tuple[str, ...] = get_args(Reading)
 DIRECTIONS: tuple[str, ...] = get_args(Direction)
 MODEL_PAYLOADS: tuple[str, ...] = get_args(ModelPayload)
 ESTIMATES: tuple[str, ...] = get_args(Estimate)
 START_COVARIANCES: tuple[str, ...] = get_args(StartCovariance)
+FILTER_MODELS: tuple[str, ...] = get_args(FilterModel)
 
 
 def measurement_variance(params: ArmParams, measured_joints: list[int] | None = None) -> np.ndarray:
@@ -73,24 +75,34 @@ def measurement_variance(params: ArmParams, measured_joints: list[int] | None = 
 
 
 def filter_constants(model: Model, gains: Gains | None, process_noise: float | list[float], dt: float,
-                     friction: bool, measured_joints: list[int] | None = None) -> dict[str, np.ndarray]:
-    """The ``filter_step`` inputs that stay fixed over a run: gains (unless None), Q, dt, R and the friction switch."""
+                     friction: bool, measured_joints: list[int] | None = None,
+                     filter_model: str = "closed-loop") -> dict[str, np.ndarray]:
+    """The ``filter_step`` inputs that stay fixed over a run: gains (unless None), Q, dt, R, the friction
+    switch and the filters' model (``closed-loop``: the paper's eqs. 19-23; ``torque``: the arm driven by
+    the torque applied)."""
     n = model.n
     gain_ports = {} if gains is None else {"kp": np.array(gains.kp, dtype=float), "kv": np.array(gains.kv, dtype=float)}
     return {**gain_ports, "qw": np.broadcast_to(np.asarray(process_noise, dtype=float), (n,)).copy(),
             "dt": np.array([dt]), "r_var": measurement_variance(model.params, measured_joints),
-            "friction_scale": np.array([1.0 if friction else 0.0])}
+            "friction_scale": np.array([1.0 if friction else 0.0]),
+            "closed_loop": np.array([1.0 if filter_model == "closed-loop" else 0.0])}
 
 
 ESTIMATE_MODES = {"mean": 0.0, "interpolated": 1.0, "windowed": 2.0}
 """The ``interpolate`` input of the bank kernels for each estimate rule."""
 
-DEFAULT_WINDOWS_S = (0.04, 0.08, 0.16, 0.32, 0.64)
+# The defaults, chosen on the generalization study's training seed (README: the estimator's defaults).
+DEFAULT_PROCESS_NOISE = 0.01
+DEFAULT_ESTIMATE = "windowed"
+DEFAULT_FILTER_MODEL = "torque"
+DEFAULT_START_COVARIANCE = "quantization"
+DEFAULT_WINDOWS_S = (0.02, 0.05, 0.1, 0.2, 0.4)
+DEFAULT_WINDOW_GAMMA = 2.5
 
 
 def bank_constants(bank_kg: np.ndarray, probability_floor: float, likelihood_memory_s: float, dt: float,
                    estimate: str, window_memories_s: tuple[float, ...] = DEFAULT_WINDOWS_S,
-                   window_gamma: float = 2.0) -> dict[str, np.ndarray]:
+                   window_gamma: float = DEFAULT_WINDOW_GAMMA) -> dict[str, np.ndarray]:
     """The ``bank_update_k<K>`` inputs that stay fixed over a run (also the fused step's).
 
     ``fit`` is the least-squares quadratic through the hypotheses (coefficients = fit @ S), zero for
@@ -168,7 +180,7 @@ class BankPosterior:
 
     def __init__(self, model: Model, bank_kg: np.ndarray, probability_floor: float, likelihood_memory_s: float,
                  dt: float, estimate: str, names: list[str], window_memories_s: tuple[float, ...] = DEFAULT_WINDOWS_S,
-                 window_gamma: float = 2.0) -> None:
+                 window_gamma: float = DEFAULT_WINDOW_GAMMA) -> None:
         k = len(bank_kg)
         if k > MAX_BANK_SIZE:
             raise ValidationError("estimator", f"a bank of {k} hypotheses is more than the {MAX_BANK_SIZE} the "
@@ -262,6 +274,10 @@ class DeltaMMAE(Estimator):
         The windowed estimate's memories (s) and interval half-width (see :class:`BankPosterior`).
     start_covariance : {"zero", "quantization"}
         P(t0) (see :func:`initial_covariance`).
+    filter_model : {"closed-loop", "torque"}
+        The filters' model: the paper's closed loop F = F' - G K (eqs. 19-23), or the arm's F' driven
+        by the torque actually applied (its excess over what the desired motion needs with a_hat), with
+        the regressor at the desired motion.
 
     Attributes
     ----------
@@ -299,19 +315,21 @@ class DeltaMMAE(Estimator):
                    forcing=est.forcing, model_payload=est.model_payload, estimate=est.estimate,
                    likelihood_memory_s=est.likelihood_memory_s, measured_joints=est.measured_joints,
                    window_memories_s=est.window_memories_s, window_gamma=est.window_gamma,
-                   start_covariance=est.start_covariance)
+                   start_covariance=est.start_covariance, filter_model=est.filter_model)
 
     def __init__(self, *, model: Model, gains: Gains, bank_kg: list[float], dt: float, initial_estimate: float = 0.0,
-                 probability_floor: float = 1e-3, process_noise: float | list[float] = 0.5, friction: bool = True,
+                 probability_floor: float = 1e-3, process_noise: float | list[float] = DEFAULT_PROCESS_NOISE,
+                 friction: bool = True,
                  reading: str = "absolute", direction: str = "none", forcing: bool = True,
-                 model_payload: str = "estimate", estimate: str = "interpolated", likelihood_memory_s: float = 0.3,
+                 model_payload: str = "estimate", estimate: str = DEFAULT_ESTIMATE, likelihood_memory_s: float = 0.3,
                  measured_joints: list[int] | None = None,
-                 window_memories_s: tuple[float, ...] = DEFAULT_WINDOWS_S, window_gamma: float = 2.0,
-                 start_covariance: str = "zero") -> None:
+                 window_memories_s: tuple[float, ...] = DEFAULT_WINDOWS_S, window_gamma: float = DEFAULT_WINDOW_GAMMA,
+                 start_covariance: str = DEFAULT_START_COVARIANCE, filter_model: str = DEFAULT_FILTER_MODEL) -> None:
         for name, value, allowed in (("reading", reading, READINGS), ("direction", direction, DIRECTIONS),
                                      ("model_payload", model_payload, MODEL_PAYLOADS),
                                      ("estimate", estimate, ESTIMATES),
-                                     ("start_covariance", start_covariance, START_COVARIANCES)):
+                                     ("start_covariance", start_covariance, START_COVARIANCES),
+                                     ("filter_model", filter_model, FILTER_MODELS)):
             if value not in allowed:
                 raise ValidationError(f"estimator.{name}", f"got {value!r}; allowed: {', '.join(allowed)}")
         n = self.n = model.n
@@ -335,9 +353,14 @@ class DeltaMMAE(Estimator):
         # Inputs shared by every filter, written once per step.
         ks = model.kernels
         self._yp = ks.fresh("payload_regressor")
-        shared = {"z": np.zeros(n), "q": self._yp.inp["q"], "qd": self._yp.inp["qd"], "tau": np.zeros(n),
-                  "yp": self._yp.out["yp"],
-                  **filter_constants(model, gains, process_noise, dt, friction, measured_joints)}
+        self._torque_model = filter_model == "torque"
+        # the torque the desired motion needs with a_hat (used by the torque model)
+        self._tau_des = ks.fresh("inverse_dynamics", friction_scale=np.array([1.0 if friction else 0.0]),
+                                 payload=np.zeros(1))
+        shared = {"z": np.zeros(n), "q": np.zeros(n), "qd": np.zeros(n), "tau": np.zeros(n),
+                  "yp": self._yp.out["yp"], "tau_des": self._tau_des.out["tau"],
+                  **filter_constants(model, gains, process_noise, dt, friction, measured_joints, filter_model)}
+        self._q, self._qd = shared["q"], shared["qd"]
         self._z, self._tau = shared["z"], shared["tau"]
         self._hyp_payload = np.zeros(self.K)
         self._mismatch = np.zeros(self.K)
@@ -402,10 +425,16 @@ class DeltaMMAE(Estimator):
             The new payload estimate a_hat (kg).
         """
         yk = self._yp
-        yk.inp["q"][:] = sample.q
-        yk.inp["qd"][:] = sample.qd
+        yk.inp["q"][:] = sample.q_des if self._torque_model else sample.q  # where the model is linearised
+        yk.inp["qd"][:] = sample.qd_des if self._torque_model else sample.qd
         yk.inp["qdd"][:] = sample.qdd_des
         yk()
+        if self._torque_model:
+            td = self._tau_des.inp
+            td["q"][:], td["qd"][:], td["qdd"][:], td["payload"][0] = (sample.q_des, sample.qd_des, sample.qdd_des,
+                                                                     self.estimate)
+            self._tau_des()
+        self._q[:], self._qd[:] = sample.q, sample.qd
         self._z[:] = sample.z
         self._tau[:] = sample.tau
         pay, mismatch = self.hypotheses()

@@ -49,6 +49,12 @@ INPUTS: dict[str, tuple[str, str, str]] = {
     "r_var": ("n", "1", "measurement noise variance, diagonal of R (rad^2)"),
     "yp": ("n", "1", "payload regressor Y_p (N m/kg)"),
     "mismatch": ("1", "1", "hypothesis payload minus the controller's estimate (kg)"),
+    "closed_loop": ("1", "1", "the filters' model: 1 = the paper's closed loop F = F' - G K (eqs. 19-23), 0 = the arm"
+                              " F' driven by the torque actually applied"),
+    "tau_des": ("n", "1", "the torque the desired motion needs with the estimate, ID(q_des, qd_des, qdd_des; a_hat)"
+                          " (N m)"),
+    "q_des_prev": ("n", "1", "desired angles at the previous sample (rad)"),
+    "qd_des_prev": ("n", "1", "desired velocities at the previous sample (rad/s)"),
     "xa": ("2n+1", "1", "augmented filter state [q - q_des; qd - qd_des; payload] estimate"),
     "Pa": ("2n+1", "2n+1", "augmented filter covariance"),
     "payload_noise": ("1", "1", "random-walk strength of the payload (kg^2/s)"),
@@ -123,18 +129,20 @@ KERNELS: tuple[Kernel, ...] = (
         ("q", "qd", "tau", "payload", "friction_scale", "kp", "kv"), (("F", "2n", "2n"),),
     ),
     Kernel(
-        "transition", "Phi (eq. 22), Qd (eq. 23) and the input matrix Gamma = (I dt + F dt^2/2) G",
-        ("q", "qd", "tau", "payload", "friction_scale", "kp", "kv", "qw", "dt"),
+        "transition", "Phi (eq. 22), Qd (eq. 23) and the input matrix Gamma = (I dt + F dt^2/2) G; F = F' - G K"
+        " (closed_loop = 1) or F'",
+        ("q", "qd", "tau", "payload", "friction_scale", "kp", "kv", "qw", "dt", "closed_loop"),
         (("Phi", "2n", "2n"), ("Qd", "2n", "2n"), ("Gamma", "2n", "n")),
     ),
     Kernel(
         "filter_step",
         "one Kalman filter of the bank: predict (eqs. 8-9 with the payload forcing Gamma u,"
-        " u = -mismatch yp) and update (eqs. 10-12, Joseph form); Gaussian log-likelihood of"
+        " u = -mismatch yp, plus tau - tau_des when closed_loop = 0) and update (eqs. 10-12, Joseph form);"
+        " Gaussian log-likelihood of"
         " the residual and its whitened form A^-1 r; dz_da = -H Gamma yp, the measurement's sensitivity"
         " to the payload (rad/kg); r' A^-1 r; the score dz_da' A^-1 r",
         ("xhat", "P", "z", "q", "qd", "tau", "payload", "friction_scale", "kp", "kv", "qw", "dt",
-         "r_var", "yp", "mismatch"),
+         "r_var", "yp", "mismatch", "closed_loop", "tau_des"),
         (("xhat_new", "2n", "1"), ("P_new", "2n", "2n"), ("residual", "n", "1"), ("loglik", "1", "1"),
          ("whitened", "n", "1"), ("dz_da", "n", "1"), ("mahalanobis", "1", "1"), ("score", "1", "1")),
     ),
@@ -197,7 +205,8 @@ KERNELS: tuple[Kernel, ...] = (
         f" (absolute reading, F and G at a_hat, shared covariance), bank_update_k{k} and the eq.-18 torque",
         ("q_meas", "q_prev", "qd_prev", "tau_prev", "qdd_des_prev", "q_des", "qd_des", "qdd_des", "bank_xhat", "P",
          "log_p", "support", "best", "windows", "payload", "bank_kg", "fit", "kp", "kv", "qw", "dt", "r_var",
-         "friction_scale", "floor", "memory", "window_memories", "window_gamma", "forcing", "interpolate"),
+         "friction_scale", "floor", "memory", "window_memories", "window_gamma", "forcing", "interpolate",
+         "closed_loop", "q_des_prev", "qd_des_prev"),
         (("bank_xhat_new", "2n", "K"), ("P_new", "2n", "2n"), ("log_p_new", "K", "1"), ("support_new", "K", "1"),
          ("windows_new", "K", "W"),
          ("best_new", "1", "1"), ("payload_new", "1", "1"), ("probabilities", "K", "1"), ("qd_est", "n", "1"),
@@ -219,8 +228,8 @@ KERNELS: tuple[Kernel, ...] = (
         " bank keeps its state and eq. 18 uses the given a_hat with no velocity estimate), actuate and plant_step",
         ("x", "q_prev", "qd_prev", "tau_prev", "qdd_des_prev", "q_des", "qd_des", "qdd_des", "bank_xhat", "P",
          "log_p", "support", "best", "windows", "payload", "bank_kg", "fit", "kp", "kv", "qw", "dt", "r_var",
-         "friction_scale", "floor", "memory", "window_memories", "window_gamma", "forcing", "interpolate", "first",
-         "payload_true", "noise", "quantum", "quantize", "limit"),
+         "friction_scale", "floor", "memory", "window_memories", "window_gamma", "forcing", "interpolate",
+         "closed_loop", "q_des_prev", "qd_des_prev", "first", "payload_true", "noise", "quantum", "quantize", "limit"),
         (("bank_xhat_new", "2n", "K"), ("P_new", "2n", "2n"), ("log_p_new", "K", "1"), ("support_new", "K", "1"),
          ("windows_new", "K", "W"),
          ("best_new", "1", "1"), ("payload_new", "1", "1"), ("probabilities", "K", "1"), ("qd_est", "n", "1"),

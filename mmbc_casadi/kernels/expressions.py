@@ -86,7 +86,7 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
     d_id = ca.substitute(d_id, arm.qdd, fd_expr)
     f_prime = ca.vertcat(ca.horzcat(ca.SX.zeros(n, n), ca.SX.eye(n)), -ca.mtimes(minv, d_id))
     gain = ca.horzcat(ca.diag(kp), ca.diag(kv))
-    f_closed = f_prime - ca.mtimes(g_noise, gain)
+    f_closed = f_prime - sym["closed_loop"] * ca.mtimes(g_noise, gain)  # eq. 19, or the arm alone
     eye2 = ca.SX.eye(2 * n)
     phi = eye2 + f_closed * dt + 0.5 * ca.mtimes(f_closed, f_closed) * dt**2
     q_d = ca.mtimes([g_noise, ca.diag(sym["qw"]), g_noise.T]) * dt
@@ -95,14 +95,17 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
     # One Kalman filter of the bank.
     hmat = ca.horzcat(ca.SX.eye(n), ca.SX.zeros(n, n))
     p_post, k_gain, a_cov = _kalman_covariance(phi, q_d, sym["P"], sym["r_var"], n)
-    x_post, resid, whitened, maha, loglik = _kalman_mean(
-        phi, gamma, sym["xhat"], -sym["mismatch"] * sym["yp"], sym["z"], k_gain, a_cov, n)
+    # the forcing: the hypothesis' payload torque against a_hat's, plus (the arm's own model) the applied
+    # torque's excess over what the desired motion needs with a_hat
+    u = (1 - sym["closed_loop"]) * (sym["tau"] - sym["tau_des"]) - sym["mismatch"] * sym["yp"]
+    x_post, resid, whitened, maha, loglik = _kalman_mean(phi, gamma, sym["xhat"], u, sym["z"], k_gain, a_cov, n)
     dz_da = -ca.mtimes([hmat, gamma, sym["yp"]])
 
-    # The augmented-state filter: the payload a random-walk state, entering through b = Gamma yp.
-    b = ca.mtimes(gamma, sym["yp"])
-    f_aug = ca.vertcat(ca.horzcat(phi, -b), ca.horzcat(ca.SX.zeros(1, 2 * n), ca.SX(1.0)))
-    q_aug = ca.diagcat(q_d, sym["payload_noise"] * dt)
+    # The augmented-state filter (closed loop): the payload a random-walk state, entering through b = Gamma yp.
+    phi_c, q_dc, gamma_c = (ca.substitute(x, sym["closed_loop"], ca.SX(1.0)) for x in (phi, q_d, gamma))
+    b = ca.mtimes(gamma_c, sym["yp"])
+    f_aug = ca.vertcat(ca.horzcat(phi_c, -b), ca.horzcat(ca.SX.zeros(1, 2 * n), ca.SX(1.0)))
+    q_aug = ca.diagcat(q_dc, sym["payload_noise"] * dt)
     pa_post, ka_gain, aa_cov = _kalman_covariance(f_aug, q_aug, sym["Pa"], sym["r_var"], n)
     xa_post = _kalman_mean(f_aug, ca.vertcat(b, ca.SX(0.0)), sym["xa"], sym["payload"], sym["z"], ka_gain, aa_cov,
                            n)[0]
@@ -127,7 +130,7 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
         "forward_dynamics": [fd_expr],
         "perturbation_jacobian": [f_prime],
         "noise_input": [g_noise],
-        "closed_loop_matrix": [f_closed],
+        "closed_loop_matrix": [ca.substitute(f_closed, sym["closed_loop"], ca.SX(1.0))],
         "transition": [phi, q_d, gamma],
         "filter_step": [x_post, p_post, resid, loglik, whitened, dz_da, maha, ca.dot(dz_da, whitened)],
         "augmented_filter_step": [xa_post, pa_post],
@@ -157,7 +160,8 @@ def build_expressions(arm: SymbolicArm) -> dict[str, tuple[list, list]]:
     for k in BANK_SIZES:
         result[f"bank_update_k{k}"] = _ports(f"bank_update_k{k}", n, k, lambda s, k=k: _bank_update(s, k))
     pieces = {name: function(name) for name in ("measure", "velocity_estimate", "actuate", "plant_step",
-                                                  "transition", "payload_regressor", "control_law")}
+                                                  "transition", "payload_regressor", "control_law",
+                                                  "inverse_dynamics")}
     for k in FUSED_BANK_SIZES:
         name = f"mmbc_step_k{k}"
         pieces[f"bank_update_k{k}"] = function(f"bank_update_k{k}")
@@ -336,13 +340,18 @@ def _mmbc_step(s: dict, k: int, n: int, f: dict[str, ca.Function]) -> list:
     dt, a_hat = s["dt"], s["payload"]
     qd_est = f["velocity_estimate"](s["q_meas"], s["q_prev"], dt, 0)
     z = _position_error(s["q_meas"], s["q_des"])
-    yp = f["payload_regressor"](s["q_prev"], s["qd_prev"], s["qdd_des_prev"])
+    closed = s["closed_loop"] > 0.5
+    q_lin = ca.if_else(closed, s["q_prev"], s["q_des_prev"])  # the regressor where each model is linearised
+    qd_lin = ca.if_else(closed, s["qd_prev"], s["qd_des_prev"])
+    yp = f["payload_regressor"](q_lin, qd_lin, s["qdd_des_prev"])
+    excess = (1 - s["closed_loop"]) * (s["tau_prev"] - f["inverse_dynamics"](
+        s["q_des_prev"], s["qd_des_prev"], s["qdd_des_prev"], a_hat, s["friction_scale"]))
     phi, q_d, gamma = f["transition"](s["q_prev"], s["qd_prev"], s["tau_prev"], a_hat, s["friction_scale"], s["kp"],
-                                      s["kv"], s["qw"], dt)
+                                      s["kv"], s["qw"], dt, s["closed_loop"])
     p_post, k_gain, a_cov = _kalman_covariance(phi, q_d, s["P"], s["r_var"], n)
     xs, mahas, lls = [], [], []
     for j in range(k):
-        u = -s["forcing"] * (s["bank_kg"][j] - a_hat) * yp
+        u = excess - s["forcing"] * (s["bank_kg"][j] - a_hat) * yp
         x_post, _, _, maha, ll = _kalman_mean(phi, gamma, s["bank_xhat"][:, j], u, z, k_gain, a_cov, n)
         xs.append(x_post)
         mahas.append(maha)

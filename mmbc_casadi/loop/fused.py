@@ -98,14 +98,17 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Mapping[str, An
     tau, tau_prev = padded((n,))
     qdd, qdd_prev = padded((n,))
     qdd[:] = qdd_des
+    qs, qs_prev = padded((n,))
+    qs[:] = q_des
+    vs, vs_prev = padded((n,))
+    vs[:] = qd_des
     a0 = {"mmbc": ctl.initial_estimate_kg, "smbc": ctl.fixed_estimate_kg}.get(kind, 0.0)
     a_hat, a_prev = padded((), a0)
     first = np.zeros(steps + 1)
     first[0] = 1.0
     sat = np.zeros(steps + 1)
     per_sample = {"x": x, "x_next": x_next, "q_meas": q_meas, "qd_est": qd_est, "tau_applied": tau,
-                  "saturated": sat, "q_des": np.ascontiguousarray(q_des, dtype=float),
-                  "qd_des": np.ascontiguousarray(qd_des, dtype=float), "qdd_des": qdd,
+                  "saturated": sat, "q_des": qs, "qd_des": vs, "qdd_des": qdd,
                   "payload_true": np.ascontiguousarray(truth, dtype=float), "first": first, "q_prev": q_prev,
                   "noise": np.vstack([noise, np.zeros((1, n))])}  # the last sample integrates a period nobody logs
     common = {"kp": np.array(gains.kp, dtype=float), "kv": np.array(gains.kv, dtype=float), "dt": np.array([dt]),
@@ -138,10 +141,12 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Mapping[str, An
     valid = np.zeros(steps + 1)
     const = {**common,
              **spec_bank_constants(est, dt),
-             **filter_constants(model, gains, est.process_noise, dt, sim.friction, est.measured_joints),
+             **filter_constants(model, gains, est.process_noise, dt, sim.friction, est.measured_joints,
+                                est.filter_model),
              "forcing": np.array([1.0 if est.forcing else 0.0])}
     mmbc = model.kernels.fresh(f"sample_mmbc_k{kk}", **const)
     mmbc.schedule({**per_sample, "qd_prev": qd_prev, "tau_prev": tau_prev, "qdd_des_prev": qdd_prev,
+                   "q_des_prev": qs_prev, "qd_des_prev": vs_prev,
                    "payload": a_prev, "payload_new": a_hat, "probabilities": p, "bank_xhat": xh_prev,
                    "bank_xhat_new": xh, "P": cov_prev, "P_new": cov, "log_p": log_p_prev, "log_p_new": log_p,
                    "support": sup_prev, "support_new": sup, "windows": win_prev, "windows_new": win,

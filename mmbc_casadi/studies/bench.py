@@ -121,7 +121,7 @@ def example_header(scenario: Scenario, model: Model) -> str:
     dt = 1.0 / sim.sample_rate_hz
     const = spec_bank_constants(est, dt)
     p0 = initial_covariance(model.params, est.start_covariance, est.measured_joints)
-    filt = filter_constants(model, None, est.process_noise, dt, sim.friction, est.measured_joints)
+    filt = filter_constants(model, None, est.process_noise, dt, sim.friction, est.measured_joints, est.filter_model)
     defs = {
         "N_DOF": model.n, "BANK_K": len(bank), "DT": repr(dt),
         "STEPS": round(sim.duration_s * sim.sample_rate_hz),
@@ -133,6 +133,7 @@ def example_header(scenario: Scenario, model: Model) -> str:
         "MEMORY": repr(float(const["memory"][0])), "INTERPOLATE": repr(float(const["interpolate"][0])),
         "WINDOW_MEMORIES": _c_array(const["window_memories"]), "WINDOW_GAMMA": repr(float(const["window_gamma"][0])),
         "N_WINDOWS": len(const["window_memories"]), "P0": _c_array(p0),
+        "CLOSED_LOOP": repr(float(filt["closed_loop"][0])),
         "QW": _c_array(filt["qw"]), "RVAR": _c_array(filt["r_var"]), "FRICTION": repr(float(filt["friction_scale"][0])),
         "FORCING": "1.0" if est.forcing else "0.0",
         "PAYLOAD": repr(scenario.payload.mass_kg), "A0": repr(ctl.initial_estimate_kg),
@@ -176,26 +177,29 @@ def step_figures(model: Model, bank_sizes: tuple[int, ...] = (3,)) -> dict:
     out: dict = {"python": {}, "fused_python": {}}
     for k in bank_sizes:
         bank = list(np.linspace(0.0, 5.0, k)) if k > 1 else [2.5]
-        est = {"bank_kg": bank, "estimate": "interpolated" if k >= 3 else "mean",
+        est = {"bank_kg": bank, "estimate": sc.estimator.estimate if k >= 3 else "mean",
                "probability_floor": min(sc.estimator.probability_floor, 0.5 / k),
                "process_noise": sc.estimator.process_noise, "likelihood_memory_s": sc.estimator.likelihood_memory_s}
         filt = DeltaMMAE(model=model, gains=gains, bank_kg=est["bank_kg"], dt=dt,
                          probability_floor=est["probability_floor"], process_noise=est["process_noise"],
-                         estimate=est["estimate"], likelihood_memory_s=est["likelihood_memory_s"])
+                         estimate=est["estimate"], likelihood_memory_s=est["likelihood_memory_s"],
+                         filter_model=sc.estimator.filter_model, start_covariance=sc.estimator.start_covariance)
         law = ControlLaw(model, gains, True)
         fused = model.kernels.fresh(f"mmbc_step_k{k}", **bank_constants(
-            np.array(bank), est["probability_floor"], est["likelihood_memory_s"], dt, k >= 3),
-            **filter_constants(model, gains, est["process_noise"], dt, True), **initial_bank_state(k),
+            np.array(bank), est["probability_floor"], est["likelihood_memory_s"], dt, est["estimate"]),
+            **filter_constants(model, gains, est["process_noise"], dt, True, None, sc.estimator.filter_model),
+            **initial_bank_state(k),
             forcing=np.ones(1))
         for port, value in (("kp", gains.kp), ("kv", gains.kv)):
             fused.inp[port][...] = value
         zero = np.zeros(model.n)
-        sample = Sample(t=0.0, z=np.zeros(model.n), q=zero, qd=zero, tau=np.zeros(model.n), qdd_des=zero)
+        sample = Sample(t=0.0, z=np.zeros(model.n), q=zero, qd=zero, tau=np.zeros(model.n), qdd_des=zero,
+                        q_des=zero, qd_des=zero)
         i = [1]
 
         def python_step(filt=filt, law=law, i=i, sample=sample, zero=zero) -> None:
             j = i[0] = i[0] % (n_samples - 1) + 1
-            sample.t, sample.q, sample.tau = run.t[j], run.q[j - 1], run.tau[j - 1]
+            sample.t, sample.q, sample.tau, sample.q_des = run.t[j], run.q[j - 1], run.tau[j - 1], run.q_des[j - 1]
             np.subtract(run.q[j], run.q_des[j], out=sample.z)
             a = filt.update(sample)
             law(run.q[j], zero, run.q_des[j], zero, zero, a)
@@ -205,6 +209,7 @@ def step_figures(model: Model, bank_sizes: tuple[int, ...] = (3,)) -> dict:
             f = fused.inp
             f["q_meas"][:] = run.q[j]
             f["q_prev"][:] = run.q[j - 1]
+            f["q_des_prev"][:] = run.q_des[j - 1]
             f["tau_prev"][:] = run.tau[j - 1]
             f["q_des"][:] = run.q_des[j]
             f["payload"][0] = fused.out["payload_new"][0]

@@ -62,11 +62,20 @@ JOINT = 1  # joint 2
 REFERENCES = ("smbc", "smbc-informed")
 COMPARATORS = ("akf", "imm", "slotine-li")
 
+PREVIOUS_DEFAULT: dict[str, Any] = {
+    "estimator.filter_model": "closed-loop", "estimator.estimate": "interpolated", "estimator.process_noise": 0.5,
+    "estimator.start_covariance": "zero"}
+"""The estimator's defaults before this study (chosen on the paper's figures 2-4)."""
+
 VARIANTS: dict[str, dict[str, Any]] = {
     "mmbc": {},
+    "mmbc, closed-loop model": {"estimator.filter_model": "closed-loop", "estimator.process_noise": 0.5},
+    "mmbc, interpolated estimate": {"estimator.estimate": "interpolated"},
+    "previous default": PREVIOUS_DEFAULT,
     "paper-literal": {"estimator.reading": "incremental", "estimator.direction": "paper",
                       "estimator.forcing": False, "estimator.model_payload": "hypothesis",
-                      "estimator.estimate": "mean"},
+                      "estimator.estimate": "mean", "estimator.filter_model": "closed-loop",
+                      "estimator.process_noise": 0.5, "estimator.start_covariance": "zero"},
 }
 """Estimator variants, by name: scenario overrides of the ``estimator`` table."""
 
@@ -214,7 +223,8 @@ def _share(values: list, limit: float) -> dict[str, float | int]:
 
 def run(out: Path, model: Model, seed: int = TEST_SEED, n: int = DEFAULT_CASES, workers: int | None = None,
         progress: bool = True) -> dict[str, Any]:
-    """Draw, run and summarize; write ``out/summary.json``, the CDF figure, and return the summary.
+    """Draw, run and summarize; write ``out/summary.json``, the CDF figure ``out/generalization.png``, and
+    return the summary.
 
     Parameters
     ----------
@@ -251,17 +261,23 @@ def run(out: Path, model: Model, seed: int = TEST_SEED, n: int = DEFAULT_CASES, 
     per = measures(load_results(out, cases), draws)
     summary = {"seed": seed, "cases": n, "estimators": summarize(per)}
     write_atomic(out / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
-    cdf_figure(per, out / "cdf", f"{n} random scenarios, seed {seed}")
+    role = {TEST_SEED: " (the test seed)", TRAIN_SEED: " (the training seed)"}.get(seed, "")
+    cdf_figure(per, out / "generalization", f"{n} random scenarios, seed {seed}{role}")
     return summary
 
 
-_STYLE = {"mmbc": ("tab:blue", "-"), "paper-literal": ("tab:gray", "--"), "akf": ("tab:green", ":"),
-          "imm": ("tab:purple", "-."), "slotine-li": ("tab:orange", (0, (5, 1, 1, 1)))}
+_STYLE = {"mmbc": ("tab:blue", "-"), "mmbc, closed-loop model": ("tab:cyan", "--"),
+          "mmbc, interpolated estimate": ("tab:olive", "--"), "previous default": ("tab:brown", "-."),
+          "paper-literal": ("tab:gray", ":"), "akf": ("tab:green", ":"), "imm": ("tab:purple", "-."),
+          "slotine-li": ("tab:orange", (0, (5, 1, 1, 1)))}
+
+RECOVERY_FLOOR = -0.5
+"""Recoveries below this are drawn at it (the left edge of the recovery panel)."""
 
 CDF_PANELS = (("lock_s", "lock time, static cases (s)", LOCK_TARGET_S),
               ("follow_s", "time to follow a change (s)", FOLLOW_TARGET_S),
-              ("recovery_j2", "recovery, joint 2", None),
-              ("hold_abs_kg", "hold phase: mean |â − a| (kg)", None))
+              ("recovery_j2", f"recovery, joint 2 (below {RECOVERY_FLOOR:g} drawn at it)", None),
+              ("hold_abs_kg", "hold phase: mean |â − a| (kg, log scale)", None))
 
 
 def cdf_figure(per: dict[str, dict[str, list]], stem: Path, title: str) -> list[Path]:
@@ -274,9 +290,13 @@ def cdf_figure(per: dict[str, dict[str, list]], stem: Path, title: str) -> list[
             values = [v for v, k in zip(row[key], row["kind"]) if (k == "static") == (key == "lock_s")] \
                 if key in ("lock_s", "follow_s") else row[key]
             finite = np.sort([v for v in values if v is not None])
+            if key == "recovery_j2":
+                finite = np.maximum(finite, RECOVERY_FLOOR)
             if not len(values):
                 continue
-            y = np.arange(1, len(finite) + 1) / len(values)  # never-locked runs keep the curve below 1
+            # a lock or follow that never happened keeps the curve below 1; an undefined recovery is left out
+            total = len(values) if key in ("lock_s", "follow_s") else len(finite)
+            y = np.arange(1, len(finite) + 1) / max(total, 1)
             color, ls = _STYLE.get(name, (None, "-"))
             ax.step(finite, y, where="post", label=name, color=color, linestyle=ls)
         if target is not None:
@@ -285,8 +305,87 @@ def cdf_figure(per: dict[str, dict[str, list]], stem: Path, title: str) -> list[
         ax.set_ylim(0, 1.02)
         ax.grid(True, alpha=0.3)
     axes[0].set_ylabel("fraction of cases")
-    axes[2].set_xlim(left=min(0.0, axes[2].get_xlim()[0]))
-    axes[-1].legend(fontsize=8, loc="lower right")
+    axes[2].set_xlim(RECOVERY_FLOOR - 0.05, 1.1)
+    axes[3].set_xscale("log")
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, fontsize=8, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    for ax in axes[:2]:
+        ax.text(0.98, 0.02, "never: the curve ends below 1", transform=ax.transAxes, ha="right", va="bottom",
+                fontsize=7, color="0.4")
     fig.suptitle(title)
     fig.tight_layout()
     return figures.save(fig, stem)
+
+
+QUICK_CASES = 12
+"""Draws of ``mmbc reproduce --quick``."""
+
+
+def _pct(share: dict) -> str:
+    return f"{100 * share['share']:.0f} % of {share['n']}" + (f" ({share['never']} never)" if share["never"] else "")
+
+
+def _d(dist: dict, key: str, digits: int = 3) -> str:
+    return "-" if dist[key] is None else f"{dist[key]:.{digits}f}"
+
+
+def table(summary: dict[str, Any]) -> str:
+    """The summary's Markdown table, one row per estimator."""
+    lines = ["| estimator | static: lock ≤ 0.4 s | lock time median / p90 (s) | change: followed ≤ 0.3 s "
+             "(drop / pick-up) | follow time median / p90 (s) | recovery j2 median / p10 | recovery all joints "
+             "median / p10 | RMS / informed j2 median / p90 | hold: mean abs(â − a) median (kg) | hold: mean â − a "
+             "median (kg) |", "|---" * 10 + "|"]
+    for name, e in summary["estimators"].items():
+        lines.append(
+            f"| {name} | {_pct(e['lock_within_0_4_s'])} | {_d(e['lock_s'], 'median')} / {_d(e['lock_s'], 'p90')} | "
+            f"{_pct(e['follow_within_0_3_s'])} ({100 * e['follow_drop_within_0_3_s']['share']:.0f} / "
+            f"{100 * e['follow_pick-up_within_0_3_s']['share']:.0f} %) | {_d(e['follow_s'], 'median')} / "
+            f"{_d(e['follow_s'], 'p90')} | {_d(e['recovery_j2'], 'median')} / {_d(e['recovery_j2'], 'p10')} | "
+            f"{_d(e['recovery_all'], 'median')} / {_d(e['recovery_all'], 'p10')} | "
+            f"{_d(e['rms_ratio_j2'], 'median', 2)} / {_d(e['rms_ratio_j2'], 'p90', 2)} | "
+            f"{_d(e['hold_abs_kg'], 'median')} | {_d(e['hold_bias_kg'], 'median')} |")
+    return "\n".join(lines)
+
+
+def claims(summary: dict[str, Any]) -> list[Any]:
+    """The targets, measured for the default estimator (``mmbc``)."""
+    from mmbc_casadi.studies.outputs import Claim
+
+    e = summary["estimators"]["mmbc"]
+    where = f"{summary['cases']} random scenarios, seed {summary['seed']}"
+    lock, follow = e["lock_within_0_4_s"], e["follow_within_0_3_s"]
+    rj2, rall, hold = e["recovery_j2"], e["recovery_all"], e["hold_abs_kg"]
+    rec_ok = all(d["median"] is not None and d["median"] >= 0.95 and d["p10"] >= 0.85 for d in (rj2, rall))
+    return [
+        Claim("generalization", "(not a claim of the paper) a static payload is locked within 0.4 s in at least "
+              "95 % of cases", f"{_pct(lock)} static cases ({where})", lock["share"] >= 0.95),
+        Claim("generalization", "(not a claim of the paper) a payload change is followed within 0.3 s in at least "
+              "90 % of cases, whatever the new mass", f"{_pct(follow)} changes; drops "
+              f"{100 * e['follow_drop_within_0_3_s']['share']:.0f} %, pick-ups "
+              f"{100 * e['follow_pick-up_within_0_3_s']['share']:.0f} % ({where})", follow["share"] >= 0.90),
+        Claim("generalization", "(not a claim of the paper) recovery of the informed SMBC's tracking: median at "
+              "least 0.95, 10th percentile at least 0.85", f"joint 2: median {_d(rj2, 'median')}, p10 "
+              f"{_d(rj2, 'p10')}; all joints: median {_d(rall, 'median')}, p10 {_d(rall, 'p10')} ({where})", rec_ok),
+        Claim("generalization", "(not a claim of the paper) hold-phase abs(â − a) has a median of 0.1 kg or less",
+              f"median {_d(hold, 'median')} kg ({where})", hold["median"] is not None and hold["median"] <= 0.1),
+    ]
+
+
+def study(out: Path, model: Model, seeds: int, quick: bool, progress: bool, seed: int = TEST_SEED,
+          n: int = DEFAULT_CASES) -> Any:
+    """``mmbc reproduce generalization``: :func:`run`, its table, claims and ``summary.md``."""
+    from mmbc_casadi.studies.outputs import StudyOutput
+
+    n = min(n, QUICK_CASES) if quick else n
+    summary = run(out, model, seed=seed, n=n, progress=progress)
+    text = table(summary)
+    found = claims(summary)
+    intro = (f"{n} random scenarios drawn from seed {seed} (defaults chosen on seed {TRAIN_SEED}); the draw and "
+             "the measures are described in `mmbc_casadi/studies/generalization.py`.  Lock and follow times: the "
+             "first time after which abs(â − a) ≤ 0.3 kg to the end of the run (from t = 0, or from the change).")
+    lines = [f"# Generalization: {n} random moves and payloads", "", intro, "", text, "",
+             "| paper's claim | measured | holds |", "|---|---|---|"]
+    lines += [f"| {c.paper} | {c.measured} | {'yes' if c.holds else 'no'} |" for c in found]
+    write_atomic(out / "summary.md", ("\n".join(lines) + "\n").encode())
+    files = [out / "summary.md", out / "summary.json", out / "generalization.png", out / "generalization.svg"]
+    return StudyOutput("generalization", text, found, files)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
@@ -25,10 +24,11 @@ from mmbc_casadi.errors import SimulationError
 from mmbc_casadi.files import write_atomic
 from mmbc_casadi.loop.closed_loop import LOCK_TOLERANCE_KG, Result, simulate
 from mmbc_casadi.model import Model, load_model
-from mmbc_casadi.studies import figures
+from mmbc_casadi.studies import figures, generalization
+from mmbc_casadi.studies.outputs import Claim, StudyOutput
 from mmbc_casadi.studies.sweeps import CASES_DIR, TIMESERIES_CSV, case_folder, load_results, read_timeseries, run_sweep
 
-STUDIES = ("fig2", "fig3", "fig4", "trajectories", "estimators", "compare", "future")
+STUDIES = ("fig2", "fig3", "fig4", "trajectories", "estimators", "compare", "future", "generalization")
 
 ESTIMATOR_VARIANTS: dict[str, dict] = {
     "default": {},
@@ -44,22 +44,6 @@ ESTIMATOR_VARIANTS: dict[str, dict] = {
         "estimator.model_payload": "hypothesis", "estimator.estimate": "mean"},
 }
 JOINT = 1  # joint 2, the paper's figures
-
-
-@dataclass(frozen=True)
-class Claim:
-    study: str
-    paper: str  # the paper's words
-    measured: str
-    holds: bool
-
-
-@dataclass
-class StudyOutput:
-    name: str
-    table: str  # Markdown
-    claims: list[Claim]
-    files: list[Path]
 
 
 def scenario_file(name: str) -> Path:
@@ -439,16 +423,23 @@ def future(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> 
 
 RUNNERS: dict[str, Callable[..., StudyOutput]] = {"fig2": fig2, "fig3": fig3, "fig4": fig4,
                                                   "trajectories": trajectories, "estimators": estimators,
-                                                  "compare": compare, "future": future}
+                                                  "compare": compare, "future": future,
+                                                  "generalization": generalization.study}
 
 
-def reproduce(which: str, out: Path, seeds: int = 5, quick: bool = False, progress: bool = True) -> list[StudyOutput]:
-    """Run the studies named by ``which`` (one of STUDIES or ``all``) into ``out/<study>/``."""
+def reproduce(which: str, out: Path, seeds: int = 5, quick: bool = False, progress: bool = True,
+              generalization_seed: int = generalization.TEST_SEED,
+              generalization_cases: int = generalization.DEFAULT_CASES) -> list[StudyOutput]:
+    """Run the studies named by ``which`` (one of STUDIES or ``all``) into ``out/<study>/``.
+
+    ``generalization_seed`` and ``generalization_cases`` are the generalization study's draw.
+    """
     model = load_model("puma560")
     names = STUDIES if which == "all" else (which,)
+    extra = {"generalization": {"seed": generalization_seed, "n": generalization_cases}}
     outputs = []
     for name in tqdm(names, desc="studies", disable=not progress or len(names) == 1):
-        outputs.append(RUNNERS[name](Path(out) / name, model, seeds, quick, progress))
+        outputs.append(RUNNERS[name](Path(out) / name, model, seeds, quick, progress, **extra.get(name, {})))
     return outputs
 
 

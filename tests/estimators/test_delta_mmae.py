@@ -94,4 +94,57 @@ def test_mass_alone_is_not_enough_for_an_offset_payload(offset_payload):
 
 def sample(t, z, tau):
     """A sample at ``t`` with error ``z``, the arm at rest at Q0 under ``tau`` over the last period."""
-    return Sample(t=t, z=np.asarray(z, dtype=float), q=Q0, qd=np.zeros(3), tau=tau, qdd_des=np.zeros(3))
+    return Sample(t=t, z=np.asarray(z, dtype=float), q=Q0, qd=np.zeros(3), tau=tau, qdd_des=np.zeros(3), q_des=Q0,
+                  qd_des=np.zeros(3))
+
+
+def windowed_oracle(sums, memories, maha, fit, bank, gamma):
+    """The windowed estimate written out in numpy: decay, vertices, intervals, the longest consistent window."""
+    sums = memories[None, :] * sums - 0.5 * maha[:, None]
+    lo_b, hi_b = bank.min(), bank.max()
+    low, high, chosen, estimate = -np.inf, np.inf, 0, None
+    for w in range(sums.shape[1]):
+        c2, c1 = fit[0] @ sums[:, w], fit[1] @ sums[:, w]
+        a = min(max(-c1 / (2 * c2), lo_b), hi_b)
+        half = gamma / np.sqrt(-2 * c2)
+        low, high = max(low, a - half), min(high, a + half)
+        if low > high:
+            break
+        chosen, estimate = w, a
+    sums[:, chosen + 1:] = sums[:, [chosen]]
+    return estimate, chosen, sums
+
+
+def test_windowed_estimate_equals_its_hand_computation_and_follows_a_change(model):
+    """Evidence for 1 kg, then for 4 kg: the kernel's estimate and chosen window equal the numpy oracle's
+    at every step; after the change the long windows are dropped, and the estimate moves to 4 kg."""
+    from mmbc_casadi.estimators.delta_mmae import DEFAULT_WINDOWS_S, BankPosterior
+
+    bank = np.array([0.0, 2.5, 5.0])
+    dt, gamma = 1 / 142, 2.5
+    post = BankPosterior(model, bank, 1e-3, 0.3, dt, "windowed", ["0", "2.5", "5"], DEFAULT_WINDOWS_S, gamma)
+    memories = np.exp(-dt / np.array(DEFAULT_WINDOWS_S))
+    fit = np.linalg.pinv(np.vander(bank, 3))
+    sums = np.zeros((3, 5))
+    chosen_log = []
+    for step in range(200):
+        truth = 1.0 if step < 100 else 4.0
+        maha = 4.0 * (bank - truth) ** 2 + 3.0  # r' A^-1 r of each hypothesis: a quadratic with its vertex at truth
+        post.mahalanobis[:] = maha
+        post.loglik[:] = -0.5 * maha
+        estimate, _ = post.update(step * dt)
+        expected, chosen, sums = windowed_oracle(sums, memories, maha, fit, bank, gamma)
+        assert estimate == pytest.approx(expected, abs=1e-12) and post.window[0] == chosen
+        chosen_log.append(chosen)
+    assert chosen_log[99] == 4 and min(chosen_log[100:105]) < 4  # the change drops the long windows
+    assert chosen_log[-1] == 4 and estimate == pytest.approx(4.0, abs=0.1)  # and rebuilds them from the new evidence
+
+
+def test_the_start_covariance_is_the_encoders_rounding(model):
+    from mmbc_casadi.estimators.delta_mmae import initial_covariance
+
+    q = model.params.quantum
+    p0 = initial_covariance(model.params, "quantization")
+    np.testing.assert_array_equal(p0[:3, :3], np.diag(q**2 / 12))
+    assert not p0[3:].any() and not p0[:, 3:].any()
+    assert not initial_covariance(model.params, "zero").any()

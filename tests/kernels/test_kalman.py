@@ -16,7 +16,7 @@ def _set(k, **values):
 def _common(k, rng):
     _set(k, q=np.radians([10.0, -120.0, 100.0]), qd=[0.3, -0.2, 0.5], tau=[5.0, 40.0, 3.0], payload=1.7,
          friction_scale=1.0, kp=[150.0, 400.0, 90.0], kv=[20.0, 50.0, 12.0], qw=[0.5, 0.7, 0.3], dt=1 / 142,
-         r_var=[1e-8, 5e-9, 1.2e-8], yp=rng.normal(size=N) * 5, mismatch=0.8)
+         r_var=[1e-8, 5e-9, 1.2e-8], yp=rng.normal(size=N) * 5, mismatch=0.8, closed_loop=1.0)
 
 
 def test_filter_step_equals_textbook_equations(model):

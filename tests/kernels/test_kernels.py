@@ -15,7 +15,7 @@ def random_input(port: str, n: int, params, rng: np.random.Generator, k: int | N
     """A plausible random value for each declared input port (``k``, ``bank``: the fused step's)."""
     shape = input_shape(port, n, k)
     lim = params.joint_limits
-    if port in ("q", "q_des", "q_meas", "q_prev"):
+    if port in ("q", "q_des", "q_meas", "q_prev", "q_des_prev"):
         return rng.uniform(lim[:, 0], lim[:, 1])
     if port == "bank_xhat":
         return rng.normal(size=shape) * 1e-3
@@ -42,7 +42,7 @@ def random_input(port: str, n: int, params, rng: np.random.Generator, k: int | N
         return -rng.uniform(0, 50, shape) * np.linspace(0.1, 1.0, shape[1])
     if port == "interpolate":
         return np.array([float(rng.integers(0, 3))])
-    if port in ("forcing", "first"):
+    if port in ("forcing", "first", "closed_loop"):
         return np.array([float(rng.integers(0, 2))])
     if port == "tau_prev":
         return rng.uniform(-80, 80, n)
