@@ -2,6 +2,7 @@
 
     mmbc bench all --json docs/bench.json > docs/bench.md && python docs/refresh_readme.py
     python docs/refresh_readme.py --reference     # the scenario reference only
+    mmbc reproduce --out results && python docs/refresh_readme.py --results results   # the studies' tables
 
 Each README block between ``<!-- bench:NAME -->`` and ``<!-- /bench:NAME -->`` is replaced
 by the benchmark table whose header starts as listed in HEADERS; the scenario reference (from
@@ -30,11 +31,47 @@ def refresh_reference(readme: str) -> str:
     return "\n".join(lines)
 
 
+def _tables(text: str) -> list[str]:
+    """The Markdown tables of ``text``, in order."""
+    return [b.strip() for b in text.split("\n\n") if b.strip().startswith("|")]
+
+
+def _block(readme: str, name: str, body: str) -> str:
+    pattern = re.compile(rf"(<!-- {name} -->\n).*?(<!-- /{name} -->)", re.S)
+    readme, count = pattern.subn(lambda m: m.group(1) + body + "\n" + m.group(2), readme)
+    if count != 1:
+        raise SystemExit(f"README has {count} blocks named {name}")
+    return readme
+
+
+def refresh_results(readme: str, results: Path) -> str:
+    """``readme`` with the claims, generalization, informed and estimators blocks from ``results/*/summary.md``."""
+    from mmbc_casadi.studies.reproduce import STUDIES
+
+    rows = ["| study | paper's claim | measured | holds |", "|---|---|---|---|"]
+    for study in STUDIES:
+        claims = next(t for t in _tables((results / study / "summary.md").read_text())
+                      if t.startswith("| paper's claim |"))
+        rows += [f"| {study} {line}" for line in claims.splitlines()[2:]]
+    readme = _block(readme, "claims", "\n".join(rows))
+    general = _tables((results / "generalization" / "summary.md").read_text())
+    readme = _block(readme, "generalization", general[0])
+    readme = _block(readme, "informed", general[-1])
+    readme = _block(readme, "estimators", _tables((results / "estimators" / "summary.md").read_text())[0])
+    readme = _block(readme, "compare", _tables((results / "compare" / "summary.md").read_text())[0])
+    future = _tables((results / "future" / "summary.md").read_text())
+    readme = _block(readme, "future-joints", next(t for t in future if t.startswith("| joints feeding")))
+    return _block(readme, "future-bank", next(t for t in future if t.startswith("| bank (kg)")))
+
+
 def main() -> None:
     import sys
 
     if sys.argv[1:] == ["--reference"]:
         (ROOT / "README.md").write_text(refresh_reference((ROOT / "README.md").read_text()))
+        return
+    if sys.argv[1:2] == ["--results"]:
+        (ROOT / "README.md").write_text(refresh_results((ROOT / "README.md").read_text(), Path(sys.argv[2])))
         return
     bench = (ROOT / "docs" / "bench.md").read_text()
     tables = [b.strip() for b in bench.split("\n\n") if b.strip().startswith("|")]

@@ -371,6 +371,37 @@ def claims(summary: dict[str, Any]) -> list[Any]:
     ]
 
 
+RATES_HZ = (142.0, 500.0)
+
+
+def informed_table(model: Model, seeds: int) -> str:
+    """When MMBC beats the informed SMBC: figure 2's case at two sample rates, the default estimator and the
+    previous one; MMBC's joint-2 RMS over the informed SMBC's and the estimate's mean bias during the move."""
+    from mmbc_casadi.config.scenario import parse_scenario
+    from mmbc_casadi.loop.closed_loop import simulate
+    from mmbc_casadi.studies.reproduce import scenario_file
+
+    lines = ["| estimator | sample rate (Hz) | MMBC / informed SMBC, joint-2 RMS, mean (worst) | mean â − a from 0.2 s "
+             "to the end of the move (kg) |", "|---|---|---|---|"]
+    for name, over in (("mmbc", {}), ("previous default", PREVIOUS_DEFAULT)):
+        for rate in RATES_HZ:
+            ratios, bias = [], []
+            for s in range(seeds):
+                sc = parse_scenario(scenario_file("fig2.toml"), overrides={
+                    **over, "simulation.sample_rate_hz": rate, "simulation.seed": s,
+                    "controller.controllers": ["mmbc", "smbc-informed"]})
+                r = simulate(sc, model=model)
+                m = r.metrics()["controllers"]
+                ratios.append(m["mmbc"]["joints"][JOINT]["rms_error_deg"]
+                              / m["smbc-informed"]["joints"][JOINT]["rms_error_deg"])
+                run = r.runs["mmbc"]
+                move = (run.t >= 0.2) & (run.t <= sc.trajectory.duration_s)
+                bias.append(float(np.mean(run.payload_estimate[move] - run.payload_true[move])))
+            lines.append(f"| {name} | {rate:g} | {np.mean(ratios):.2f} ({np.max(ratios):.2f}) | "
+                         f"{np.mean(bias):+.3f} |")
+    return "\n".join(lines)
+
+
 def study(out: Path, model: Model, seeds: int, quick: bool, progress: bool, seed: int = TEST_SEED,
           n: int = DEFAULT_CASES) -> Any:
     """``mmbc reproduce generalization``: :func:`run`, its table, claims and ``summary.md``."""
@@ -386,6 +417,9 @@ def study(out: Path, model: Model, seeds: int, quick: bool, progress: bool, seed
     lines = [f"# Generalization: {n} random moves and payloads", "", intro, "", text, "",
              "| paper's claim | measured | holds |", "|---|---|---|"]
     lines += [f"| {c.paper} | {c.measured} | {'yes' if c.holds else 'no'} |" for c in found]
+    lines += ["", "## When MMBC beats the informed SMBC", "",
+              f"Figure 2's case (2.3 kg, {1 if quick else seeds} noise seeds):", "",
+              informed_table(model, 1 if quick else seeds)]
     write_atomic(out / "summary.md", ("\n".join(lines) + "\n").encode())
     files = [out / "summary.md", out / "summary.json", out / "generalization.png", out / "generalization.svg"]
     return StudyOutput("generalization", text, found, files)
