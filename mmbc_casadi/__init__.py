@@ -1,6 +1,7 @@
 """mmbc-casadi: Multiple Model-Based Control of robot arms with CasADi-generated C kernels.
 
-``load_model("puma560")`` gives the arm's dynamics; ``simulate(...)`` runs the closed loop.
+``load_model("puma560")`` gives the arm's dynamics; ``simulate(...)`` runs the closed loop and returns a
+:class:`Result`; ``simulate("fig4")`` runs a shipped scenario by name (:func:`shipped_files`).
 """
 
 from __future__ import annotations
@@ -8,9 +9,18 @@ from __future__ import annotations
 from typing import Any
 
 __version__ = "0.1.0"
-__all__ = ["Model", "__version__", "load_model", "load_scenario", "simulate"]
+_LAZY = {
+    "Model": "model", "load_model": "model",
+    "Scenario": "config.scenario", "load_scenario": "config.scenario", "parse_scenario": "config.scenario",
+    "shipped_files": "config.scenario",
+    "simulate": "loop.closed_loop", "Result": "loop.results", "Run": "loop.results",
+    "Estimator": "estimators.base", "register": "estimators.base",
+    "MMBCError": "errors", "ValidationError": "errors", "KernelError": "errors", "SimulationError": "errors",
+    "KernelBackendWarning": "runtime.loader",
+}
+"""The public names, each imported from its module at first use."""
 
-_LAZY = {"Model": "model", "load_model": "model", "load_scenario": "config.scenario", "simulate": "loop.closed_loop"}
+__all__ = ["__version__", *sorted(_LAZY)]
 
 
 def __getattr__(name: str) -> Any:  # lazy, so `python -m mmbc_casadi.codegen` imports nothing it does not need
@@ -19,3 +29,7 @@ def __getattr__(name: str) -> Any:  # lazy, so `python -m mmbc_casadi.codegen` i
 
         return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
     raise AttributeError(f"module 'mmbc_casadi' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -29,13 +29,50 @@ def parse_sets(items: list[str]) -> dict:
     return out
 
 
+def _shipped_kind(path: Path) -> str:
+    """``"sweep"`` for a sweep file (it has ``base`` or ``axes``), else ``"scenario"``."""
+    from mmbc_casadi.config.scenario import read_toml
+
+    return "sweep" if {"base", "axes"} & set(read_toml(path)) else "scenario"
+
+
+def _resolve(name: str | None, want: str) -> Path | None:
+    """A scenario or sweep argument: a file path, or the name of a shipped file (``fig4``); checks its kind."""
+    from mmbc_casadi.config.scenario import resolve_source, shipped_files
+
+    if name is None:
+        return None
+    path = resolve_source(name)
+    if path in shipped_files().values() and _shipped_kind(path) != want:
+        other = "simulate" if want == "sweep" else "sweep"
+        raise ValidationError(name, f"a shipped {_shipped_kind(path)} file: run it with 'mmbc {other} {name}'")
+    return path
+
+
+def _list(args: argparse.Namespace) -> int:
+    from mmbc_casadi.config.scenario import read_toml, shipped_files
+
+    print("shipped files (name them anywhere: mmbc simulate NAME, mmbc sweep NAME, simulate(\"NAME\")):")
+    for name, path in shipped_files().items():
+        kind = _shipped_kind(path)
+        text = read_toml(path).get("description") or next(
+            (line.lstrip("# ").strip() for line in path.read_text("utf-8").splitlines() if line.startswith("#")), "")
+        print(f"  {name:<14} {kind:<9} {text}")
+    return 0
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from mmbc_casadi.config.scenario import load_scenario
     from mmbc_casadi.loop.closed_loop import simulate
 
-    scenario = load_scenario(args.scenario, overrides=parse_sets(args.set))
+    scenario = load_scenario(_resolve(args.scenario, "scenario"), overrides=parse_sets(args.set))
     result = simulate(scenario, engine=args.engine)
     written = result.write(args.out)
+    if args.plot:
+        import matplotlib.pyplot as plt
+
+        plt.close(result.plot(args.out / "plot.png"))
+        written.append(args.out / "plot.png")
     print(summary_table(result.metrics()))
     print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
@@ -78,7 +115,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from mmbc_casadi.studies import figures
     from mmbc_casadi.studies.sweeps import load_results, run_sweep, summary, write_summary
 
-    _, cases = load_sweep(args.sweep, seeds=args.seeds)  # every case validated before anything runs
+    _, cases = load_sweep(_resolve(args.sweep, "sweep"), seeds=args.seeds)  # every case validated before anything runs
     axes = [k for k in cases[0].labels if k != "seed"] + ["seed"]
     t0 = time.perf_counter()
     if args.scheduler:
@@ -100,8 +137,9 @@ def _sweep(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     rows = summary(load_results(args.out, cases), axes)
     write_summary(args.out, rows)
-    for axis in axes:
-        figures.axis_figure(rows, axis, args.out / f"rms_vs_{axis.replace('.', '_')}")
+    for axis in axes[:-1]:  # not the seed: the figures are means over the seeds
+        figures.axis_figure(rows, axis, args.out / f"rms_vs_{axis.replace('.', '_')}",
+                            f"{Path(str(args.sweep)).stem}: joint-2 RMS error against the {figures.axis_name(axis)}")
     print((args.out / "summary.md").read_text())
     ran = outcome["done"] + len(outcome["failed"])
     print(f"{len(cases)} cases: {outcome['done']} run, {outcome['skipped']} already done, "
@@ -129,11 +167,19 @@ def _positive_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from mmbc_casadi import __version__
+
     parser = argparse.ArgumentParser(prog="mmbc", description="Multiple Model-Based Control of a PUMA-560")
+    parser.add_argument("--version", action="version", version=f"mmbc-casadi {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
+    li = sub.add_parser("list", help="list the shipped scenario and sweep files, by name")
+    li.set_defaults(run=_list)
     s = sub.add_parser("simulate", help="run one scenario, write metrics.json and timeseries.csv")
-    s.add_argument("scenario", nargs="?", default=None, help="scenario TOML (default: the built-in defaults)")
-    s.add_argument("--out", type=Path, default=Path("results/simulate"), help="output folder")
+    s.add_argument("scenario", nargs="?", default=None,
+                   help="scenario TOML, or a shipped one's name (mmbc list); default: the built-in defaults")
+    s.add_argument("--out", type=Path, required=True, help="output folder")
+    s.add_argument("--plot", action="store_true",
+                   help="also write DIR/plot.png: errors, torques, payload estimates, probabilities")
     s.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a scenario field, e.g. --set payload.mass_kg=3.0 (repeatable)")
     s.add_argument("--engine", default="auto", choices=["auto", "python", "fused"],
@@ -148,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     r.set_defaults(run=_reproduce)
     w = sub.add_parser("sweep", help="run a sweep file's cases (process pool or Dask), resumable")
-    w.add_argument("sweep", type=Path, help="sweep TOML: base scenario, seeds, [axes]")
+    w.add_argument("sweep", help="sweep TOML (base scenario, seeds, [axes]), or a shipped one's name (mmbc list)")
     w.add_argument("--out", type=Path, required=True, help="output folder (rerun to resume)")
     w.add_argument("--workers", type=_positive_int, default=None, help="local processes (default: the CPU count)")
     w.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on this Dask scheduler instead")
@@ -158,7 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.set_defaults(run=_sweep)
     b = sub.add_parser("bench", help="print kernel and loop timings")
     b.add_argument("what", nargs="?", default="all",
-                   choices=["kernels", "steps", "runs", "startup", "scaling", "sweep", "all"])
+                   choices=["kernels", "steps", "runs", "startup", "scaling", "sweep", "estimators", "all"])
     b.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")
     b.set_defaults(run=_bench)
     return parser

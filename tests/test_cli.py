@@ -19,12 +19,15 @@ def mmbc(*args):
 
 @pytest.mark.usefixtures("kernel_library")  # the subprocess finds the session's build
 def test_simulate_writes_metrics_and_timeseries(tmp_path):
+    """A shipped scenario by name, from a folder outside the checkout, with --plot."""
     out = tmp_path / "run"
-    res = mmbc("simulate", "--out", str(out), "--set", "simulation.duration_s=1.0",
-               "--set", "trajectory.duration_s=0.8")
+    res = mmbc("simulate", "fig4", "--out", str(out), "--set", "simulation.duration_s=1.0",
+               "--set", "trajectory.duration_s=0.8", "--plot")
     assert res.returncode == 0, res.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["scenario"]["simulation"]["duration_s"] == 1.0
+    assert m["scenario"]["payload"]["events"] == [{"time_s": 0.6, "mass_kg": 0.0}]  # fig4.toml's drop
+    assert (out / "plot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     for name in ("mmbc", "smbc", "smbc-informed"):
         c = m["controllers"][name]
         assert len(c["joints"]) == 3
@@ -60,3 +63,34 @@ def test_cli_bad_sweep_exits_2_and_writes_nothing(tmp_path):
                          capture_output=True, text=True, cwd=tempfile.gettempdir(), timeout=120)
     assert res.returncode == 2 and "estimator.bank_kg" in res.stderr and "Traceback" not in res.stderr
     assert not out.exists()
+
+
+def test_version_list_and_required_out(capsys):
+    """``mmbc --version`` is the installed distribution's; ``mmbc list`` names every shipped file; --out is
+    required, as the README's usage line says."""
+    from importlib import metadata
+
+    from mmbc_casadi import cli
+    from mmbc_casadi.config.scenario import shipped_files
+
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--version"])
+    assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"mmbc-casadi {metadata.version('mmbc-casadi')}"
+    assert cli.main(["list"]) == 0
+    listing = capsys.readouterr().out
+    for name in shipped_files():
+        assert f"  {name} " in listing
+    assert "fig3           sweep" in listing and "fig4           scenario" in listing
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["simulate", "fig2"])
+    assert exc.value.code == 2 and "--out" in capsys.readouterr().err
+
+
+def test_a_shipped_file_of_the_other_kind_is_named(tmp_path, capsys):
+    from mmbc_casadi import cli
+
+    assert cli.main(["simulate", "fig3", "--out", str(tmp_path / "o")]) == 2
+    assert "mmbc sweep fig3" in capsys.readouterr().err
+    assert cli.main(["sweep", "fig2", "--out", str(tmp_path / "o")]) == 2
+    assert "mmbc simulate fig2" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

@@ -547,6 +547,29 @@ def _model_relative_to(raw: Mapping[str, Any], source: str | Path) -> Mapping[st
 
 ScenarioSource = str | Path | Mapping[str, Any] | Scenario | None  # what parse_scenario reads
 
+SHIPPED_PACKAGE = "mmbc_casadi.config.scenarios"
+"""Where the shipped scenario and sweep files live (installed with the package)."""
+
+
+def shipped_files() -> dict[str, Path]:
+    """The shipped scenario and sweep files by name: ``{"fig2": .../fig2.toml, ...}``, sorted by name."""
+    from importlib import resources
+
+    folder = Path(str(resources.files(SHIPPED_PACKAGE)))
+    return {p.stem: p for p in sorted(folder.glob("*.toml"))}
+
+
+def resolve_source(source: str | Path) -> Path:
+    """A file path as given, or a shipped file's path for a bare name such as ``"fig4"`` (or ``"fig4.toml"``).
+
+    A file that exists at ``source`` always wins; otherwise a name without a folder that matches a shipped
+    file (:func:`shipped_files`) gives that file, so shipped studies can be named from any folder.
+    """
+    path = Path(source)
+    if path.exists() or path.parent != Path():
+        return path
+    return shipped_files().get(path.name.removesuffix(".toml"), path)
+
 
 def parse_scenario(source: ScenarioSource = None, overrides: Mapping[str, Any] | None = None,
                    **tables: Mapping[str, Any]) -> Scenario:
@@ -555,7 +578,8 @@ def parse_scenario(source: ScenarioSource = None, overrides: Mapping[str, Any] |
     Parameters
     ----------
     source : str, Path, Mapping, Scenario or None
-        A scenario file, its data, or None for every default.
+        A scenario file, the name of a shipped one (``"fig4"``, see :func:`shipped_files`), its data,
+        or None for every default.
     overrides : Mapping, optional
         Fields by dotted name, applied last: ``{"payload.mass_kg": 3.0}``.
     **tables : Mapping
@@ -573,6 +597,7 @@ def parse_scenario(source: ScenarioSource = None, overrides: Mapping[str, Any] |
     elif isinstance(source, Mapping):
         raw = source
     else:
+        source = resolve_source(source)
         raw = _model_relative_to(read_toml(source), source)
     resolved = merge(defaults(), raw)
     if tables:

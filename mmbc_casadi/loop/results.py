@@ -142,31 +142,125 @@ class Result:
                           "j_min_kg_m2": self.gains.j_min.tolist()},
                 "controllers": {name: run.metrics(events) for name, run in self.runs.items()}}
 
+    def desired(self) -> tuple[np.ndarray, np.ndarray]:
+        """The desired position and velocity at every sample: the scenario's trajectory, as the loop tracked it.
+
+        Returns
+        -------
+        q_des : ndarray, shape (samples, n)
+            Desired joint positions (rad).
+        qd_des : ndarray, shape (samples, n)
+            Desired joint velocities (rad/s).
+        """
+        from mmbc_casadi.sim.trajectory import Trajectory
+
+        tr = self.scenario.trajectory
+        q, qd, _ = Trajectory(np.radians(tr.start_deg), np.radians(tr.end_deg), tr.duration_s,
+                              tr.profile).table(next(iter(self.runs.values())).t)
+        return q, qd
+
+    def columns(self) -> dict[str, dict[str, np.ndarray]]:
+        """Every run's time series by column name, the columns of ``timeseries.csv`` (degrees, N m, kg, m).
+
+        Returns
+        -------
+        dict of str to dict of str to ndarray
+            controller -> column -> array of shape (samples,): ``t_s``, ``q<i>_deg``, ``q_des<i>_deg``,
+            ``qdot_des<i>_deg_s``, ``e<i>_deg`` (e = q_des − q), ``tau<i>_nm``, ``payload_true_kg``,
+            ``payload_estimate_kg``, and where the controller has them ``offset_estimate_m`` and
+            ``p1``..``pK`` (its hypothesis probabilities, in the bank's order).
+        """
+        q_des, qd_des = self.desired()
+        out: dict[str, dict[str, np.ndarray]] = {}
+        for name, run in self.runs.items():
+            n = run.q.shape[1]
+            cols: dict[str, np.ndarray] = {"t_s": run.t}
+            cols.update({f"q{i + 1}_deg": np.degrees(run.q[:, i]) for i in range(n)})
+            cols.update({f"q_des{i + 1}_deg": np.degrees(q_des[:, i]) for i in range(n)})
+            cols.update({f"qdot_des{i + 1}_deg_s": np.degrees(qd_des[:, i]) for i in range(n)})
+            cols.update({f"e{i + 1}_deg": np.degrees(run.error[:, i]) for i in range(n)})
+            cols.update({f"tau{i + 1}_nm": run.tau[:, i] for i in range(n)})
+            cols["payload_true_kg"] = np.asarray(run.payload_true, dtype=float)
+            cols["payload_estimate_kg"] = run.payload_estimate
+            if run.offset_estimate is not None:
+                cols["offset_estimate_m"] = run.offset_estimate
+            if run.probabilities is not None:
+                cols.update({f"p{j + 1}": run.probabilities[:, j] for j in range(run.probabilities.shape[1])})
+            out[name] = cols
+        return out
+
     def timeseries_csv(self) -> str:
-        """Every run's time series as CSV text.
+        """Every run's time series as CSV text, one row per controller and sample.
 
         Returns
         -------
         str
-            One row per controller and sample: time (s), positions and errors (deg), torques (N m),
-            true and estimated payload (kg), the hypothesis probabilities where there are some.
+            The columns of :meth:`columns` after ``t_s, controller``; a column a controller does not have
+            (another's probabilities, the offset) is empty in its rows.  Every number is written with
+            full precision (``repr``: it reads back to the same float), floats always with a decimal point.
         """
-        n = next(iter(self.runs.values())).q.shape[1]
-        k = max((r.probabilities.shape[1] for r in self.runs.values() if r.probabilities is not None), default=0)
-        header = (["t_s", "controller"] + [f"q{i + 1}_deg" for i in range(n)] + [f"e{i + 1}_deg" for i in range(n)]
-                  + [f"tau{i + 1}_nm" for i in range(n)] + ["payload_true_kg", "payload_estimate_kg"]
-                  + [f"p{j + 1}" for j in range(k)])
+        cols = self.columns()
+        header: list[str] = []
+        for c in cols.values():
+            header += [k for k in c if k not in header]
+        extra = [k for k in header if k == "offset_estimate_m" or (k[0] == "p" and k[1:].isdigit())]
+        header = [k for k in header if k not in extra]
+        extra.sort(key=lambda k: (k != "offset_estimate_m", int(k[1:]) if k[1:].isdigit() else 0))
+        header = [header[0], "controller", *header[1:], *extra]
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(header)
-        for name, run in self.runs.items():
-            qd, ed = np.degrees(run.q), np.degrees(run.error)
-            for i in range(len(run.t)):
-                probs = [f"{p:.6g}" for p in run.probabilities[i]] if run.probabilities is not None else [""] * k
-                w.writerow([f"{run.t[i]:.6f}", name, *(f"{v:.9g}" for v in qd[i]), *(f"{v:.9g}" for v in ed[i]),
-                            *(f"{v:.9g}" for v in run.tau[i]), f"{run.payload_true[i]:.6g}",
-                            f"{run.payload_estimate[i]:.9g}", *probs])
+        for name, c in cols.items():
+            table = [c.get(k) for k in header]
+            for i in range(len(c["t_s"])):
+                w.writerow([name if k == "controller" else "" if col is None else repr(float(col[i]))
+                            for k, col in zip(header, table)])
         return buf.getvalue()
+
+    def to_pandas(self) -> Any:
+        """Every run's time series as one tidy :class:`pandas.DataFrame` (``pip install 'mmbc-casadi[pandas]'``).
+
+        Returns
+        -------
+        pandas.DataFrame
+            One row per controller and sample: a ``controller`` column (categorical, the scenario's order)
+            and the columns of :meth:`columns` (NaN where a controller has no such column).
+
+        Raises
+        ------
+        ImportError
+            When pandas is not installed, naming the extra to install.
+        """
+        try:
+            import pandas as pd
+        except ImportError:
+            raise ImportError("Result.to_pandas needs pandas: pip install 'mmbc-casadi[pandas]'") from None
+        frames = [pd.DataFrame({"controller": name, **c}) for name, c in self.columns().items()]
+        df = pd.concat(frames, ignore_index=True)
+        df["controller"] = pd.Categorical(df["controller"], categories=list(self.runs))
+        return df
+
+    def plot(self, path: str | Path | None = None) -> Any:
+        """A figure of every controller of the run: errors, torques, payload estimates, probabilities.
+
+        Parameters
+        ----------
+        path : str or Path, optional
+            Also write the figure here (PNG, SVG or PDF, from the suffix).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            Rows: each joint's tracking error (deg) and torque (N m); every controller's payload
+            estimate over the true payload (kg); the hypothesis probabilities of every controller
+            that has them.  One colour and line style per controller, as in every figure of the package.
+        """
+        from mmbc_casadi.loop.plotting import run_figure, save_figure
+
+        fig = run_figure(self)
+        if path is not None:
+            save_figure(fig, Path(path))
+        return fig
 
     def write(self, out: Path) -> list[Path]:
         """Write ``metrics.json`` and ``timeseries.csv`` into ``out``, each atomically.

@@ -1,0 +1,109 @@
+"""What a run gives back: timeseries.csv, Result.to_pandas, Result.plot, and the package's public names."""
+
+from __future__ import annotations
+
+import csv
+import io
+import sys
+
+import numpy as np
+import pytest
+
+import mmbc_casadi
+
+EVERY = ["mmbc", "mmbc-centroid", "slotine-li", "akf", "imm", "smbc", "smbc-informed"]
+
+
+@pytest.fixture(scope="module")
+def every(model):
+    """A figure-4 run (the drop at 0.6 s) of every built-in controller."""
+    return mmbc_casadi.simulate("fig4", model=model, controller__controllers=EVERY)
+
+
+def test_a_shipped_scenario_by_name_from_any_folder(model, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    a = mmbc_casadi.simulate("fig4", model=model, controller__controllers=["smbc"])
+    assert a.scenario.payload.events[0].time_s == 0.6 and a.scenario.controller.fixed_estimate_kg == 2.3
+    assert mmbc_casadi.parse_scenario("fig4.toml") == mmbc_casadi.parse_scenario("fig4")
+    (tmp_path / "fig4.toml").write_text("[payload]\nmass_kg = 1.0\n")  # a file of the user's wins
+    assert mmbc_casadi.parse_scenario("fig4.toml").payload.mass_kg == 1.0
+    assert set(mmbc_casadi.shipped_files()) >= {"fig2", "fig3", "fig4", "trajectories", "bank_size"}
+
+
+def test_timeseries_csv(every):
+    text = every.timeseries_csv()
+    rows = list(csv.DictReader(io.StringIO(text)))
+    n = len(every.runs["mmbc"].t)
+    assert len(rows) == len(EVERY) * n
+    head = next(csv.reader(io.StringIO(text)))
+    for col in ("q_des1_deg", "q_des3_deg", "qdot_des2_deg_s", "offset_estimate_m", "p30"):
+        assert col in head
+    mm = [r for r in rows if r["controller"] == "mmbc"]
+    assert [float(r["t_s"]) for r in mm] == every.runs["mmbc"].t.tolist()  # full precision, read back exactly
+    assert mm[1]["t_s"] == repr(1 / 142.0)
+    assert all("." in r["payload_true_kg"] or "e" in r["payload_true_kg"] for r in rows)  # "2.3", "0.0": floats
+    q_des, qd_des = every.desired()
+    assert [float(r["q_des2_deg"]) for r in mm] == np.degrees(q_des[:, 1]).tolist()
+    assert [float(r["qdot_des2_deg_s"]) for r in mm] == np.degrees(qd_des[:, 1]).tolist()
+    centroid = [r for r in rows if r["controller"] == "mmbc-centroid"]
+    run = every.runs["mmbc-centroid"]
+    assert [float(r["offset_estimate_m"]) for r in centroid] == run.offset_estimate.tolist()
+    assert [float(r["p30"]) for r in centroid] == run.probabilities[:, 29].tolist()
+    assert mm[0]["p4"] == "" and mm[0]["offset_estimate_m"] == "" and mm[0]["p3"] != ""
+    assert {r["p1"] for r in rows if r["controller"] in ("akf", "slotine-li", "smbc")} == {""}
+
+
+def test_to_pandas(every, monkeypatch):
+    pd = pytest.importorskip("pandas")
+    df = every.to_pandas()
+    assert isinstance(df, pd.DataFrame) and len(df) == len(EVERY) * len(every.runs["mmbc"].t)
+    assert list(df["controller"].cat.categories) == EVERY
+    assert df.loc[df.controller == "mmbc", "e2_deg"].to_numpy().tolist() == \
+        np.degrees(every.runs["mmbc"].error[:, 1]).tolist()
+    assert df.loc[df.controller == "akf", "p1"].isna().all()
+    monkeypatch.setitem(sys.modules, "pandas", None)
+    with pytest.raises(ImportError, match=r"mmbc-casadi\[pandas\]"):
+        every.to_pandas()
+
+
+def test_plot_has_every_controller(every, tmp_path):
+    import matplotlib.pyplot as plt
+
+    from mmbc_casadi.loop.plotting import STYLE, label
+
+    fig = every.plot(tmp_path / "run.png")
+    try:
+        assert (tmp_path / "run.png").stat().st_size > 10_000
+        titles = [ax.get_title() for ax in fig.axes]
+        assert sum("hypothesis probabilities" in t for t in titles) == 3  # mmbc, mmbc-centroid, imm
+        payload = next(ax for ax in fig.axes if ax.get_title().startswith("payload"))
+        texts = [t.get_text() for t in payload.get_legend().get_texts()]
+        assert any(t.startswith("true payload") for t in texts)
+        for name in EVERY:
+            if name != "smbc-informed":  # its â is the true payload, drawn as the band
+                assert f"â, {label(name, every.scenario)}" in texts
+        errors = fig.axes[0]
+        for line, name in zip(errors.get_lines(), EVERY):
+            assert line.get_color() == STYLE[name]["color"]
+    finally:
+        plt.close(fig)
+
+
+def test_one_style_per_controller():
+    from mmbc_casadi.loop import plotting
+    from mmbc_casadi.studies import figures
+
+    assert set(plotting.STYLE) >= set(EVERY)
+    assert figures.STYLE is plotting.STYLE
+    looks = [(s["color"], str(s["linestyle"])) for s in plotting.STYLE.values()]
+    assert len(set(looks)) == len(looks) and len({c for c, _ in looks}) == len(looks)
+
+
+def test_public_names():
+    for name in ("Result", "Run", "Scenario", "ValidationError", "SimulationError", "KernelError", "MMBCError",
+                 "Estimator", "Model", "simulate", "load_model", "parse_scenario", "load_scenario"):
+        assert name in mmbc_casadi.__all__ and getattr(mmbc_casadi, name) is not None
+    from mmbc_casadi.errors import ValidationError
+    from mmbc_casadi.loop.results import Result
+
+    assert mmbc_casadi.Result is Result and mmbc_casadi.ValidationError is ValidationError
