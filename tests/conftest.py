@@ -25,10 +25,15 @@ from mmbc_casadi.runtime import compiler, loader
 
 @pytest.fixture(scope="session", autouse=True)
 def session_cache() -> Iterator[Path]:
-    """The session's kernel cache folder, exported as ``MMBC_CACHE_DIR`` to every subprocess."""
+    """The session's kernel cache folder, exported as ``MMBC_CACHE_DIR`` to every subprocess.
+
+    ``MMBC_PREBUILT=0``: the tests exercise the cache, also in an install that carries a library built at
+    install time (``tests/runtime/test_installed.py`` tests that one).
+    """
     folder = compiler.cache_dir().absolute()
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("MMBC_CACHE_DIR", str(folder))
+        mp.setenv("MMBC_PREBUILT", "0")
         yield folder
 
 

@@ -1,18 +1,26 @@
 """Compile generated C into a shared library, cached by content hash.
 
-The cache folder is ``$MMBC_CACHE_DIR`` or ``~/.cache/mmbc_casadi``.  A library's file
-name carries the hash of its C source, compiler and flags, so a rebuilt library is never
-confused with an old one already loaded in this process.  Libraries are written to a
-temporary file and renamed into place, so processes compiling at once never see half a file.
+The cache folder is ``$MMBC_CACHE_DIR``, else ``$XDG_CACHE_HOME/mmbc_casadi``, else
+``~/.cache/mmbc_casadi``.  A library's file name carries the hash of its C source, compiler
+and flags, so a rebuilt library is never confused with an old one already loaded in this
+process.  Libraries are written to a temporary file and renamed into place, so processes
+compiling at once never see half a file.
+
+A non-editable install (``pip install .``) also compiles the built-in arm's library once, at
+:data:`INSTALLED_FLAGS`, into the package (``mmbc_casadi/_prebuilt``, by ``setup.py``):
+:func:`compile_library` returns that library, with no compile, whenever its recorded source
+hash is the source's and no ``MMBC_CFLAGS`` asks for other flags (``MMBC_PREBUILT=0`` ignores it).
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import shlex
 import shutil
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -20,8 +28,65 @@ DEFAULT_FLAGS = ("-O1", "-fPIC", "-shared")
 """-O1: the fastest to compile for kernels about as fast as -O3 (`mmbc bench startup` measures both)."""
 
 
+INSTALLED_FLAGS = ("-O2", "-fPIC", "-shared")
+"""Flags of the library ``pip install .`` builds into the package (compiled once, so the faster code)."""
+
+INSTALLED_FOLDER = "_prebuilt"
+"""The package folder (``mmbc_casadi/_prebuilt``) of the library built at install time."""
+
+
 def cache_dir() -> Path:
-    return Path(os.environ.get("MMBC_CACHE_DIR") or Path.home() / ".cache" / "mmbc_casadi")
+    """The kernel cache: ``$MMBC_CACHE_DIR``, else ``$XDG_CACHE_HOME/mmbc_casadi``, else ``~/.cache/mmbc_casadi``."""
+    if os.environ.get("MMBC_CACHE_DIR"):
+        return Path(os.environ["MMBC_CACHE_DIR"])
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg) if xdg and Path(xdg).is_absolute() else Path.home() / ".cache"  # XDG: relative ones are ignored
+    return base / "mmbc_casadi"
+
+
+def installed_library(source: bytes, stem: str, folder: Path | None = None) -> Path | None:
+    """The library built into the package at install time for ``source``, or None.
+
+    None when there is none (an editable install, a build without a compiler), when it was built
+    from other C (a changed parameter file, another arm), when it fails its checksum, when
+    ``MMBC_CFLAGS`` asks for other flags, or when ``MMBC_PREBUILT=0``.  ``folder``: where to look
+    (default: the installed package's ``_prebuilt``).
+    """
+    if os.environ.get("MMBC_CFLAGS") or os.environ.get("MMBC_PREBUILT", "1") == "0":
+        return None
+    folder = folder or Path(__file__).resolve().parent.parent / INSTALLED_FOLDER
+    library = folder / f"{stem}.so"
+    try:
+        stamp = json.loads(library.with_suffix(".json").read_text("utf-8"))
+    except (OSError, ValueError):
+        return None
+    if stamp.get("source_sha256") != hashlib.sha256(source).hexdigest() or not is_intact(library):
+        return None
+    return library
+
+
+def build_installed_library(source: Path, folder: Path) -> Path:
+    """Compile ``source`` at :data:`INSTALLED_FLAGS` into ``folder`` with its checksum and stamp (``setup.py``).
+
+    Raises
+    ------
+    CompileError
+        No compiler, or the compile failed.
+    """
+    cc = find_compiler()
+    if cc is None:
+        raise CompileError("no C compiler found")
+    folder.mkdir(parents=True, exist_ok=True)
+    library = folder / f"{source.stem}.so"
+    cmd = [*shlex.split(cc), *INSTALLED_FLAGS, str(source), "-o", str(library), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0 or not library.is_file():
+        raise CompileError(f"{' '.join(cmd[:3])} ... failed: {(proc.stderr or proc.stdout).strip()[-300:]}")
+    library.with_suffix(".sha256").write_text(_digest(library) + "\n")
+    stamp = {"source_sha256": hashlib.sha256(source.read_bytes()).hexdigest(), "compiler": cc,
+             "flags": list(INSTALLED_FLAGS)}
+    library.with_suffix(".json").write_text(json.dumps(stamp, indent=2) + "\n")
+    return library
 
 
 def find_compiler() -> str | None:
@@ -76,6 +141,9 @@ def compile_library(source: bytes, stem: str, cc: str, folder: Path) -> Path:
     The library and its checksum are built in a temporary folder that is renamed into
     place in one step; a process that loses the race uses the winner's library.
     """
+    installed = installed_library(source, stem)
+    if installed is not None:
+        return installed
     flags = compiler_flags()
     target = library_path(source, cc, flags, stem, folder)
     if is_intact(target):
@@ -87,6 +155,8 @@ def compile_library(source: bytes, stem: str, cc: str, folder: Path) -> Path:
         src.write_bytes(source)
         out = tmp / target.name
         cmd = [*shlex.split(cc), *flags, str(src), "-o", str(out), "-lm"]
+        print(f"compiling kernels (first use)… {stem} with {cc} {' '.join(flags)}, into {folder}",
+              file=sys.stderr, flush=True)
         try:
             proc = subprocess.run(cmd, capture_output=True, text=True)
         except OSError as exc:
