@@ -1,14 +1,14 @@
 /* Time every generated kernel from C, with no Python in the loop.
  *
  * Built by `mmbc bench kernels`: compiled together with the generated source and a
- * kernel_list.h of X(name) lines written from mmbc_casadi.kernels.KERNELS.
- * Prints one line per kernel: "<name> <nanoseconds per call>".
+ * kernel_list.h of X(symbol) lines written from mmbc_casadi.kernels.KERNELS (each symbol
+ * prefixed, mmbc_puma560_<kernel>).  Prints one line per kernel: "<symbol> <ns per call>".
  */
 #include <stdio.h>
 #include <stdlib.h>
 #include <time.h>
 
-#include "kernel_header.h"
+#include "mmbc_puma560.h"
 
 typedef int (*kernel_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
 typedef int (*work_fn)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);

@@ -5,9 +5,11 @@
  * velocity estimate, the bank with its probabilities and estimate, eq. 18, saturation
  * (actuate) and the PUMA-560 over the period (plant_step, RK4 x 10).  This file holds no
  * formula of the loop: only the trajectory, the gain design and the bookkeeping of the
- * logs.  Built and run by `mmbc bench` (and a test), which writes example_params.h from the
- * shipped parameter file and scenario.  Prints one JSON line; a non-finite likelihood stops
- * it with exit status 1 and an error line naming the time.
+ * logs.  Build and run it with `make -C codegen run` (committed files only: generated/
+ * holds the kernels and example_params.h, the constants python -m mmbc_casadi.codegen
+ * writes from the shipped parameter file and figure-2 scenario); `mmbc bench` and a test
+ * build it too.  Prints one JSON line; a non-finite likelihood stops it with exit status 1
+ * and an error line naming the time.  See codegen/README.md.
  */
 #include <math.h>
 #include <stdio.h>
@@ -15,13 +17,13 @@
 #include <string.h>
 #include <time.h>
 
-#include "kernel_header.h"
+#include "mmbc_puma560.h"
 #include "example_params.h"
 
 #define N N_DOF
 #define CAT(a, b) a##b
 #define XCAT(a, b) CAT(a, b)
-#define SAMPLE XCAT(sample_mmbc_k, BANK_K)
+#define SAMPLE XCAT(mmbc_puma560_sample_mmbc_k, BANK_K)
 #define SAMPLE_WORK XCAT(SAMPLE, _work)
 
 typedef int (*kernel_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
@@ -78,7 +80,7 @@ int main(void) {
   /* PD gains: critical damping at the smallest no-payload inertia along the path. */
   double kp[N], kv[N], jmin[N], zero = 0.0, mm[N * N];
   for (int j = 0; j < N; ++j) jmin[j] = INFINITY;
-  binding mass = bind(mass_matrix, mass_matrix_work);
+  binding mass = bind(mmbc_puma560_mass_matrix, mmbc_puma560_mass_matrix_work);
   for (int k = 0; k <= STEPS; ++k) {
     mass.arg[0] = qdes[k];
     mass.arg[1] = &zero;

@@ -17,1262 +17,1262 @@ extern "C" {
 #define casadi_int int
 #endif
 
-int mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mass_matrix_checkout(void);
-void mass_matrix_release(int mem);
-void mass_matrix_incref(void);
-void mass_matrix_decref(void);
-casadi_int mass_matrix_n_in(void);
-casadi_int mass_matrix_n_out(void);
-casadi_real mass_matrix_default_in(casadi_int i);
-const char* mass_matrix_name_in(casadi_int i);
-const char* mass_matrix_name_out(casadi_int i);
-const casadi_int* mass_matrix_sparsity_in(casadi_int i);
-const casadi_int* mass_matrix_sparsity_out(casadi_int i);
-int mass_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mass_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_mass_matrix_checkout(void);
+void mmbc_puma560_mass_matrix_release(int mem);
+void mmbc_puma560_mass_matrix_incref(void);
+void mmbc_puma560_mass_matrix_decref(void);
+casadi_int mmbc_puma560_mass_matrix_n_in(void);
+casadi_int mmbc_puma560_mass_matrix_n_out(void);
+casadi_real mmbc_puma560_mass_matrix_default_in(casadi_int i);
+const char* mmbc_puma560_mass_matrix_name_in(casadi_int i);
+const char* mmbc_puma560_mass_matrix_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_mass_matrix_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_mass_matrix_sparsity_out(casadi_int i);
+int mmbc_puma560_mass_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_mass_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define mass_matrix_SZ_ARG 2
 #define mass_matrix_SZ_RES 1
 #define mass_matrix_SZ_IW 0
 #define mass_matrix_SZ_W 0
-int coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int coriolis_checkout(void);
-void coriolis_release(int mem);
-void coriolis_incref(void);
-void coriolis_decref(void);
-casadi_int coriolis_n_in(void);
-casadi_int coriolis_n_out(void);
-casadi_real coriolis_default_in(casadi_int i);
-const char* coriolis_name_in(casadi_int i);
-const char* coriolis_name_out(casadi_int i);
-const casadi_int* coriolis_sparsity_in(casadi_int i);
-const casadi_int* coriolis_sparsity_out(casadi_int i);
-int coriolis_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int coriolis_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_coriolis_checkout(void);
+void mmbc_puma560_coriolis_release(int mem);
+void mmbc_puma560_coriolis_incref(void);
+void mmbc_puma560_coriolis_decref(void);
+casadi_int mmbc_puma560_coriolis_n_in(void);
+casadi_int mmbc_puma560_coriolis_n_out(void);
+casadi_real mmbc_puma560_coriolis_default_in(casadi_int i);
+const char* mmbc_puma560_coriolis_name_in(casadi_int i);
+const char* mmbc_puma560_coriolis_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_coriolis_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_coriolis_sparsity_out(casadi_int i);
+int mmbc_puma560_coriolis_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_coriolis_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define coriolis_SZ_ARG 3
 #define coriolis_SZ_RES 1
 #define coriolis_SZ_IW 0
 #define coriolis_SZ_W 0
-int coriolis_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int coriolis_matrix_checkout(void);
-void coriolis_matrix_release(int mem);
-void coriolis_matrix_incref(void);
-void coriolis_matrix_decref(void);
-casadi_int coriolis_matrix_n_in(void);
-casadi_int coriolis_matrix_n_out(void);
-casadi_real coriolis_matrix_default_in(casadi_int i);
-const char* coriolis_matrix_name_in(casadi_int i);
-const char* coriolis_matrix_name_out(casadi_int i);
-const casadi_int* coriolis_matrix_sparsity_in(casadi_int i);
-const casadi_int* coriolis_matrix_sparsity_out(casadi_int i);
-int coriolis_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int coriolis_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_coriolis_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_coriolis_matrix_checkout(void);
+void mmbc_puma560_coriolis_matrix_release(int mem);
+void mmbc_puma560_coriolis_matrix_incref(void);
+void mmbc_puma560_coriolis_matrix_decref(void);
+casadi_int mmbc_puma560_coriolis_matrix_n_in(void);
+casadi_int mmbc_puma560_coriolis_matrix_n_out(void);
+casadi_real mmbc_puma560_coriolis_matrix_default_in(casadi_int i);
+const char* mmbc_puma560_coriolis_matrix_name_in(casadi_int i);
+const char* mmbc_puma560_coriolis_matrix_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_coriolis_matrix_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_coriolis_matrix_sparsity_out(casadi_int i);
+int mmbc_puma560_coriolis_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_coriolis_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define coriolis_matrix_SZ_ARG 3
 #define coriolis_matrix_SZ_RES 1
 #define coriolis_matrix_SZ_IW 0
 #define coriolis_matrix_SZ_W 0
-int gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int gravity_checkout(void);
-void gravity_release(int mem);
-void gravity_incref(void);
-void gravity_decref(void);
-casadi_int gravity_n_in(void);
-casadi_int gravity_n_out(void);
-casadi_real gravity_default_in(casadi_int i);
-const char* gravity_name_in(casadi_int i);
-const char* gravity_name_out(casadi_int i);
-const casadi_int* gravity_sparsity_in(casadi_int i);
-const casadi_int* gravity_sparsity_out(casadi_int i);
-int gravity_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int gravity_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_gravity(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_gravity_checkout(void);
+void mmbc_puma560_gravity_release(int mem);
+void mmbc_puma560_gravity_incref(void);
+void mmbc_puma560_gravity_decref(void);
+casadi_int mmbc_puma560_gravity_n_in(void);
+casadi_int mmbc_puma560_gravity_n_out(void);
+casadi_real mmbc_puma560_gravity_default_in(casadi_int i);
+const char* mmbc_puma560_gravity_name_in(casadi_int i);
+const char* mmbc_puma560_gravity_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_gravity_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_gravity_sparsity_out(casadi_int i);
+int mmbc_puma560_gravity_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_gravity_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define gravity_SZ_ARG 2
 #define gravity_SZ_RES 1
 #define gravity_SZ_IW 0
 #define gravity_SZ_W 0
-int friction(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int friction_checkout(void);
-void friction_release(int mem);
-void friction_incref(void);
-void friction_decref(void);
-casadi_int friction_n_in(void);
-casadi_int friction_n_out(void);
-casadi_real friction_default_in(casadi_int i);
-const char* friction_name_in(casadi_int i);
-const char* friction_name_out(casadi_int i);
-const casadi_int* friction_sparsity_in(casadi_int i);
-const casadi_int* friction_sparsity_out(casadi_int i);
-int friction_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int friction_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_friction(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_friction_checkout(void);
+void mmbc_puma560_friction_release(int mem);
+void mmbc_puma560_friction_incref(void);
+void mmbc_puma560_friction_decref(void);
+casadi_int mmbc_puma560_friction_n_in(void);
+casadi_int mmbc_puma560_friction_n_out(void);
+casadi_real mmbc_puma560_friction_default_in(casadi_int i);
+const char* mmbc_puma560_friction_name_in(casadi_int i);
+const char* mmbc_puma560_friction_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_friction_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_friction_sparsity_out(casadi_int i);
+int mmbc_puma560_friction_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_friction_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define friction_SZ_ARG 2
 #define friction_SZ_RES 1
 #define friction_SZ_IW 0
 #define friction_SZ_W 0
-int payload_split(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int payload_split_checkout(void);
-void payload_split_release(int mem);
-void payload_split_incref(void);
-void payload_split_decref(void);
-casadi_int payload_split_n_in(void);
-casadi_int payload_split_n_out(void);
-casadi_real payload_split_default_in(casadi_int i);
-const char* payload_split_name_in(casadi_int i);
-const char* payload_split_name_out(casadi_int i);
-const casadi_int* payload_split_sparsity_in(casadi_int i);
-const casadi_int* payload_split_sparsity_out(casadi_int i);
-int payload_split_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int payload_split_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_payload_split(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_payload_split_checkout(void);
+void mmbc_puma560_payload_split_release(int mem);
+void mmbc_puma560_payload_split_incref(void);
+void mmbc_puma560_payload_split_decref(void);
+casadi_int mmbc_puma560_payload_split_n_in(void);
+casadi_int mmbc_puma560_payload_split_n_out(void);
+casadi_real mmbc_puma560_payload_split_default_in(casadi_int i);
+const char* mmbc_puma560_payload_split_name_in(casadi_int i);
+const char* mmbc_puma560_payload_split_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_payload_split_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_payload_split_sparsity_out(casadi_int i);
+int mmbc_puma560_payload_split_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_payload_split_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define payload_split_SZ_ARG 3
 #define payload_split_SZ_RES 4
 #define payload_split_SZ_IW 0
 #define payload_split_SZ_W 0
-int payload_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int payload_regressor_checkout(void);
-void payload_regressor_release(int mem);
-void payload_regressor_incref(void);
-void payload_regressor_decref(void);
-casadi_int payload_regressor_n_in(void);
-casadi_int payload_regressor_n_out(void);
-casadi_real payload_regressor_default_in(casadi_int i);
-const char* payload_regressor_name_in(casadi_int i);
-const char* payload_regressor_name_out(casadi_int i);
-const casadi_int* payload_regressor_sparsity_in(casadi_int i);
-const casadi_int* payload_regressor_sparsity_out(casadi_int i);
-int payload_regressor_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int payload_regressor_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_payload_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_payload_regressor_checkout(void);
+void mmbc_puma560_payload_regressor_release(int mem);
+void mmbc_puma560_payload_regressor_incref(void);
+void mmbc_puma560_payload_regressor_decref(void);
+casadi_int mmbc_puma560_payload_regressor_n_in(void);
+casadi_int mmbc_puma560_payload_regressor_n_out(void);
+casadi_real mmbc_puma560_payload_regressor_default_in(casadi_int i);
+const char* mmbc_puma560_payload_regressor_name_in(casadi_int i);
+const char* mmbc_puma560_payload_regressor_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_payload_regressor_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_payload_regressor_sparsity_out(casadi_int i);
+int mmbc_puma560_payload_regressor_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_payload_regressor_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define payload_regressor_SZ_ARG 3
 #define payload_regressor_SZ_RES 1
 #define payload_regressor_SZ_IW 0
 #define payload_regressor_SZ_W 0
-int inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int inverse_dynamics_checkout(void);
-void inverse_dynamics_release(int mem);
-void inverse_dynamics_incref(void);
-void inverse_dynamics_decref(void);
-casadi_int inverse_dynamics_n_in(void);
-casadi_int inverse_dynamics_n_out(void);
-casadi_real inverse_dynamics_default_in(casadi_int i);
-const char* inverse_dynamics_name_in(casadi_int i);
-const char* inverse_dynamics_name_out(casadi_int i);
-const casadi_int* inverse_dynamics_sparsity_in(casadi_int i);
-const casadi_int* inverse_dynamics_sparsity_out(casadi_int i);
-int inverse_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int inverse_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_inverse_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_inverse_dynamics_checkout(void);
+void mmbc_puma560_inverse_dynamics_release(int mem);
+void mmbc_puma560_inverse_dynamics_incref(void);
+void mmbc_puma560_inverse_dynamics_decref(void);
+casadi_int mmbc_puma560_inverse_dynamics_n_in(void);
+casadi_int mmbc_puma560_inverse_dynamics_n_out(void);
+casadi_real mmbc_puma560_inverse_dynamics_default_in(casadi_int i);
+const char* mmbc_puma560_inverse_dynamics_name_in(casadi_int i);
+const char* mmbc_puma560_inverse_dynamics_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_inverse_dynamics_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_inverse_dynamics_sparsity_out(casadi_int i);
+int mmbc_puma560_inverse_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_inverse_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define inverse_dynamics_SZ_ARG 5
 #define inverse_dynamics_SZ_RES 1
 #define inverse_dynamics_SZ_IW 0
 #define inverse_dynamics_SZ_W 0
-int forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int forward_dynamics_checkout(void);
-void forward_dynamics_release(int mem);
-void forward_dynamics_incref(void);
-void forward_dynamics_decref(void);
-casadi_int forward_dynamics_n_in(void);
-casadi_int forward_dynamics_n_out(void);
-casadi_real forward_dynamics_default_in(casadi_int i);
-const char* forward_dynamics_name_in(casadi_int i);
-const char* forward_dynamics_name_out(casadi_int i);
-const casadi_int* forward_dynamics_sparsity_in(casadi_int i);
-const casadi_int* forward_dynamics_sparsity_out(casadi_int i);
-int forward_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_forward_dynamics_checkout(void);
+void mmbc_puma560_forward_dynamics_release(int mem);
+void mmbc_puma560_forward_dynamics_incref(void);
+void mmbc_puma560_forward_dynamics_decref(void);
+casadi_int mmbc_puma560_forward_dynamics_n_in(void);
+casadi_int mmbc_puma560_forward_dynamics_n_out(void);
+casadi_real mmbc_puma560_forward_dynamics_default_in(casadi_int i);
+const char* mmbc_puma560_forward_dynamics_name_in(casadi_int i);
+const char* mmbc_puma560_forward_dynamics_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_forward_dynamics_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_forward_dynamics_sparsity_out(casadi_int i);
+int mmbc_puma560_forward_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define forward_dynamics_SZ_ARG 5
 #define forward_dynamics_SZ_RES 1
 #define forward_dynamics_SZ_IW 0
 #define forward_dynamics_SZ_W 0
-int perturbation_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int perturbation_jacobian_checkout(void);
-void perturbation_jacobian_release(int mem);
-void perturbation_jacobian_incref(void);
-void perturbation_jacobian_decref(void);
-casadi_int perturbation_jacobian_n_in(void);
-casadi_int perturbation_jacobian_n_out(void);
-casadi_real perturbation_jacobian_default_in(casadi_int i);
-const char* perturbation_jacobian_name_in(casadi_int i);
-const char* perturbation_jacobian_name_out(casadi_int i);
-const casadi_int* perturbation_jacobian_sparsity_in(casadi_int i);
-const casadi_int* perturbation_jacobian_sparsity_out(casadi_int i);
-int perturbation_jacobian_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int perturbation_jacobian_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_perturbation_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_perturbation_jacobian_checkout(void);
+void mmbc_puma560_perturbation_jacobian_release(int mem);
+void mmbc_puma560_perturbation_jacobian_incref(void);
+void mmbc_puma560_perturbation_jacobian_decref(void);
+casadi_int mmbc_puma560_perturbation_jacobian_n_in(void);
+casadi_int mmbc_puma560_perturbation_jacobian_n_out(void);
+casadi_real mmbc_puma560_perturbation_jacobian_default_in(casadi_int i);
+const char* mmbc_puma560_perturbation_jacobian_name_in(casadi_int i);
+const char* mmbc_puma560_perturbation_jacobian_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_perturbation_jacobian_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_perturbation_jacobian_sparsity_out(casadi_int i);
+int mmbc_puma560_perturbation_jacobian_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_perturbation_jacobian_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define perturbation_jacobian_SZ_ARG 5
 #define perturbation_jacobian_SZ_RES 1
 #define perturbation_jacobian_SZ_IW 0
 #define perturbation_jacobian_SZ_W 0
-int noise_input(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int noise_input_checkout(void);
-void noise_input_release(int mem);
-void noise_input_incref(void);
-void noise_input_decref(void);
-casadi_int noise_input_n_in(void);
-casadi_int noise_input_n_out(void);
-casadi_real noise_input_default_in(casadi_int i);
-const char* noise_input_name_in(casadi_int i);
-const char* noise_input_name_out(casadi_int i);
-const casadi_int* noise_input_sparsity_in(casadi_int i);
-const casadi_int* noise_input_sparsity_out(casadi_int i);
-int noise_input_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int noise_input_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_noise_input(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_noise_input_checkout(void);
+void mmbc_puma560_noise_input_release(int mem);
+void mmbc_puma560_noise_input_incref(void);
+void mmbc_puma560_noise_input_decref(void);
+casadi_int mmbc_puma560_noise_input_n_in(void);
+casadi_int mmbc_puma560_noise_input_n_out(void);
+casadi_real mmbc_puma560_noise_input_default_in(casadi_int i);
+const char* mmbc_puma560_noise_input_name_in(casadi_int i);
+const char* mmbc_puma560_noise_input_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_noise_input_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_noise_input_sparsity_out(casadi_int i);
+int mmbc_puma560_noise_input_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_noise_input_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define noise_input_SZ_ARG 2
 #define noise_input_SZ_RES 1
 #define noise_input_SZ_IW 0
 #define noise_input_SZ_W 0
-int closed_loop_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int closed_loop_matrix_checkout(void);
-void closed_loop_matrix_release(int mem);
-void closed_loop_matrix_incref(void);
-void closed_loop_matrix_decref(void);
-casadi_int closed_loop_matrix_n_in(void);
-casadi_int closed_loop_matrix_n_out(void);
-casadi_real closed_loop_matrix_default_in(casadi_int i);
-const char* closed_loop_matrix_name_in(casadi_int i);
-const char* closed_loop_matrix_name_out(casadi_int i);
-const casadi_int* closed_loop_matrix_sparsity_in(casadi_int i);
-const casadi_int* closed_loop_matrix_sparsity_out(casadi_int i);
-int closed_loop_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int closed_loop_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_closed_loop_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_closed_loop_matrix_checkout(void);
+void mmbc_puma560_closed_loop_matrix_release(int mem);
+void mmbc_puma560_closed_loop_matrix_incref(void);
+void mmbc_puma560_closed_loop_matrix_decref(void);
+casadi_int mmbc_puma560_closed_loop_matrix_n_in(void);
+casadi_int mmbc_puma560_closed_loop_matrix_n_out(void);
+casadi_real mmbc_puma560_closed_loop_matrix_default_in(casadi_int i);
+const char* mmbc_puma560_closed_loop_matrix_name_in(casadi_int i);
+const char* mmbc_puma560_closed_loop_matrix_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_closed_loop_matrix_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_closed_loop_matrix_sparsity_out(casadi_int i);
+int mmbc_puma560_closed_loop_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_closed_loop_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define closed_loop_matrix_SZ_ARG 7
 #define closed_loop_matrix_SZ_RES 1
 #define closed_loop_matrix_SZ_IW 0
 #define closed_loop_matrix_SZ_W 0
-int transition(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int transition_checkout(void);
-void transition_release(int mem);
-void transition_incref(void);
-void transition_decref(void);
-casadi_int transition_n_in(void);
-casadi_int transition_n_out(void);
-casadi_real transition_default_in(casadi_int i);
-const char* transition_name_in(casadi_int i);
-const char* transition_name_out(casadi_int i);
-const casadi_int* transition_sparsity_in(casadi_int i);
-const casadi_int* transition_sparsity_out(casadi_int i);
-int transition_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int transition_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_transition(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_transition_checkout(void);
+void mmbc_puma560_transition_release(int mem);
+void mmbc_puma560_transition_incref(void);
+void mmbc_puma560_transition_decref(void);
+casadi_int mmbc_puma560_transition_n_in(void);
+casadi_int mmbc_puma560_transition_n_out(void);
+casadi_real mmbc_puma560_transition_default_in(casadi_int i);
+const char* mmbc_puma560_transition_name_in(casadi_int i);
+const char* mmbc_puma560_transition_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_transition_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_transition_sparsity_out(casadi_int i);
+int mmbc_puma560_transition_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_transition_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define transition_SZ_ARG 9
 #define transition_SZ_RES 3
 #define transition_SZ_IW 0
 #define transition_SZ_W 0
-int filter_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int filter_step_checkout(void);
-void filter_step_release(int mem);
-void filter_step_incref(void);
-void filter_step_decref(void);
-casadi_int filter_step_n_in(void);
-casadi_int filter_step_n_out(void);
-casadi_real filter_step_default_in(casadi_int i);
-const char* filter_step_name_in(casadi_int i);
-const char* filter_step_name_out(casadi_int i);
-const casadi_int* filter_step_sparsity_in(casadi_int i);
-const casadi_int* filter_step_sparsity_out(casadi_int i);
-int filter_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_filter_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_filter_step_checkout(void);
+void mmbc_puma560_filter_step_release(int mem);
+void mmbc_puma560_filter_step_incref(void);
+void mmbc_puma560_filter_step_decref(void);
+casadi_int mmbc_puma560_filter_step_n_in(void);
+casadi_int mmbc_puma560_filter_step_n_out(void);
+casadi_real mmbc_puma560_filter_step_default_in(casadi_int i);
+const char* mmbc_puma560_filter_step_name_in(casadi_int i);
+const char* mmbc_puma560_filter_step_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_filter_step_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_filter_step_sparsity_out(casadi_int i);
+int mmbc_puma560_filter_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define filter_step_SZ_ARG 15
 #define filter_step_SZ_RES 8
 #define filter_step_SZ_IW 0
 #define filter_step_SZ_W 0
-int augmented_filter_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int augmented_filter_step_checkout(void);
-void augmented_filter_step_release(int mem);
-void augmented_filter_step_incref(void);
-void augmented_filter_step_decref(void);
-casadi_int augmented_filter_step_n_in(void);
-casadi_int augmented_filter_step_n_out(void);
-casadi_real augmented_filter_step_default_in(casadi_int i);
-const char* augmented_filter_step_name_in(casadi_int i);
-const char* augmented_filter_step_name_out(casadi_int i);
-const casadi_int* augmented_filter_step_sparsity_in(casadi_int i);
-const casadi_int* augmented_filter_step_sparsity_out(casadi_int i);
-int augmented_filter_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int augmented_filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_augmented_filter_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_augmented_filter_step_checkout(void);
+void mmbc_puma560_augmented_filter_step_release(int mem);
+void mmbc_puma560_augmented_filter_step_incref(void);
+void mmbc_puma560_augmented_filter_step_decref(void);
+casadi_int mmbc_puma560_augmented_filter_step_n_in(void);
+casadi_int mmbc_puma560_augmented_filter_step_n_out(void);
+casadi_real mmbc_puma560_augmented_filter_step_default_in(casadi_int i);
+const char* mmbc_puma560_augmented_filter_step_name_in(casadi_int i);
+const char* mmbc_puma560_augmented_filter_step_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_augmented_filter_step_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_augmented_filter_step_sparsity_out(casadi_int i);
+int mmbc_puma560_augmented_filter_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_augmented_filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define augmented_filter_step_SZ_ARG 15
 #define augmented_filter_step_SZ_RES 2
 #define augmented_filter_step_SZ_IW 0
 #define augmented_filter_step_SZ_W 0
-int control_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int control_law_checkout(void);
-void control_law_release(int mem);
-void control_law_incref(void);
-void control_law_decref(void);
-casadi_int control_law_n_in(void);
-casadi_int control_law_n_out(void);
-casadi_real control_law_default_in(casadi_int i);
-const char* control_law_name_in(casadi_int i);
-const char* control_law_name_out(casadi_int i);
-const casadi_int* control_law_sparsity_in(casadi_int i);
-const casadi_int* control_law_sparsity_out(casadi_int i);
-int control_law_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int control_law_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_control_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_control_law_checkout(void);
+void mmbc_puma560_control_law_release(int mem);
+void mmbc_puma560_control_law_incref(void);
+void mmbc_puma560_control_law_decref(void);
+casadi_int mmbc_puma560_control_law_n_in(void);
+casadi_int mmbc_puma560_control_law_n_out(void);
+casadi_real mmbc_puma560_control_law_default_in(casadi_int i);
+const char* mmbc_puma560_control_law_name_in(casadi_int i);
+const char* mmbc_puma560_control_law_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_control_law_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_control_law_sparsity_out(casadi_int i);
+int mmbc_puma560_control_law_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_control_law_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define control_law_SZ_ARG 9
 #define control_law_SZ_RES 1
 #define control_law_SZ_IW 0
 #define control_law_SZ_W 0
-int rk4_substep(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int rk4_substep_checkout(void);
-void rk4_substep_release(int mem);
-void rk4_substep_incref(void);
-void rk4_substep_decref(void);
-casadi_int rk4_substep_n_in(void);
-casadi_int rk4_substep_n_out(void);
-casadi_real rk4_substep_default_in(casadi_int i);
-const char* rk4_substep_name_in(casadi_int i);
-const char* rk4_substep_name_out(casadi_int i);
-const casadi_int* rk4_substep_sparsity_in(casadi_int i);
-const casadi_int* rk4_substep_sparsity_out(casadi_int i);
-int rk4_substep_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int rk4_substep_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_rk4_substep(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_rk4_substep_checkout(void);
+void mmbc_puma560_rk4_substep_release(int mem);
+void mmbc_puma560_rk4_substep_incref(void);
+void mmbc_puma560_rk4_substep_decref(void);
+casadi_int mmbc_puma560_rk4_substep_n_in(void);
+casadi_int mmbc_puma560_rk4_substep_n_out(void);
+casadi_real mmbc_puma560_rk4_substep_default_in(casadi_int i);
+const char* mmbc_puma560_rk4_substep_name_in(casadi_int i);
+const char* mmbc_puma560_rk4_substep_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_rk4_substep_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_rk4_substep_sparsity_out(casadi_int i);
+int mmbc_puma560_rk4_substep_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_rk4_substep_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define rk4_substep_SZ_ARG 5
 #define rk4_substep_SZ_RES 1
 #define rk4_substep_SZ_IW 0
 #define rk4_substep_SZ_W 0
-int plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int plant_step_checkout(void);
-void plant_step_release(int mem);
-void plant_step_incref(void);
-void plant_step_decref(void);
-casadi_int plant_step_n_in(void);
-casadi_int plant_step_n_out(void);
-casadi_real plant_step_default_in(casadi_int i);
-const char* plant_step_name_in(casadi_int i);
-const char* plant_step_name_out(casadi_int i);
-const casadi_int* plant_step_sparsity_in(casadi_int i);
-const casadi_int* plant_step_sparsity_out(casadi_int i);
-int plant_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_plant_step_checkout(void);
+void mmbc_puma560_plant_step_release(int mem);
+void mmbc_puma560_plant_step_incref(void);
+void mmbc_puma560_plant_step_decref(void);
+casadi_int mmbc_puma560_plant_step_n_in(void);
+casadi_int mmbc_puma560_plant_step_n_out(void);
+casadi_real mmbc_puma560_plant_step_default_in(casadi_int i);
+const char* mmbc_puma560_plant_step_name_in(casadi_int i);
+const char* mmbc_puma560_plant_step_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_plant_step_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_plant_step_sparsity_out(casadi_int i);
+int mmbc_puma560_plant_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define plant_step_SZ_ARG 10
 #define plant_step_SZ_RES 2
 #define plant_step_SZ_IW 0
 #define plant_step_SZ_W 131
-int payload_position(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int payload_position_checkout(void);
-void payload_position_release(int mem);
-void payload_position_incref(void);
-void payload_position_decref(void);
-casadi_int payload_position_n_in(void);
-casadi_int payload_position_n_out(void);
-casadi_real payload_position_default_in(casadi_int i);
-const char* payload_position_name_in(casadi_int i);
-const char* payload_position_name_out(casadi_int i);
-const casadi_int* payload_position_sparsity_in(casadi_int i);
-const casadi_int* payload_position_sparsity_out(casadi_int i);
-int payload_position_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int payload_position_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_payload_position(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_payload_position_checkout(void);
+void mmbc_puma560_payload_position_release(int mem);
+void mmbc_puma560_payload_position_incref(void);
+void mmbc_puma560_payload_position_decref(void);
+casadi_int mmbc_puma560_payload_position_n_in(void);
+casadi_int mmbc_puma560_payload_position_n_out(void);
+casadi_real mmbc_puma560_payload_position_default_in(casadi_int i);
+const char* mmbc_puma560_payload_position_name_in(casadi_int i);
+const char* mmbc_puma560_payload_position_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_payload_position_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_payload_position_sparsity_out(casadi_int i);
+int mmbc_puma560_payload_position_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_payload_position_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define payload_position_SZ_ARG 1
 #define payload_position_SZ_RES 1
 #define payload_position_SZ_IW 0
 #define payload_position_SZ_W 0
-int payload_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int payload_torque_checkout(void);
-void payload_torque_release(int mem);
-void payload_torque_incref(void);
-void payload_torque_decref(void);
-casadi_int payload_torque_n_in(void);
-casadi_int payload_torque_n_out(void);
-casadi_real payload_torque_default_in(casadi_int i);
-const char* payload_torque_name_in(casadi_int i);
-const char* payload_torque_name_out(casadi_int i);
-const casadi_int* payload_torque_sparsity_in(casadi_int i);
-const casadi_int* payload_torque_sparsity_out(casadi_int i);
-int payload_torque_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int payload_torque_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_payload_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_payload_torque_checkout(void);
+void mmbc_puma560_payload_torque_release(int mem);
+void mmbc_puma560_payload_torque_incref(void);
+void mmbc_puma560_payload_torque_decref(void);
+casadi_int mmbc_puma560_payload_torque_n_in(void);
+casadi_int mmbc_puma560_payload_torque_n_out(void);
+casadi_real mmbc_puma560_payload_torque_default_in(casadi_int i);
+const char* mmbc_puma560_payload_torque_name_in(casadi_int i);
+const char* mmbc_puma560_payload_torque_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_payload_torque_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_payload_torque_sparsity_out(casadi_int i);
+int mmbc_puma560_payload_torque_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_payload_torque_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define payload_torque_SZ_ARG 5
 #define payload_torque_SZ_RES 1
 #define payload_torque_SZ_IW 0
 #define payload_torque_SZ_W 0
-int control_law_offset(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int control_law_offset_checkout(void);
-void control_law_offset_release(int mem);
-void control_law_offset_incref(void);
-void control_law_offset_decref(void);
-casadi_int control_law_offset_n_in(void);
-casadi_int control_law_offset_n_out(void);
-casadi_real control_law_offset_default_in(casadi_int i);
-const char* control_law_offset_name_in(casadi_int i);
-const char* control_law_offset_name_out(casadi_int i);
-const casadi_int* control_law_offset_sparsity_in(casadi_int i);
-const casadi_int* control_law_offset_sparsity_out(casadi_int i);
-int control_law_offset_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int control_law_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_control_law_offset(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_control_law_offset_checkout(void);
+void mmbc_puma560_control_law_offset_release(int mem);
+void mmbc_puma560_control_law_offset_incref(void);
+void mmbc_puma560_control_law_offset_decref(void);
+casadi_int mmbc_puma560_control_law_offset_n_in(void);
+casadi_int mmbc_puma560_control_law_offset_n_out(void);
+casadi_real mmbc_puma560_control_law_offset_default_in(casadi_int i);
+const char* mmbc_puma560_control_law_offset_name_in(casadi_int i);
+const char* mmbc_puma560_control_law_offset_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_control_law_offset_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_control_law_offset_sparsity_out(casadi_int i);
+int mmbc_puma560_control_law_offset_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_control_law_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define control_law_offset_SZ_ARG 10
 #define control_law_offset_SZ_RES 1
 #define control_law_offset_SZ_IW 0
 #define control_law_offset_SZ_W 0
-int rk4_substep_offset(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int rk4_substep_offset_checkout(void);
-void rk4_substep_offset_release(int mem);
-void rk4_substep_offset_incref(void);
-void rk4_substep_offset_decref(void);
-casadi_int rk4_substep_offset_n_in(void);
-casadi_int rk4_substep_offset_n_out(void);
-casadi_real rk4_substep_offset_default_in(casadi_int i);
-const char* rk4_substep_offset_name_in(casadi_int i);
-const char* rk4_substep_offset_name_out(casadi_int i);
-const casadi_int* rk4_substep_offset_sparsity_in(casadi_int i);
-const casadi_int* rk4_substep_offset_sparsity_out(casadi_int i);
-int rk4_substep_offset_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int rk4_substep_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_rk4_substep_offset(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_rk4_substep_offset_checkout(void);
+void mmbc_puma560_rk4_substep_offset_release(int mem);
+void mmbc_puma560_rk4_substep_offset_incref(void);
+void mmbc_puma560_rk4_substep_offset_decref(void);
+casadi_int mmbc_puma560_rk4_substep_offset_n_in(void);
+casadi_int mmbc_puma560_rk4_substep_offset_n_out(void);
+casadi_real mmbc_puma560_rk4_substep_offset_default_in(casadi_int i);
+const char* mmbc_puma560_rk4_substep_offset_name_in(casadi_int i);
+const char* mmbc_puma560_rk4_substep_offset_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_rk4_substep_offset_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_rk4_substep_offset_sparsity_out(casadi_int i);
+int mmbc_puma560_rk4_substep_offset_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_rk4_substep_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define rk4_substep_offset_SZ_ARG 6
 #define rk4_substep_offset_SZ_RES 1
 #define rk4_substep_offset_SZ_IW 0
 #define rk4_substep_offset_SZ_W 0
-int plant_step_offset(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int plant_step_offset_checkout(void);
-void plant_step_offset_release(int mem);
-void plant_step_offset_incref(void);
-void plant_step_offset_decref(void);
-casadi_int plant_step_offset_n_in(void);
-casadi_int plant_step_offset_n_out(void);
-casadi_real plant_step_offset_default_in(casadi_int i);
-const char* plant_step_offset_name_in(casadi_int i);
-const char* plant_step_offset_name_out(casadi_int i);
-const casadi_int* plant_step_offset_sparsity_in(casadi_int i);
-const casadi_int* plant_step_offset_sparsity_out(casadi_int i);
-int plant_step_offset_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int plant_step_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_plant_step_offset(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_plant_step_offset_checkout(void);
+void mmbc_puma560_plant_step_offset_release(int mem);
+void mmbc_puma560_plant_step_offset_incref(void);
+void mmbc_puma560_plant_step_offset_decref(void);
+casadi_int mmbc_puma560_plant_step_offset_n_in(void);
+casadi_int mmbc_puma560_plant_step_offset_n_out(void);
+casadi_real mmbc_puma560_plant_step_offset_default_in(casadi_int i);
+const char* mmbc_puma560_plant_step_offset_name_in(casadi_int i);
+const char* mmbc_puma560_plant_step_offset_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_plant_step_offset_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_plant_step_offset_sparsity_out(casadi_int i);
+int mmbc_puma560_plant_step_offset_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_plant_step_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define plant_step_offset_SZ_ARG 12
 #define plant_step_offset_SZ_RES 2
 #define plant_step_offset_SZ_IW 0
 #define plant_step_offset_SZ_W 135
-int energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int energy_checkout(void);
-void energy_release(int mem);
-void energy_incref(void);
-void energy_decref(void);
-casadi_int energy_n_in(void);
-casadi_int energy_n_out(void);
-casadi_real energy_default_in(casadi_int i);
-const char* energy_name_in(casadi_int i);
-const char* energy_name_out(casadi_int i);
-const casadi_int* energy_sparsity_in(casadi_int i);
-const casadi_int* energy_sparsity_out(casadi_int i);
-int energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_energy_checkout(void);
+void mmbc_puma560_energy_release(int mem);
+void mmbc_puma560_energy_incref(void);
+void mmbc_puma560_energy_decref(void);
+casadi_int mmbc_puma560_energy_n_in(void);
+casadi_int mmbc_puma560_energy_n_out(void);
+casadi_real mmbc_puma560_energy_default_in(casadi_int i);
+const char* mmbc_puma560_energy_name_in(casadi_int i);
+const char* mmbc_puma560_energy_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_energy_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_energy_sparsity_out(casadi_int i);
+int mmbc_puma560_energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define energy_SZ_ARG 3
 #define energy_SZ_RES 2
 #define energy_SZ_IW 0
 #define energy_SZ_W 0
-int measure(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int measure_checkout(void);
-void measure_release(int mem);
-void measure_incref(void);
-void measure_decref(void);
-casadi_int measure_n_in(void);
-casadi_int measure_n_out(void);
-casadi_real measure_default_in(casadi_int i);
-const char* measure_name_in(casadi_int i);
-const char* measure_name_out(casadi_int i);
-const casadi_int* measure_sparsity_in(casadi_int i);
-const casadi_int* measure_sparsity_out(casadi_int i);
-int measure_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int measure_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_measure(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_measure_checkout(void);
+void mmbc_puma560_measure_release(int mem);
+void mmbc_puma560_measure_incref(void);
+void mmbc_puma560_measure_decref(void);
+casadi_int mmbc_puma560_measure_n_in(void);
+casadi_int mmbc_puma560_measure_n_out(void);
+casadi_real mmbc_puma560_measure_default_in(casadi_int i);
+const char* mmbc_puma560_measure_name_in(casadi_int i);
+const char* mmbc_puma560_measure_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_measure_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_measure_sparsity_out(casadi_int i);
+int mmbc_puma560_measure_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_measure_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define measure_SZ_ARG 4
 #define measure_SZ_RES 2
 #define measure_SZ_IW 0
 #define measure_SZ_W 0
-int velocity_estimate(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int velocity_estimate_checkout(void);
-void velocity_estimate_release(int mem);
-void velocity_estimate_incref(void);
-void velocity_estimate_decref(void);
-casadi_int velocity_estimate_n_in(void);
-casadi_int velocity_estimate_n_out(void);
-casadi_real velocity_estimate_default_in(casadi_int i);
-const char* velocity_estimate_name_in(casadi_int i);
-const char* velocity_estimate_name_out(casadi_int i);
-const casadi_int* velocity_estimate_sparsity_in(casadi_int i);
-const casadi_int* velocity_estimate_sparsity_out(casadi_int i);
-int velocity_estimate_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int velocity_estimate_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_velocity_estimate(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_velocity_estimate_checkout(void);
+void mmbc_puma560_velocity_estimate_release(int mem);
+void mmbc_puma560_velocity_estimate_incref(void);
+void mmbc_puma560_velocity_estimate_decref(void);
+casadi_int mmbc_puma560_velocity_estimate_n_in(void);
+casadi_int mmbc_puma560_velocity_estimate_n_out(void);
+casadi_real mmbc_puma560_velocity_estimate_default_in(casadi_int i);
+const char* mmbc_puma560_velocity_estimate_name_in(casadi_int i);
+const char* mmbc_puma560_velocity_estimate_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_velocity_estimate_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_velocity_estimate_sparsity_out(casadi_int i);
+int mmbc_puma560_velocity_estimate_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_velocity_estimate_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define velocity_estimate_SZ_ARG 4
 #define velocity_estimate_SZ_RES 1
 #define velocity_estimate_SZ_IW 0
 #define velocity_estimate_SZ_W 0
-int actuate(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int actuate_checkout(void);
-void actuate_release(int mem);
-void actuate_incref(void);
-void actuate_decref(void);
-casadi_int actuate_n_in(void);
-casadi_int actuate_n_out(void);
-casadi_real actuate_default_in(casadi_int i);
-const char* actuate_name_in(casadi_int i);
-const char* actuate_name_out(casadi_int i);
-const casadi_int* actuate_sparsity_in(casadi_int i);
-const casadi_int* actuate_sparsity_out(casadi_int i);
-int actuate_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int actuate_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_actuate(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_actuate_checkout(void);
+void mmbc_puma560_actuate_release(int mem);
+void mmbc_puma560_actuate_incref(void);
+void mmbc_puma560_actuate_decref(void);
+casadi_int mmbc_puma560_actuate_n_in(void);
+casadi_int mmbc_puma560_actuate_n_out(void);
+casadi_real mmbc_puma560_actuate_default_in(casadi_int i);
+const char* mmbc_puma560_actuate_name_in(casadi_int i);
+const char* mmbc_puma560_actuate_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_actuate_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_actuate_sparsity_out(casadi_int i);
+int mmbc_puma560_actuate_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_actuate_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define actuate_SZ_ARG 3
 #define actuate_SZ_RES 3
 #define actuate_SZ_IW 0
 #define actuate_SZ_W 0
-int bank_update_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k1_checkout(void);
-void bank_update_k1_release(int mem);
-void bank_update_k1_incref(void);
-void bank_update_k1_decref(void);
-casadi_int bank_update_k1_n_in(void);
-casadi_int bank_update_k1_n_out(void);
-casadi_real bank_update_k1_default_in(casadi_int i);
-const char* bank_update_k1_name_in(casadi_int i);
-const char* bank_update_k1_name_out(casadi_int i);
-const casadi_int* bank_update_k1_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k1_sparsity_out(casadi_int i);
-int bank_update_k1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k1_checkout(void);
+void mmbc_puma560_bank_update_k1_release(int mem);
+void mmbc_puma560_bank_update_k1_incref(void);
+void mmbc_puma560_bank_update_k1_decref(void);
+casadi_int mmbc_puma560_bank_update_k1_n_in(void);
+casadi_int mmbc_puma560_bank_update_k1_n_out(void);
+casadi_real mmbc_puma560_bank_update_k1_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k1_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k1_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k1_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k1_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k1_SZ_ARG 10
 #define bank_update_k1_SZ_RES 7
 #define bank_update_k1_SZ_IW 0
 #define bank_update_k1_SZ_W 0
-int bank_update_k2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k2_checkout(void);
-void bank_update_k2_release(int mem);
-void bank_update_k2_incref(void);
-void bank_update_k2_decref(void);
-casadi_int bank_update_k2_n_in(void);
-casadi_int bank_update_k2_n_out(void);
-casadi_real bank_update_k2_default_in(casadi_int i);
-const char* bank_update_k2_name_in(casadi_int i);
-const char* bank_update_k2_name_out(casadi_int i);
-const casadi_int* bank_update_k2_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k2_sparsity_out(casadi_int i);
-int bank_update_k2_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k2_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k2_checkout(void);
+void mmbc_puma560_bank_update_k2_release(int mem);
+void mmbc_puma560_bank_update_k2_incref(void);
+void mmbc_puma560_bank_update_k2_decref(void);
+casadi_int mmbc_puma560_bank_update_k2_n_in(void);
+casadi_int mmbc_puma560_bank_update_k2_n_out(void);
+casadi_real mmbc_puma560_bank_update_k2_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k2_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k2_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k2_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k2_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k2_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k2_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k2_SZ_ARG 10
 #define bank_update_k2_SZ_RES 7
 #define bank_update_k2_SZ_IW 0
 #define bank_update_k2_SZ_W 0
-int bank_update_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k3_checkout(void);
-void bank_update_k3_release(int mem);
-void bank_update_k3_incref(void);
-void bank_update_k3_decref(void);
-casadi_int bank_update_k3_n_in(void);
-casadi_int bank_update_k3_n_out(void);
-casadi_real bank_update_k3_default_in(casadi_int i);
-const char* bank_update_k3_name_in(casadi_int i);
-const char* bank_update_k3_name_out(casadi_int i);
-const casadi_int* bank_update_k3_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k3_sparsity_out(casadi_int i);
-int bank_update_k3_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k3_checkout(void);
+void mmbc_puma560_bank_update_k3_release(int mem);
+void mmbc_puma560_bank_update_k3_incref(void);
+void mmbc_puma560_bank_update_k3_decref(void);
+casadi_int mmbc_puma560_bank_update_k3_n_in(void);
+casadi_int mmbc_puma560_bank_update_k3_n_out(void);
+casadi_real mmbc_puma560_bank_update_k3_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k3_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k3_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k3_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k3_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k3_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k3_SZ_ARG 10
 #define bank_update_k3_SZ_RES 7
 #define bank_update_k3_SZ_IW 0
 #define bank_update_k3_SZ_W 0
-int bank_update_k4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k4_checkout(void);
-void bank_update_k4_release(int mem);
-void bank_update_k4_incref(void);
-void bank_update_k4_decref(void);
-casadi_int bank_update_k4_n_in(void);
-casadi_int bank_update_k4_n_out(void);
-casadi_real bank_update_k4_default_in(casadi_int i);
-const char* bank_update_k4_name_in(casadi_int i);
-const char* bank_update_k4_name_out(casadi_int i);
-const casadi_int* bank_update_k4_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k4_sparsity_out(casadi_int i);
-int bank_update_k4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k4_checkout(void);
+void mmbc_puma560_bank_update_k4_release(int mem);
+void mmbc_puma560_bank_update_k4_incref(void);
+void mmbc_puma560_bank_update_k4_decref(void);
+casadi_int mmbc_puma560_bank_update_k4_n_in(void);
+casadi_int mmbc_puma560_bank_update_k4_n_out(void);
+casadi_real mmbc_puma560_bank_update_k4_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k4_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k4_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k4_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k4_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k4_SZ_ARG 10
 #define bank_update_k4_SZ_RES 7
 #define bank_update_k4_SZ_IW 0
 #define bank_update_k4_SZ_W 0
-int bank_update_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k5_checkout(void);
-void bank_update_k5_release(int mem);
-void bank_update_k5_incref(void);
-void bank_update_k5_decref(void);
-casadi_int bank_update_k5_n_in(void);
-casadi_int bank_update_k5_n_out(void);
-casadi_real bank_update_k5_default_in(casadi_int i);
-const char* bank_update_k5_name_in(casadi_int i);
-const char* bank_update_k5_name_out(casadi_int i);
-const casadi_int* bank_update_k5_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k5_sparsity_out(casadi_int i);
-int bank_update_k5_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k5_checkout(void);
+void mmbc_puma560_bank_update_k5_release(int mem);
+void mmbc_puma560_bank_update_k5_incref(void);
+void mmbc_puma560_bank_update_k5_decref(void);
+casadi_int mmbc_puma560_bank_update_k5_n_in(void);
+casadi_int mmbc_puma560_bank_update_k5_n_out(void);
+casadi_real mmbc_puma560_bank_update_k5_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k5_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k5_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k5_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k5_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k5_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k5_SZ_ARG 10
 #define bank_update_k5_SZ_RES 7
 #define bank_update_k5_SZ_IW 0
 #define bank_update_k5_SZ_W 0
-int bank_update_k6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k6_checkout(void);
-void bank_update_k6_release(int mem);
-void bank_update_k6_incref(void);
-void bank_update_k6_decref(void);
-casadi_int bank_update_k6_n_in(void);
-casadi_int bank_update_k6_n_out(void);
-casadi_real bank_update_k6_default_in(casadi_int i);
-const char* bank_update_k6_name_in(casadi_int i);
-const char* bank_update_k6_name_out(casadi_int i);
-const casadi_int* bank_update_k6_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k6_sparsity_out(casadi_int i);
-int bank_update_k6_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k6_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k6_checkout(void);
+void mmbc_puma560_bank_update_k6_release(int mem);
+void mmbc_puma560_bank_update_k6_incref(void);
+void mmbc_puma560_bank_update_k6_decref(void);
+casadi_int mmbc_puma560_bank_update_k6_n_in(void);
+casadi_int mmbc_puma560_bank_update_k6_n_out(void);
+casadi_real mmbc_puma560_bank_update_k6_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k6_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k6_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k6_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k6_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k6_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k6_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k6_SZ_ARG 10
 #define bank_update_k6_SZ_RES 7
 #define bank_update_k6_SZ_IW 0
 #define bank_update_k6_SZ_W 0
-int bank_update_k7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k7_checkout(void);
-void bank_update_k7_release(int mem);
-void bank_update_k7_incref(void);
-void bank_update_k7_decref(void);
-casadi_int bank_update_k7_n_in(void);
-casadi_int bank_update_k7_n_out(void);
-casadi_real bank_update_k7_default_in(casadi_int i);
-const char* bank_update_k7_name_in(casadi_int i);
-const char* bank_update_k7_name_out(casadi_int i);
-const casadi_int* bank_update_k7_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k7_sparsity_out(casadi_int i);
-int bank_update_k7_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k7_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k7_checkout(void);
+void mmbc_puma560_bank_update_k7_release(int mem);
+void mmbc_puma560_bank_update_k7_incref(void);
+void mmbc_puma560_bank_update_k7_decref(void);
+casadi_int mmbc_puma560_bank_update_k7_n_in(void);
+casadi_int mmbc_puma560_bank_update_k7_n_out(void);
+casadi_real mmbc_puma560_bank_update_k7_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k7_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k7_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k7_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k7_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k7_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k7_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k7_SZ_ARG 10
 #define bank_update_k7_SZ_RES 7
 #define bank_update_k7_SZ_IW 0
 #define bank_update_k7_SZ_W 0
-int bank_update_k8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k8_checkout(void);
-void bank_update_k8_release(int mem);
-void bank_update_k8_incref(void);
-void bank_update_k8_decref(void);
-casadi_int bank_update_k8_n_in(void);
-casadi_int bank_update_k8_n_out(void);
-casadi_real bank_update_k8_default_in(casadi_int i);
-const char* bank_update_k8_name_in(casadi_int i);
-const char* bank_update_k8_name_out(casadi_int i);
-const casadi_int* bank_update_k8_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k8_sparsity_out(casadi_int i);
-int bank_update_k8_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k8_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k8_checkout(void);
+void mmbc_puma560_bank_update_k8_release(int mem);
+void mmbc_puma560_bank_update_k8_incref(void);
+void mmbc_puma560_bank_update_k8_decref(void);
+casadi_int mmbc_puma560_bank_update_k8_n_in(void);
+casadi_int mmbc_puma560_bank_update_k8_n_out(void);
+casadi_real mmbc_puma560_bank_update_k8_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k8_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k8_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k8_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k8_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k8_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k8_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k8_SZ_ARG 10
 #define bank_update_k8_SZ_RES 7
 #define bank_update_k8_SZ_IW 0
 #define bank_update_k8_SZ_W 0
-int bank_update_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k9_checkout(void);
-void bank_update_k9_release(int mem);
-void bank_update_k9_incref(void);
-void bank_update_k9_decref(void);
-casadi_int bank_update_k9_n_in(void);
-casadi_int bank_update_k9_n_out(void);
-casadi_real bank_update_k9_default_in(casadi_int i);
-const char* bank_update_k9_name_in(casadi_int i);
-const char* bank_update_k9_name_out(casadi_int i);
-const casadi_int* bank_update_k9_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k9_sparsity_out(casadi_int i);
-int bank_update_k9_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k9_checkout(void);
+void mmbc_puma560_bank_update_k9_release(int mem);
+void mmbc_puma560_bank_update_k9_incref(void);
+void mmbc_puma560_bank_update_k9_decref(void);
+casadi_int mmbc_puma560_bank_update_k9_n_in(void);
+casadi_int mmbc_puma560_bank_update_k9_n_out(void);
+casadi_real mmbc_puma560_bank_update_k9_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k9_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k9_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k9_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k9_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k9_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k9_SZ_ARG 10
 #define bank_update_k9_SZ_RES 7
 #define bank_update_k9_SZ_IW 0
 #define bank_update_k9_SZ_W 0
-int bank_update_k10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k10_checkout(void);
-void bank_update_k10_release(int mem);
-void bank_update_k10_incref(void);
-void bank_update_k10_decref(void);
-casadi_int bank_update_k10_n_in(void);
-casadi_int bank_update_k10_n_out(void);
-casadi_real bank_update_k10_default_in(casadi_int i);
-const char* bank_update_k10_name_in(casadi_int i);
-const char* bank_update_k10_name_out(casadi_int i);
-const casadi_int* bank_update_k10_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k10_sparsity_out(casadi_int i);
-int bank_update_k10_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k10_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k10_checkout(void);
+void mmbc_puma560_bank_update_k10_release(int mem);
+void mmbc_puma560_bank_update_k10_incref(void);
+void mmbc_puma560_bank_update_k10_decref(void);
+casadi_int mmbc_puma560_bank_update_k10_n_in(void);
+casadi_int mmbc_puma560_bank_update_k10_n_out(void);
+casadi_real mmbc_puma560_bank_update_k10_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k10_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k10_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k10_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k10_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k10_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k10_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k10_SZ_ARG 10
 #define bank_update_k10_SZ_RES 7
 #define bank_update_k10_SZ_IW 0
 #define bank_update_k10_SZ_W 0
-int bank_update_k11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k11_checkout(void);
-void bank_update_k11_release(int mem);
-void bank_update_k11_incref(void);
-void bank_update_k11_decref(void);
-casadi_int bank_update_k11_n_in(void);
-casadi_int bank_update_k11_n_out(void);
-casadi_real bank_update_k11_default_in(casadi_int i);
-const char* bank_update_k11_name_in(casadi_int i);
-const char* bank_update_k11_name_out(casadi_int i);
-const casadi_int* bank_update_k11_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k11_sparsity_out(casadi_int i);
-int bank_update_k11_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k11_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k11_checkout(void);
+void mmbc_puma560_bank_update_k11_release(int mem);
+void mmbc_puma560_bank_update_k11_incref(void);
+void mmbc_puma560_bank_update_k11_decref(void);
+casadi_int mmbc_puma560_bank_update_k11_n_in(void);
+casadi_int mmbc_puma560_bank_update_k11_n_out(void);
+casadi_real mmbc_puma560_bank_update_k11_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k11_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k11_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k11_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k11_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k11_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k11_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k11_SZ_ARG 10
 #define bank_update_k11_SZ_RES 7
 #define bank_update_k11_SZ_IW 0
 #define bank_update_k11_SZ_W 0
-int bank_update_k12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k12_checkout(void);
-void bank_update_k12_release(int mem);
-void bank_update_k12_incref(void);
-void bank_update_k12_decref(void);
-casadi_int bank_update_k12_n_in(void);
-casadi_int bank_update_k12_n_out(void);
-casadi_real bank_update_k12_default_in(casadi_int i);
-const char* bank_update_k12_name_in(casadi_int i);
-const char* bank_update_k12_name_out(casadi_int i);
-const casadi_int* bank_update_k12_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k12_sparsity_out(casadi_int i);
-int bank_update_k12_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k12_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k12_checkout(void);
+void mmbc_puma560_bank_update_k12_release(int mem);
+void mmbc_puma560_bank_update_k12_incref(void);
+void mmbc_puma560_bank_update_k12_decref(void);
+casadi_int mmbc_puma560_bank_update_k12_n_in(void);
+casadi_int mmbc_puma560_bank_update_k12_n_out(void);
+casadi_real mmbc_puma560_bank_update_k12_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k12_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k12_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k12_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k12_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k12_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k12_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k12_SZ_ARG 10
 #define bank_update_k12_SZ_RES 7
 #define bank_update_k12_SZ_IW 0
 #define bank_update_k12_SZ_W 0
-int bank_update_k13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k13_checkout(void);
-void bank_update_k13_release(int mem);
-void bank_update_k13_incref(void);
-void bank_update_k13_decref(void);
-casadi_int bank_update_k13_n_in(void);
-casadi_int bank_update_k13_n_out(void);
-casadi_real bank_update_k13_default_in(casadi_int i);
-const char* bank_update_k13_name_in(casadi_int i);
-const char* bank_update_k13_name_out(casadi_int i);
-const casadi_int* bank_update_k13_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k13_sparsity_out(casadi_int i);
-int bank_update_k13_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k13_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k13_checkout(void);
+void mmbc_puma560_bank_update_k13_release(int mem);
+void mmbc_puma560_bank_update_k13_incref(void);
+void mmbc_puma560_bank_update_k13_decref(void);
+casadi_int mmbc_puma560_bank_update_k13_n_in(void);
+casadi_int mmbc_puma560_bank_update_k13_n_out(void);
+casadi_real mmbc_puma560_bank_update_k13_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k13_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k13_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k13_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k13_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k13_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k13_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k13_SZ_ARG 10
 #define bank_update_k13_SZ_RES 7
 #define bank_update_k13_SZ_IW 0
 #define bank_update_k13_SZ_W 0
-int bank_update_k14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k14_checkout(void);
-void bank_update_k14_release(int mem);
-void bank_update_k14_incref(void);
-void bank_update_k14_decref(void);
-casadi_int bank_update_k14_n_in(void);
-casadi_int bank_update_k14_n_out(void);
-casadi_real bank_update_k14_default_in(casadi_int i);
-const char* bank_update_k14_name_in(casadi_int i);
-const char* bank_update_k14_name_out(casadi_int i);
-const casadi_int* bank_update_k14_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k14_sparsity_out(casadi_int i);
-int bank_update_k14_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k14_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k14_checkout(void);
+void mmbc_puma560_bank_update_k14_release(int mem);
+void mmbc_puma560_bank_update_k14_incref(void);
+void mmbc_puma560_bank_update_k14_decref(void);
+casadi_int mmbc_puma560_bank_update_k14_n_in(void);
+casadi_int mmbc_puma560_bank_update_k14_n_out(void);
+casadi_real mmbc_puma560_bank_update_k14_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k14_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k14_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k14_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k14_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k14_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k14_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k14_SZ_ARG 10
 #define bank_update_k14_SZ_RES 7
 #define bank_update_k14_SZ_IW 0
 #define bank_update_k14_SZ_W 0
-int bank_update_k15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k15_checkout(void);
-void bank_update_k15_release(int mem);
-void bank_update_k15_incref(void);
-void bank_update_k15_decref(void);
-casadi_int bank_update_k15_n_in(void);
-casadi_int bank_update_k15_n_out(void);
-casadi_real bank_update_k15_default_in(casadi_int i);
-const char* bank_update_k15_name_in(casadi_int i);
-const char* bank_update_k15_name_out(casadi_int i);
-const casadi_int* bank_update_k15_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k15_sparsity_out(casadi_int i);
-int bank_update_k15_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k15_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k15_checkout(void);
+void mmbc_puma560_bank_update_k15_release(int mem);
+void mmbc_puma560_bank_update_k15_incref(void);
+void mmbc_puma560_bank_update_k15_decref(void);
+casadi_int mmbc_puma560_bank_update_k15_n_in(void);
+casadi_int mmbc_puma560_bank_update_k15_n_out(void);
+casadi_real mmbc_puma560_bank_update_k15_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k15_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k15_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k15_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k15_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k15_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k15_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k15_SZ_ARG 10
 #define bank_update_k15_SZ_RES 7
 #define bank_update_k15_SZ_IW 0
 #define bank_update_k15_SZ_W 0
-int bank_update_k16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k16_checkout(void);
-void bank_update_k16_release(int mem);
-void bank_update_k16_incref(void);
-void bank_update_k16_decref(void);
-casadi_int bank_update_k16_n_in(void);
-casadi_int bank_update_k16_n_out(void);
-casadi_real bank_update_k16_default_in(casadi_int i);
-const char* bank_update_k16_name_in(casadi_int i);
-const char* bank_update_k16_name_out(casadi_int i);
-const casadi_int* bank_update_k16_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k16_sparsity_out(casadi_int i);
-int bank_update_k16_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k16_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k16_checkout(void);
+void mmbc_puma560_bank_update_k16_release(int mem);
+void mmbc_puma560_bank_update_k16_incref(void);
+void mmbc_puma560_bank_update_k16_decref(void);
+casadi_int mmbc_puma560_bank_update_k16_n_in(void);
+casadi_int mmbc_puma560_bank_update_k16_n_out(void);
+casadi_real mmbc_puma560_bank_update_k16_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k16_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k16_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k16_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k16_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k16_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k16_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k16_SZ_ARG 10
 #define bank_update_k16_SZ_RES 7
 #define bank_update_k16_SZ_IW 0
 #define bank_update_k16_SZ_W 0
-int bank_update_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k17_checkout(void);
-void bank_update_k17_release(int mem);
-void bank_update_k17_incref(void);
-void bank_update_k17_decref(void);
-casadi_int bank_update_k17_n_in(void);
-casadi_int bank_update_k17_n_out(void);
-casadi_real bank_update_k17_default_in(casadi_int i);
-const char* bank_update_k17_name_in(casadi_int i);
-const char* bank_update_k17_name_out(casadi_int i);
-const casadi_int* bank_update_k17_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k17_sparsity_out(casadi_int i);
-int bank_update_k17_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k17_checkout(void);
+void mmbc_puma560_bank_update_k17_release(int mem);
+void mmbc_puma560_bank_update_k17_incref(void);
+void mmbc_puma560_bank_update_k17_decref(void);
+casadi_int mmbc_puma560_bank_update_k17_n_in(void);
+casadi_int mmbc_puma560_bank_update_k17_n_out(void);
+casadi_real mmbc_puma560_bank_update_k17_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k17_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k17_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k17_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k17_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k17_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k17_SZ_ARG 10
 #define bank_update_k17_SZ_RES 7
 #define bank_update_k17_SZ_IW 0
 #define bank_update_k17_SZ_W 0
-int bank_update_k18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k18_checkout(void);
-void bank_update_k18_release(int mem);
-void bank_update_k18_incref(void);
-void bank_update_k18_decref(void);
-casadi_int bank_update_k18_n_in(void);
-casadi_int bank_update_k18_n_out(void);
-casadi_real bank_update_k18_default_in(casadi_int i);
-const char* bank_update_k18_name_in(casadi_int i);
-const char* bank_update_k18_name_out(casadi_int i);
-const casadi_int* bank_update_k18_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k18_sparsity_out(casadi_int i);
-int bank_update_k18_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k18_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k18_checkout(void);
+void mmbc_puma560_bank_update_k18_release(int mem);
+void mmbc_puma560_bank_update_k18_incref(void);
+void mmbc_puma560_bank_update_k18_decref(void);
+casadi_int mmbc_puma560_bank_update_k18_n_in(void);
+casadi_int mmbc_puma560_bank_update_k18_n_out(void);
+casadi_real mmbc_puma560_bank_update_k18_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k18_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k18_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k18_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k18_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k18_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k18_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k18_SZ_ARG 10
 #define bank_update_k18_SZ_RES 7
 #define bank_update_k18_SZ_IW 0
 #define bank_update_k18_SZ_W 0
-int bank_update_k19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k19_checkout(void);
-void bank_update_k19_release(int mem);
-void bank_update_k19_incref(void);
-void bank_update_k19_decref(void);
-casadi_int bank_update_k19_n_in(void);
-casadi_int bank_update_k19_n_out(void);
-casadi_real bank_update_k19_default_in(casadi_int i);
-const char* bank_update_k19_name_in(casadi_int i);
-const char* bank_update_k19_name_out(casadi_int i);
-const casadi_int* bank_update_k19_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k19_sparsity_out(casadi_int i);
-int bank_update_k19_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k19_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k19_checkout(void);
+void mmbc_puma560_bank_update_k19_release(int mem);
+void mmbc_puma560_bank_update_k19_incref(void);
+void mmbc_puma560_bank_update_k19_decref(void);
+casadi_int mmbc_puma560_bank_update_k19_n_in(void);
+casadi_int mmbc_puma560_bank_update_k19_n_out(void);
+casadi_real mmbc_puma560_bank_update_k19_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k19_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k19_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k19_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k19_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k19_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k19_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k19_SZ_ARG 10
 #define bank_update_k19_SZ_RES 7
 #define bank_update_k19_SZ_IW 0
 #define bank_update_k19_SZ_W 0
-int bank_update_k20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k20_checkout(void);
-void bank_update_k20_release(int mem);
-void bank_update_k20_incref(void);
-void bank_update_k20_decref(void);
-casadi_int bank_update_k20_n_in(void);
-casadi_int bank_update_k20_n_out(void);
-casadi_real bank_update_k20_default_in(casadi_int i);
-const char* bank_update_k20_name_in(casadi_int i);
-const char* bank_update_k20_name_out(casadi_int i);
-const casadi_int* bank_update_k20_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k20_sparsity_out(casadi_int i);
-int bank_update_k20_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k20_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k20_checkout(void);
+void mmbc_puma560_bank_update_k20_release(int mem);
+void mmbc_puma560_bank_update_k20_incref(void);
+void mmbc_puma560_bank_update_k20_decref(void);
+casadi_int mmbc_puma560_bank_update_k20_n_in(void);
+casadi_int mmbc_puma560_bank_update_k20_n_out(void);
+casadi_real mmbc_puma560_bank_update_k20_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k20_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k20_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k20_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k20_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k20_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k20_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k20_SZ_ARG 10
 #define bank_update_k20_SZ_RES 7
 #define bank_update_k20_SZ_IW 0
 #define bank_update_k20_SZ_W 0
-int bank_update_k21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k21_checkout(void);
-void bank_update_k21_release(int mem);
-void bank_update_k21_incref(void);
-void bank_update_k21_decref(void);
-casadi_int bank_update_k21_n_in(void);
-casadi_int bank_update_k21_n_out(void);
-casadi_real bank_update_k21_default_in(casadi_int i);
-const char* bank_update_k21_name_in(casadi_int i);
-const char* bank_update_k21_name_out(casadi_int i);
-const casadi_int* bank_update_k21_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k21_sparsity_out(casadi_int i);
-int bank_update_k21_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k21_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k21_checkout(void);
+void mmbc_puma560_bank_update_k21_release(int mem);
+void mmbc_puma560_bank_update_k21_incref(void);
+void mmbc_puma560_bank_update_k21_decref(void);
+casadi_int mmbc_puma560_bank_update_k21_n_in(void);
+casadi_int mmbc_puma560_bank_update_k21_n_out(void);
+casadi_real mmbc_puma560_bank_update_k21_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k21_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k21_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k21_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k21_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k21_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k21_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k21_SZ_ARG 10
 #define bank_update_k21_SZ_RES 7
 #define bank_update_k21_SZ_IW 0
 #define bank_update_k21_SZ_W 0
-int bank_update_k22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k22_checkout(void);
-void bank_update_k22_release(int mem);
-void bank_update_k22_incref(void);
-void bank_update_k22_decref(void);
-casadi_int bank_update_k22_n_in(void);
-casadi_int bank_update_k22_n_out(void);
-casadi_real bank_update_k22_default_in(casadi_int i);
-const char* bank_update_k22_name_in(casadi_int i);
-const char* bank_update_k22_name_out(casadi_int i);
-const casadi_int* bank_update_k22_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k22_sparsity_out(casadi_int i);
-int bank_update_k22_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k22_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k22_checkout(void);
+void mmbc_puma560_bank_update_k22_release(int mem);
+void mmbc_puma560_bank_update_k22_incref(void);
+void mmbc_puma560_bank_update_k22_decref(void);
+casadi_int mmbc_puma560_bank_update_k22_n_in(void);
+casadi_int mmbc_puma560_bank_update_k22_n_out(void);
+casadi_real mmbc_puma560_bank_update_k22_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k22_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k22_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k22_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k22_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k22_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k22_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k22_SZ_ARG 10
 #define bank_update_k22_SZ_RES 7
 #define bank_update_k22_SZ_IW 0
 #define bank_update_k22_SZ_W 0
-int bank_update_k23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k23_checkout(void);
-void bank_update_k23_release(int mem);
-void bank_update_k23_incref(void);
-void bank_update_k23_decref(void);
-casadi_int bank_update_k23_n_in(void);
-casadi_int bank_update_k23_n_out(void);
-casadi_real bank_update_k23_default_in(casadi_int i);
-const char* bank_update_k23_name_in(casadi_int i);
-const char* bank_update_k23_name_out(casadi_int i);
-const casadi_int* bank_update_k23_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k23_sparsity_out(casadi_int i);
-int bank_update_k23_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k23_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k23_checkout(void);
+void mmbc_puma560_bank_update_k23_release(int mem);
+void mmbc_puma560_bank_update_k23_incref(void);
+void mmbc_puma560_bank_update_k23_decref(void);
+casadi_int mmbc_puma560_bank_update_k23_n_in(void);
+casadi_int mmbc_puma560_bank_update_k23_n_out(void);
+casadi_real mmbc_puma560_bank_update_k23_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k23_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k23_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k23_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k23_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k23_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k23_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k23_SZ_ARG 10
 #define bank_update_k23_SZ_RES 7
 #define bank_update_k23_SZ_IW 0
 #define bank_update_k23_SZ_W 0
-int bank_update_k24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k24_checkout(void);
-void bank_update_k24_release(int mem);
-void bank_update_k24_incref(void);
-void bank_update_k24_decref(void);
-casadi_int bank_update_k24_n_in(void);
-casadi_int bank_update_k24_n_out(void);
-casadi_real bank_update_k24_default_in(casadi_int i);
-const char* bank_update_k24_name_in(casadi_int i);
-const char* bank_update_k24_name_out(casadi_int i);
-const casadi_int* bank_update_k24_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k24_sparsity_out(casadi_int i);
-int bank_update_k24_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k24_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k24_checkout(void);
+void mmbc_puma560_bank_update_k24_release(int mem);
+void mmbc_puma560_bank_update_k24_incref(void);
+void mmbc_puma560_bank_update_k24_decref(void);
+casadi_int mmbc_puma560_bank_update_k24_n_in(void);
+casadi_int mmbc_puma560_bank_update_k24_n_out(void);
+casadi_real mmbc_puma560_bank_update_k24_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k24_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k24_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k24_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k24_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k24_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k24_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k24_SZ_ARG 10
 #define bank_update_k24_SZ_RES 7
 #define bank_update_k24_SZ_IW 0
 #define bank_update_k24_SZ_W 0
-int bank_update_k25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k25_checkout(void);
-void bank_update_k25_release(int mem);
-void bank_update_k25_incref(void);
-void bank_update_k25_decref(void);
-casadi_int bank_update_k25_n_in(void);
-casadi_int bank_update_k25_n_out(void);
-casadi_real bank_update_k25_default_in(casadi_int i);
-const char* bank_update_k25_name_in(casadi_int i);
-const char* bank_update_k25_name_out(casadi_int i);
-const casadi_int* bank_update_k25_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k25_sparsity_out(casadi_int i);
-int bank_update_k25_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k25_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k25_checkout(void);
+void mmbc_puma560_bank_update_k25_release(int mem);
+void mmbc_puma560_bank_update_k25_incref(void);
+void mmbc_puma560_bank_update_k25_decref(void);
+casadi_int mmbc_puma560_bank_update_k25_n_in(void);
+casadi_int mmbc_puma560_bank_update_k25_n_out(void);
+casadi_real mmbc_puma560_bank_update_k25_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k25_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k25_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k25_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k25_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k25_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k25_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k25_SZ_ARG 10
 #define bank_update_k25_SZ_RES 7
 #define bank_update_k25_SZ_IW 0
 #define bank_update_k25_SZ_W 0
-int bank_update_k26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k26_checkout(void);
-void bank_update_k26_release(int mem);
-void bank_update_k26_incref(void);
-void bank_update_k26_decref(void);
-casadi_int bank_update_k26_n_in(void);
-casadi_int bank_update_k26_n_out(void);
-casadi_real bank_update_k26_default_in(casadi_int i);
-const char* bank_update_k26_name_in(casadi_int i);
-const char* bank_update_k26_name_out(casadi_int i);
-const casadi_int* bank_update_k26_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k26_sparsity_out(casadi_int i);
-int bank_update_k26_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k26_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k26_checkout(void);
+void mmbc_puma560_bank_update_k26_release(int mem);
+void mmbc_puma560_bank_update_k26_incref(void);
+void mmbc_puma560_bank_update_k26_decref(void);
+casadi_int mmbc_puma560_bank_update_k26_n_in(void);
+casadi_int mmbc_puma560_bank_update_k26_n_out(void);
+casadi_real mmbc_puma560_bank_update_k26_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k26_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k26_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k26_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k26_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k26_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k26_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k26_SZ_ARG 10
 #define bank_update_k26_SZ_RES 7
 #define bank_update_k26_SZ_IW 0
 #define bank_update_k26_SZ_W 0
-int bank_update_k27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k27_checkout(void);
-void bank_update_k27_release(int mem);
-void bank_update_k27_incref(void);
-void bank_update_k27_decref(void);
-casadi_int bank_update_k27_n_in(void);
-casadi_int bank_update_k27_n_out(void);
-casadi_real bank_update_k27_default_in(casadi_int i);
-const char* bank_update_k27_name_in(casadi_int i);
-const char* bank_update_k27_name_out(casadi_int i);
-const casadi_int* bank_update_k27_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k27_sparsity_out(casadi_int i);
-int bank_update_k27_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k27_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k27_checkout(void);
+void mmbc_puma560_bank_update_k27_release(int mem);
+void mmbc_puma560_bank_update_k27_incref(void);
+void mmbc_puma560_bank_update_k27_decref(void);
+casadi_int mmbc_puma560_bank_update_k27_n_in(void);
+casadi_int mmbc_puma560_bank_update_k27_n_out(void);
+casadi_real mmbc_puma560_bank_update_k27_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k27_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k27_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k27_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k27_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k27_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k27_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k27_SZ_ARG 10
 #define bank_update_k27_SZ_RES 7
 #define bank_update_k27_SZ_IW 0
 #define bank_update_k27_SZ_W 0
-int bank_update_k28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k28_checkout(void);
-void bank_update_k28_release(int mem);
-void bank_update_k28_incref(void);
-void bank_update_k28_decref(void);
-casadi_int bank_update_k28_n_in(void);
-casadi_int bank_update_k28_n_out(void);
-casadi_real bank_update_k28_default_in(casadi_int i);
-const char* bank_update_k28_name_in(casadi_int i);
-const char* bank_update_k28_name_out(casadi_int i);
-const casadi_int* bank_update_k28_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k28_sparsity_out(casadi_int i);
-int bank_update_k28_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k28_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k28_checkout(void);
+void mmbc_puma560_bank_update_k28_release(int mem);
+void mmbc_puma560_bank_update_k28_incref(void);
+void mmbc_puma560_bank_update_k28_decref(void);
+casadi_int mmbc_puma560_bank_update_k28_n_in(void);
+casadi_int mmbc_puma560_bank_update_k28_n_out(void);
+casadi_real mmbc_puma560_bank_update_k28_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k28_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k28_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k28_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k28_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k28_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k28_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k28_SZ_ARG 10
 #define bank_update_k28_SZ_RES 7
 #define bank_update_k28_SZ_IW 0
 #define bank_update_k28_SZ_W 0
-int bank_update_k29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k29_checkout(void);
-void bank_update_k29_release(int mem);
-void bank_update_k29_incref(void);
-void bank_update_k29_decref(void);
-casadi_int bank_update_k29_n_in(void);
-casadi_int bank_update_k29_n_out(void);
-casadi_real bank_update_k29_default_in(casadi_int i);
-const char* bank_update_k29_name_in(casadi_int i);
-const char* bank_update_k29_name_out(casadi_int i);
-const casadi_int* bank_update_k29_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k29_sparsity_out(casadi_int i);
-int bank_update_k29_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k29_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k29_checkout(void);
+void mmbc_puma560_bank_update_k29_release(int mem);
+void mmbc_puma560_bank_update_k29_incref(void);
+void mmbc_puma560_bank_update_k29_decref(void);
+casadi_int mmbc_puma560_bank_update_k29_n_in(void);
+casadi_int mmbc_puma560_bank_update_k29_n_out(void);
+casadi_real mmbc_puma560_bank_update_k29_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k29_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k29_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k29_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k29_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k29_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k29_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k29_SZ_ARG 10
 #define bank_update_k29_SZ_RES 7
 #define bank_update_k29_SZ_IW 0
 #define bank_update_k29_SZ_W 0
-int bank_update_k30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k30_checkout(void);
-void bank_update_k30_release(int mem);
-void bank_update_k30_incref(void);
-void bank_update_k30_decref(void);
-casadi_int bank_update_k30_n_in(void);
-casadi_int bank_update_k30_n_out(void);
-casadi_real bank_update_k30_default_in(casadi_int i);
-const char* bank_update_k30_name_in(casadi_int i);
-const char* bank_update_k30_name_out(casadi_int i);
-const casadi_int* bank_update_k30_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k30_sparsity_out(casadi_int i);
-int bank_update_k30_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k30_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k30_checkout(void);
+void mmbc_puma560_bank_update_k30_release(int mem);
+void mmbc_puma560_bank_update_k30_incref(void);
+void mmbc_puma560_bank_update_k30_decref(void);
+casadi_int mmbc_puma560_bank_update_k30_n_in(void);
+casadi_int mmbc_puma560_bank_update_k30_n_out(void);
+casadi_real mmbc_puma560_bank_update_k30_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k30_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k30_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k30_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k30_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k30_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k30_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k30_SZ_ARG 10
 #define bank_update_k30_SZ_RES 7
 #define bank_update_k30_SZ_IW 0
 #define bank_update_k30_SZ_W 0
-int bank_update_k31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k31_checkout(void);
-void bank_update_k31_release(int mem);
-void bank_update_k31_incref(void);
-void bank_update_k31_decref(void);
-casadi_int bank_update_k31_n_in(void);
-casadi_int bank_update_k31_n_out(void);
-casadi_real bank_update_k31_default_in(casadi_int i);
-const char* bank_update_k31_name_in(casadi_int i);
-const char* bank_update_k31_name_out(casadi_int i);
-const casadi_int* bank_update_k31_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k31_sparsity_out(casadi_int i);
-int bank_update_k31_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k31_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k31_checkout(void);
+void mmbc_puma560_bank_update_k31_release(int mem);
+void mmbc_puma560_bank_update_k31_incref(void);
+void mmbc_puma560_bank_update_k31_decref(void);
+casadi_int mmbc_puma560_bank_update_k31_n_in(void);
+casadi_int mmbc_puma560_bank_update_k31_n_out(void);
+casadi_real mmbc_puma560_bank_update_k31_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k31_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k31_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k31_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k31_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k31_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k31_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k31_SZ_ARG 10
 #define bank_update_k31_SZ_RES 7
 #define bank_update_k31_SZ_IW 0
 #define bank_update_k31_SZ_W 0
-int bank_update_k32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int bank_update_k32_checkout(void);
-void bank_update_k32_release(int mem);
-void bank_update_k32_incref(void);
-void bank_update_k32_decref(void);
-casadi_int bank_update_k32_n_in(void);
-casadi_int bank_update_k32_n_out(void);
-casadi_real bank_update_k32_default_in(casadi_int i);
-const char* bank_update_k32_name_in(casadi_int i);
-const char* bank_update_k32_name_out(casadi_int i);
-const casadi_int* bank_update_k32_sparsity_in(casadi_int i);
-const casadi_int* bank_update_k32_sparsity_out(casadi_int i);
-int bank_update_k32_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int bank_update_k32_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_bank_update_k32_checkout(void);
+void mmbc_puma560_bank_update_k32_release(int mem);
+void mmbc_puma560_bank_update_k32_incref(void);
+void mmbc_puma560_bank_update_k32_decref(void);
+casadi_int mmbc_puma560_bank_update_k32_n_in(void);
+casadi_int mmbc_puma560_bank_update_k32_n_out(void);
+casadi_real mmbc_puma560_bank_update_k32_default_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k32_name_in(casadi_int i);
+const char* mmbc_puma560_bank_update_k32_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k32_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_bank_update_k32_sparsity_out(casadi_int i);
+int mmbc_puma560_bank_update_k32_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_bank_update_k32_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define bank_update_k32_SZ_ARG 10
 #define bank_update_k32_SZ_RES 7
 #define bank_update_k32_SZ_IW 0
 #define bank_update_k32_SZ_W 0
-int mmbc_step_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_step_k1_checkout(void);
-void mmbc_step_k1_release(int mem);
-void mmbc_step_k1_incref(void);
-void mmbc_step_k1_decref(void);
-casadi_int mmbc_step_k1_n_in(void);
-casadi_int mmbc_step_k1_n_out(void);
-casadi_real mmbc_step_k1_default_in(casadi_int i);
-const char* mmbc_step_k1_name_in(casadi_int i);
-const char* mmbc_step_k1_name_out(casadi_int i);
-const casadi_int* mmbc_step_k1_sparsity_in(casadi_int i);
-const casadi_int* mmbc_step_k1_sparsity_out(casadi_int i);
-int mmbc_step_k1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_step_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_mmbc_step_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_mmbc_step_k1_checkout(void);
+void mmbc_puma560_mmbc_step_k1_release(int mem);
+void mmbc_puma560_mmbc_step_k1_incref(void);
+void mmbc_puma560_mmbc_step_k1_decref(void);
+casadi_int mmbc_puma560_mmbc_step_k1_n_in(void);
+casadi_int mmbc_puma560_mmbc_step_k1_n_out(void);
+casadi_real mmbc_puma560_mmbc_step_k1_default_in(casadi_int i);
+const char* mmbc_puma560_mmbc_step_k1_name_in(casadi_int i);
+const char* mmbc_puma560_mmbc_step_k1_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_mmbc_step_k1_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_mmbc_step_k1_sparsity_out(casadi_int i);
+int mmbc_puma560_mmbc_step_k1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_mmbc_step_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define mmbc_step_k1_SZ_ARG 26
 #define mmbc_step_k1_SZ_RES 10
 #define mmbc_step_k1_SZ_IW 0
 #define mmbc_step_k1_SZ_W 0
-int mmbc_step_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_step_k3_checkout(void);
-void mmbc_step_k3_release(int mem);
-void mmbc_step_k3_incref(void);
-void mmbc_step_k3_decref(void);
-casadi_int mmbc_step_k3_n_in(void);
-casadi_int mmbc_step_k3_n_out(void);
-casadi_real mmbc_step_k3_default_in(casadi_int i);
-const char* mmbc_step_k3_name_in(casadi_int i);
-const char* mmbc_step_k3_name_out(casadi_int i);
-const casadi_int* mmbc_step_k3_sparsity_in(casadi_int i);
-const casadi_int* mmbc_step_k3_sparsity_out(casadi_int i);
-int mmbc_step_k3_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_step_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_mmbc_step_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_mmbc_step_k3_checkout(void);
+void mmbc_puma560_mmbc_step_k3_release(int mem);
+void mmbc_puma560_mmbc_step_k3_incref(void);
+void mmbc_puma560_mmbc_step_k3_decref(void);
+casadi_int mmbc_puma560_mmbc_step_k3_n_in(void);
+casadi_int mmbc_puma560_mmbc_step_k3_n_out(void);
+casadi_real mmbc_puma560_mmbc_step_k3_default_in(casadi_int i);
+const char* mmbc_puma560_mmbc_step_k3_name_in(casadi_int i);
+const char* mmbc_puma560_mmbc_step_k3_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_mmbc_step_k3_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_mmbc_step_k3_sparsity_out(casadi_int i);
+int mmbc_puma560_mmbc_step_k3_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_mmbc_step_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define mmbc_step_k3_SZ_ARG 26
 #define mmbc_step_k3_SZ_RES 10
 #define mmbc_step_k3_SZ_IW 0
 #define mmbc_step_k3_SZ_W 0
-int mmbc_step_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_step_k5_checkout(void);
-void mmbc_step_k5_release(int mem);
-void mmbc_step_k5_incref(void);
-void mmbc_step_k5_decref(void);
-casadi_int mmbc_step_k5_n_in(void);
-casadi_int mmbc_step_k5_n_out(void);
-casadi_real mmbc_step_k5_default_in(casadi_int i);
-const char* mmbc_step_k5_name_in(casadi_int i);
-const char* mmbc_step_k5_name_out(casadi_int i);
-const casadi_int* mmbc_step_k5_sparsity_in(casadi_int i);
-const casadi_int* mmbc_step_k5_sparsity_out(casadi_int i);
-int mmbc_step_k5_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_step_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_mmbc_step_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_mmbc_step_k5_checkout(void);
+void mmbc_puma560_mmbc_step_k5_release(int mem);
+void mmbc_puma560_mmbc_step_k5_incref(void);
+void mmbc_puma560_mmbc_step_k5_decref(void);
+casadi_int mmbc_puma560_mmbc_step_k5_n_in(void);
+casadi_int mmbc_puma560_mmbc_step_k5_n_out(void);
+casadi_real mmbc_puma560_mmbc_step_k5_default_in(casadi_int i);
+const char* mmbc_puma560_mmbc_step_k5_name_in(casadi_int i);
+const char* mmbc_puma560_mmbc_step_k5_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_mmbc_step_k5_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_mmbc_step_k5_sparsity_out(casadi_int i);
+int mmbc_puma560_mmbc_step_k5_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_mmbc_step_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define mmbc_step_k5_SZ_ARG 26
 #define mmbc_step_k5_SZ_RES 10
 #define mmbc_step_k5_SZ_IW 0
 #define mmbc_step_k5_SZ_W 0
-int mmbc_step_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_step_k9_checkout(void);
-void mmbc_step_k9_release(int mem);
-void mmbc_step_k9_incref(void);
-void mmbc_step_k9_decref(void);
-casadi_int mmbc_step_k9_n_in(void);
-casadi_int mmbc_step_k9_n_out(void);
-casadi_real mmbc_step_k9_default_in(casadi_int i);
-const char* mmbc_step_k9_name_in(casadi_int i);
-const char* mmbc_step_k9_name_out(casadi_int i);
-const casadi_int* mmbc_step_k9_sparsity_in(casadi_int i);
-const casadi_int* mmbc_step_k9_sparsity_out(casadi_int i);
-int mmbc_step_k9_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_step_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_mmbc_step_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_mmbc_step_k9_checkout(void);
+void mmbc_puma560_mmbc_step_k9_release(int mem);
+void mmbc_puma560_mmbc_step_k9_incref(void);
+void mmbc_puma560_mmbc_step_k9_decref(void);
+casadi_int mmbc_puma560_mmbc_step_k9_n_in(void);
+casadi_int mmbc_puma560_mmbc_step_k9_n_out(void);
+casadi_real mmbc_puma560_mmbc_step_k9_default_in(casadi_int i);
+const char* mmbc_puma560_mmbc_step_k9_name_in(casadi_int i);
+const char* mmbc_puma560_mmbc_step_k9_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_mmbc_step_k9_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_mmbc_step_k9_sparsity_out(casadi_int i);
+int mmbc_puma560_mmbc_step_k9_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_mmbc_step_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define mmbc_step_k9_SZ_ARG 26
 #define mmbc_step_k9_SZ_RES 10
 #define mmbc_step_k9_SZ_IW 0
 #define mmbc_step_k9_SZ_W 0
-int mmbc_step_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_step_k17_checkout(void);
-void mmbc_step_k17_release(int mem);
-void mmbc_step_k17_incref(void);
-void mmbc_step_k17_decref(void);
-casadi_int mmbc_step_k17_n_in(void);
-casadi_int mmbc_step_k17_n_out(void);
-casadi_real mmbc_step_k17_default_in(casadi_int i);
-const char* mmbc_step_k17_name_in(casadi_int i);
-const char* mmbc_step_k17_name_out(casadi_int i);
-const casadi_int* mmbc_step_k17_sparsity_in(casadi_int i);
-const casadi_int* mmbc_step_k17_sparsity_out(casadi_int i);
-int mmbc_step_k17_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_step_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_mmbc_step_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_mmbc_step_k17_checkout(void);
+void mmbc_puma560_mmbc_step_k17_release(int mem);
+void mmbc_puma560_mmbc_step_k17_incref(void);
+void mmbc_puma560_mmbc_step_k17_decref(void);
+casadi_int mmbc_puma560_mmbc_step_k17_n_in(void);
+casadi_int mmbc_puma560_mmbc_step_k17_n_out(void);
+casadi_real mmbc_puma560_mmbc_step_k17_default_in(casadi_int i);
+const char* mmbc_puma560_mmbc_step_k17_name_in(casadi_int i);
+const char* mmbc_puma560_mmbc_step_k17_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_mmbc_step_k17_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_mmbc_step_k17_sparsity_out(casadi_int i);
+int mmbc_puma560_mmbc_step_k17_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_mmbc_step_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define mmbc_step_k17_SZ_ARG 26
 #define mmbc_step_k17_SZ_RES 10
 #define mmbc_step_k17_SZ_IW 0
 #define mmbc_step_k17_SZ_W 0
-int sample_smbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int sample_smbc_checkout(void);
-void sample_smbc_release(int mem);
-void sample_smbc_incref(void);
-void sample_smbc_decref(void);
-casadi_int sample_smbc_n_in(void);
-casadi_int sample_smbc_n_out(void);
-casadi_real sample_smbc_default_in(casadi_int i);
-const char* sample_smbc_name_in(casadi_int i);
-const char* sample_smbc_name_out(casadi_int i);
-const casadi_int* sample_smbc_sparsity_in(casadi_int i);
-const casadi_int* sample_smbc_sparsity_out(casadi_int i);
-int sample_smbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int sample_smbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_sample_smbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_sample_smbc_checkout(void);
+void mmbc_puma560_sample_smbc_release(int mem);
+void mmbc_puma560_sample_smbc_incref(void);
+void mmbc_puma560_sample_smbc_decref(void);
+casadi_int mmbc_puma560_sample_smbc_n_in(void);
+casadi_int mmbc_puma560_sample_smbc_n_out(void);
+casadi_real mmbc_puma560_sample_smbc_default_in(casadi_int i);
+const char* mmbc_puma560_sample_smbc_name_in(casadi_int i);
+const char* mmbc_puma560_sample_smbc_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_sample_smbc_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_sample_smbc_sparsity_out(casadi_int i);
+int mmbc_puma560_sample_smbc_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_sample_smbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define sample_smbc_SZ_ARG 26
 #define sample_smbc_SZ_RES 8
 #define sample_smbc_SZ_IW 0
 #define sample_smbc_SZ_W 171
-int sample_mmbc_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int sample_mmbc_k1_checkout(void);
-void sample_mmbc_k1_release(int mem);
-void sample_mmbc_k1_incref(void);
-void sample_mmbc_k1_decref(void);
-casadi_int sample_mmbc_k1_n_in(void);
-casadi_int sample_mmbc_k1_n_out(void);
-casadi_real sample_mmbc_k1_default_in(casadi_int i);
-const char* sample_mmbc_k1_name_in(casadi_int i);
-const char* sample_mmbc_k1_name_out(casadi_int i);
-const casadi_int* sample_mmbc_k1_sparsity_in(casadi_int i);
-const casadi_int* sample_mmbc_k1_sparsity_out(casadi_int i);
-int sample_mmbc_k1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int sample_mmbc_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_sample_mmbc_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_sample_mmbc_k1_checkout(void);
+void mmbc_puma560_sample_mmbc_k1_release(int mem);
+void mmbc_puma560_sample_mmbc_k1_incref(void);
+void mmbc_puma560_sample_mmbc_k1_decref(void);
+casadi_int mmbc_puma560_sample_mmbc_k1_n_in(void);
+casadi_int mmbc_puma560_sample_mmbc_k1_n_out(void);
+casadi_real mmbc_puma560_sample_mmbc_k1_default_in(casadi_int i);
+const char* mmbc_puma560_sample_mmbc_k1_name_in(casadi_int i);
+const char* mmbc_puma560_sample_mmbc_k1_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_sample_mmbc_k1_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_sample_mmbc_k1_sparsity_out(casadi_int i);
+int mmbc_puma560_sample_mmbc_k1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_sample_mmbc_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define sample_mmbc_k1_SZ_ARG 85
 #define sample_mmbc_k1_SZ_RES 33
 #define sample_mmbc_k1_SZ_IW 0
 #define sample_mmbc_k1_SZ_W 405
-int sample_mmbc_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int sample_mmbc_k3_checkout(void);
-void sample_mmbc_k3_release(int mem);
-void sample_mmbc_k3_incref(void);
-void sample_mmbc_k3_decref(void);
-casadi_int sample_mmbc_k3_n_in(void);
-casadi_int sample_mmbc_k3_n_out(void);
-casadi_real sample_mmbc_k3_default_in(casadi_int i);
-const char* sample_mmbc_k3_name_in(casadi_int i);
-const char* sample_mmbc_k3_name_out(casadi_int i);
-const casadi_int* sample_mmbc_k3_sparsity_in(casadi_int i);
-const casadi_int* sample_mmbc_k3_sparsity_out(casadi_int i);
-int sample_mmbc_k3_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int sample_mmbc_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_sample_mmbc_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_sample_mmbc_k3_checkout(void);
+void mmbc_puma560_sample_mmbc_k3_release(int mem);
+void mmbc_puma560_sample_mmbc_k3_incref(void);
+void mmbc_puma560_sample_mmbc_k3_decref(void);
+casadi_int mmbc_puma560_sample_mmbc_k3_n_in(void);
+casadi_int mmbc_puma560_sample_mmbc_k3_n_out(void);
+casadi_real mmbc_puma560_sample_mmbc_k3_default_in(casadi_int i);
+const char* mmbc_puma560_sample_mmbc_k3_name_in(casadi_int i);
+const char* mmbc_puma560_sample_mmbc_k3_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_sample_mmbc_k3_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_sample_mmbc_k3_sparsity_out(casadi_int i);
+int mmbc_puma560_sample_mmbc_k3_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_sample_mmbc_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define sample_mmbc_k3_SZ_ARG 85
 #define sample_mmbc_k3_SZ_RES 33
 #define sample_mmbc_k3_SZ_IW 0
 #define sample_mmbc_k3_SZ_W 454
-int sample_mmbc_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int sample_mmbc_k5_checkout(void);
-void sample_mmbc_k5_release(int mem);
-void sample_mmbc_k5_incref(void);
-void sample_mmbc_k5_decref(void);
-casadi_int sample_mmbc_k5_n_in(void);
-casadi_int sample_mmbc_k5_n_out(void);
-casadi_real sample_mmbc_k5_default_in(casadi_int i);
-const char* sample_mmbc_k5_name_in(casadi_int i);
-const char* sample_mmbc_k5_name_out(casadi_int i);
-const casadi_int* sample_mmbc_k5_sparsity_in(casadi_int i);
-const casadi_int* sample_mmbc_k5_sparsity_out(casadi_int i);
-int sample_mmbc_k5_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int sample_mmbc_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_sample_mmbc_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_sample_mmbc_k5_checkout(void);
+void mmbc_puma560_sample_mmbc_k5_release(int mem);
+void mmbc_puma560_sample_mmbc_k5_incref(void);
+void mmbc_puma560_sample_mmbc_k5_decref(void);
+casadi_int mmbc_puma560_sample_mmbc_k5_n_in(void);
+casadi_int mmbc_puma560_sample_mmbc_k5_n_out(void);
+casadi_real mmbc_puma560_sample_mmbc_k5_default_in(casadi_int i);
+const char* mmbc_puma560_sample_mmbc_k5_name_in(casadi_int i);
+const char* mmbc_puma560_sample_mmbc_k5_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_sample_mmbc_k5_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_sample_mmbc_k5_sparsity_out(casadi_int i);
+int mmbc_puma560_sample_mmbc_k5_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_sample_mmbc_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define sample_mmbc_k5_SZ_ARG 85
 #define sample_mmbc_k5_SZ_RES 33
 #define sample_mmbc_k5_SZ_IW 0
 #define sample_mmbc_k5_SZ_W 478
-int sample_mmbc_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int sample_mmbc_k9_checkout(void);
-void sample_mmbc_k9_release(int mem);
-void sample_mmbc_k9_incref(void);
-void sample_mmbc_k9_decref(void);
-casadi_int sample_mmbc_k9_n_in(void);
-casadi_int sample_mmbc_k9_n_out(void);
-casadi_real sample_mmbc_k9_default_in(casadi_int i);
-const char* sample_mmbc_k9_name_in(casadi_int i);
-const char* sample_mmbc_k9_name_out(casadi_int i);
-const casadi_int* sample_mmbc_k9_sparsity_in(casadi_int i);
-const casadi_int* sample_mmbc_k9_sparsity_out(casadi_int i);
-int sample_mmbc_k9_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int sample_mmbc_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_sample_mmbc_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_sample_mmbc_k9_checkout(void);
+void mmbc_puma560_sample_mmbc_k9_release(int mem);
+void mmbc_puma560_sample_mmbc_k9_incref(void);
+void mmbc_puma560_sample_mmbc_k9_decref(void);
+casadi_int mmbc_puma560_sample_mmbc_k9_n_in(void);
+casadi_int mmbc_puma560_sample_mmbc_k9_n_out(void);
+casadi_real mmbc_puma560_sample_mmbc_k9_default_in(casadi_int i);
+const char* mmbc_puma560_sample_mmbc_k9_name_in(casadi_int i);
+const char* mmbc_puma560_sample_mmbc_k9_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_sample_mmbc_k9_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_sample_mmbc_k9_sparsity_out(casadi_int i);
+int mmbc_puma560_sample_mmbc_k9_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_sample_mmbc_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define sample_mmbc_k9_SZ_ARG 85
 #define sample_mmbc_k9_SZ_RES 33
 #define sample_mmbc_k9_SZ_IW 0
 #define sample_mmbc_k9_SZ_W 499
-int sample_mmbc_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int sample_mmbc_k17_checkout(void);
-void sample_mmbc_k17_release(int mem);
-void sample_mmbc_k17_incref(void);
-void sample_mmbc_k17_decref(void);
-casadi_int sample_mmbc_k17_n_in(void);
-casadi_int sample_mmbc_k17_n_out(void);
-casadi_real sample_mmbc_k17_default_in(casadi_int i);
-const char* sample_mmbc_k17_name_in(casadi_int i);
-const char* sample_mmbc_k17_name_out(casadi_int i);
-const casadi_int* sample_mmbc_k17_sparsity_in(casadi_int i);
-const casadi_int* sample_mmbc_k17_sparsity_out(casadi_int i);
-int sample_mmbc_k17_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int sample_mmbc_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_sample_mmbc_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_puma560_sample_mmbc_k17_checkout(void);
+void mmbc_puma560_sample_mmbc_k17_release(int mem);
+void mmbc_puma560_sample_mmbc_k17_incref(void);
+void mmbc_puma560_sample_mmbc_k17_decref(void);
+casadi_int mmbc_puma560_sample_mmbc_k17_n_in(void);
+casadi_int mmbc_puma560_sample_mmbc_k17_n_out(void);
+casadi_real mmbc_puma560_sample_mmbc_k17_default_in(casadi_int i);
+const char* mmbc_puma560_sample_mmbc_k17_name_in(casadi_int i);
+const char* mmbc_puma560_sample_mmbc_k17_name_out(casadi_int i);
+const casadi_int* mmbc_puma560_sample_mmbc_k17_sparsity_in(casadi_int i);
+const casadi_int* mmbc_puma560_sample_mmbc_k17_sparsity_out(casadi_int i);
+int mmbc_puma560_sample_mmbc_k17_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_puma560_sample_mmbc_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define sample_mmbc_k17_SZ_ARG 85
 #define sample_mmbc_k17_SZ_RES 33
 #define sample_mmbc_k17_SZ_IW 0

@@ -68,13 +68,14 @@ def _buffers(kernel: Kernel, n: int, given: Buffers | None = None) -> tuple[Buff
 class CompiledKernel:
     """A generated C function bound with preallocated buffers."""
 
-    def __init__(self, lib: ctypes.CDLL, kernel: Kernel, n: int, given: Buffers | None = None) -> None:
+    def __init__(self, lib: ctypes.CDLL, kernel: Kernel, n: int, given: Buffers | None = None,
+                 prefix: str = "") -> None:
         self.name = kernel.name
         self.inp, self.out = _buffers(kernel, n, given)
-        fn = getattr(lib, kernel.name)
+        fn = getattr(lib, f"{prefix}{kernel.name}")  # exported as mmbc_<arm>_<kernel>
         fn.restype = ctypes.c_int
         fn.argtypes = [ctypes.c_void_p] * 4 + [ctypes.c_int]
-        work = getattr(lib, f"{kernel.name}_work")
+        work = getattr(lib, f"{prefix}{kernel.name}_work")
         sizes = [ctypes.c_int() for _ in range(4)]
         if work(*[ctypes.byref(s) for s in sizes]) != 0:
             raise KernelError(f"{kernel.name}_work failed")
@@ -189,7 +190,8 @@ class KernelSet:
         if self.backend == "compiled":
             if self._lib is None:
                 self._lib = ctypes.CDLL(str(self.library))
-            return CompiledKernel(self._lib, KERNELS_BY_NAME[name], self.params.dof, given)
+            return CompiledKernel(self._lib, KERNELS_BY_NAME[name], self.params.dof, given,
+                                  self.manifest.get("symbol_prefix", ""))
         return VMKernel(self[name]._f, KERNELS_BY_NAME[name], self.params.dof, given)  # type: ignore[union-attr]
 
 
@@ -250,7 +252,8 @@ def _load_compiled(params: ArmParams, source: bytes, manifest: dict, cc: str) ->
         compiler.discard(target)
     path = compiler.compile_library(source, stem, cc, folder)
     lib = ctypes.CDLL(str(path))
-    kernels = {k.name: CompiledKernel(lib, k, params.dof) for k in KERNELS}
+    prefix = manifest.get("symbol_prefix", "")
+    kernels = {k.name: CompiledKernel(lib, k, params.dof, prefix=prefix) for k in KERNELS}
     return KernelSet(params, "compiled", manifest, path, kernels)
 
 

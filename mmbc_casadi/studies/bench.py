@@ -24,7 +24,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from mmbc_casadi.arm.params import load_params
+from mmbc_casadi.arm.params import ArmParams, load_params
 from mmbc_casadi.config.scenario import Scenario, parse_scenario
 from mmbc_casadi.estimators.base import Sample
 from mmbc_casadi.estimators.delta_mmae import DeltaMMAE, bank_constants, filter_constants, initial_bank_state
@@ -38,7 +38,7 @@ from mmbc_casadi.runtime import compiler
 from mmbc_casadi.sim.controller import ControlLaw, design_gains
 from mmbc_casadi.studies.reproduce import scenario_file
 
-WHAT = ("kernels", "steps", "runs", "startup", "scaling", "sweep", "all")
+WHAT = ("kernels", "steps", "runs", "startup", "scaling", "sweep", "estimators", "all")
 BANK_SIZES = (1, 3, 5, 9, 17)
 SUBSTEPS = (1, 5, 10, 20, 50)
 
@@ -78,7 +78,9 @@ def build_c_program(program: str, headers: dict[str, str], folder: Path, opt: st
     gen = shipped("_generated", "generated")
     base = c_basename(params)
     (folder / "kernel.c").write_bytes(gen.joinpath(f"{base}.c").read_bytes())
-    (folder / "kernel_header.h").write_bytes(gen.joinpath(f"{base}.h").read_bytes())
+    for name in (f"{base}.h", "example_params.h"):
+        if gen.joinpath(name).is_file():
+            (folder / name).write_bytes(gen.joinpath(name).read_bytes())
     for name, text in headers.items():
         (folder / name).write_text(text)
     src = folder / program
@@ -95,18 +97,41 @@ def build_c_program(program: str, headers: dict[str, str], folder: Path, opt: st
 def c_kernel_times(min_seconds: float = 0.2, opt: str | None = None) -> dict[str, float]:
     """Nanoseconds per call of every kernel, timed by ``codegen/bench_kernels.c``."""
     with tempfile.TemporaryDirectory() as tmp:
-        exe = build_c_program("bench_kernels.c", {"kernel_list.h": "".join(f"X({k.name})\n" for k in KERNELS)},
-                              Path(tmp), opt)
+        prefix = generate.symbol_prefix(load_params("puma560"))
+        exe = build_c_program("bench_kernels.c",
+                              {"kernel_list.h": "".join(f"X({prefix}{k.name})\n" for k in KERNELS)}, Path(tmp), opt)
         out = subprocess.run([str(exe), str(min_seconds)], check=True, capture_output=True, text=True).stdout
-    return {name: float(ns) for name, ns in (line.split() for line in out.splitlines())}
+    return {name.removeprefix(prefix): float(ns) for name, ns in (line.split() for line in out.splitlines())}
 
 
 def _c_array(values: np.ndarray) -> str:
     return "{" + ", ".join(repr(float(v)) for v in np.ravel(values, order="F")) + "}"
 
 
+def _c_rounded(values: np.ndarray) -> str:
+    """As :func:`_c_array`, at 12 significant digits: for constants computed by LAPACK or ``exp``, whose last
+    bits can differ between machines, so that the committed header is the same wherever it is generated
+    (round-off below 1e-12 of the largest value is written as 0)."""
+    flat = np.ravel(np.asarray(values, dtype=float), order="F")
+    tiny = 1e-12 * float(np.max(np.abs(flat), initial=0.0))
+    return "{" + ", ".join(f"{0.0 if abs(v) < tiny else float(v):.12g}" for v in flat) + "}"
+
+
 def example_header(scenario: Scenario, model: Model) -> str:
-    """``example_params.h`` for ``codegen/closed_loop_example.c``, from a resolved scenario."""
+    """``example_params.h`` for ``codegen/closed_loop_example.c``, from a resolved scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The run to write (the C example runs MMBC without torque noise).
+    model : Model
+        The arm (only its parameters are read: any backend).
+
+    Returns
+    -------
+    str
+        The header's text: sizes, trajectory, gains' design, bank and filter constants (SI units, rad).
+    """
     from mmbc_casadi.loop.closed_loop import LOCK_TOLERANCE_KG
 
     sim, ctl, est, tr = scenario.simulation, scenario.controller, scenario.estimator, scenario.trajectory
@@ -122,8 +147,8 @@ def example_header(scenario: Scenario, model: Model) -> str:
         "DURATION": repr(tr.duration_s), "WN": repr(ctl.natural_frequency_rad_s),
         "ZETA": repr(ctl.damping_ratio), "LIMIT": _c_array(model.params.array("torque_limit_nm")),
         "QUANTUM": _c_array(model.params.quantum), "QUANTIZE": "1.0" if sim.quantization else "0.0",
-        "BANK": _c_array(const["bank_kg"]), "FIT": _c_array(const["fit"]), "FLOOR": repr(float(const["floor"][0])),
-        "MEMORY": repr(float(const["memory"][0])), "INTERPOLATE": repr(float(const["interpolate"][0])),
+        "BANK": _c_array(const["bank_kg"]), "FIT": _c_rounded(const["fit"]), "FLOOR": repr(float(const["floor"][0])),
+        "MEMORY": f"{float(const['memory'][0]):.12g}", "INTERPOLATE": repr(float(const["interpolate"][0])),
         "QW": _c_array(filt["qw"]), "RVAR": _c_array(filt["r_var"]), "FRICTION": repr(float(filt["friction_scale"][0])),
         "FORCING": "1.0" if est.forcing else "0.0",
         "PAYLOAD": repr(scenario.payload.mass_kg), "A0": repr(ctl.initial_estimate_kg),
@@ -131,7 +156,20 @@ def example_header(scenario: Scenario, model: Model) -> str:
     }
     lines = [f"static const double {k}[] = {v};\n" if str(v).startswith("{") else f"#define {k} {v}\n"
              for k, v in defs.items()]
-    return "/* Written by mmbc_casadi.bench.example_header; do not edit. */\n" + "".join(lines)
+    head = ("/* The constants of codegen/closed_loop_example.c: the figure-2 scenario, MMBC only, no torque noise.\n"
+            " * Written by python -m mmbc_casadi.codegen (mmbc_casadi.studies.bench.example_header); do not edit. */\n")
+    return head + "".join(lines)
+
+
+def example_files(params: ArmParams) -> dict[str, bytes]:
+    """``{"example_params.h": ...}`` for ``generated/``, for the built-in arm (else nothing).
+
+    Written by ``python -m mmbc_casadi.codegen`` so that ``make -C codegen run`` needs no Python step.
+    """
+    if params.name != "puma560" or params.source_text != load_params("puma560").source_text:
+        return {}
+    model = load_model(params.name, backend="vm")  # only its parameters are read
+    return {"example_params.h": example_header(example_scenario(), model).encode()}
 
 
 def example_scenario() -> Scenario:
@@ -240,10 +278,34 @@ print(time.perf_counter() - t0)
 """
 
 
+def estimator_figures(model: Model) -> dict[str, float]:
+    """Microseconds per sample of MMBC's estimator in the Python loop, for the variants of ``mmbc reproduce future``.
+
+    The estimator's share: the figure-2 MMBC run minus the figure-2 SMBC run, per sample (medians of timed runs).
+    """
+    from mmbc_casadi.config.sweep import load_sweep
+    from mmbc_casadi.studies.reproduce import FUTURE_JOINTS
+
+    base = parse_scenario(scenario_file("fig2.toml"))
+    _, banks = load_sweep(scenario_file("bank_size.toml"), seeds=1)
+    variants = {f"joints {', '.join(map(str, j))}": {"estimator.measured_joints": j} for j in FUTURE_JOINTS}
+    for bank in dict.fromkeys(tuple(c.labels["estimator.bank_kg"]) for c in banks):
+        variants[f"bank {', '.join(f'{v:g}' for v in bank)} kg"] = {"estimator.bank_kg": list(bank)}
+    samples = round(base.simulation.duration_s * base.simulation.sample_rate_hz) + 1
+
+    def run_s(sc: Scenario) -> float:
+        return time_call(lambda: simulate(sc, model=model, engine="python"), repeats=5, min_time=0.05)[0]
+
+    smbc = run_s(base.with_overrides({"controller.controllers": ["smbc"]}))
+    return {name: 1e6 * (run_s(base.with_overrides({**over, "controller.controllers": ["mmbc"]})) - smbc) / samples
+            for name, over in variants.items()}
+
+
 def startup_figures() -> dict:
-    """Cold start (generate the C, compile it into an empty cache) and warm start (import + first step), s."""
+    """Cold start (generate the C, compile it into an empty cache), warm start (import + first step), and the
+    first start after ``pip install .`` (the library built at install time, an empty cache), s."""
     with tempfile.TemporaryDirectory() as tmp:
-        env = {**os.environ, "MMBC_CACHE_DIR": tmp}
+        env = {**os.environ, "MMBC_CACHE_DIR": tmp, "MMBC_PREBUILT": "0"}
         t0 = time.perf_counter()
         files = generate.render(load_params("puma560"))
         generate_s = time.perf_counter() - t0
@@ -255,8 +317,14 @@ def startup_figures() -> dict:
 
         cold = first_use()
         warm = statistics.median(first_use() for _ in range(5))
-    return {"generate_s": generate_s, "cold_import_compile_first_step_s": cold, "warm_import_first_step_s": warm,
-            "generated_c_bytes": len(files[f"{c_basename(load_params('puma560'))}.c"])}
+    out = {"generate_s": generate_s, "cold_import_compile_first_step_s": cold, "warm_import_first_step_s": warm,
+           "generated_c_bytes": len(files[f"{c_basename(load_params('puma560'))}.c"])}
+    source = shipped("_generated", "generated").joinpath(f"{c_basename(load_params('puma560'))}.c").read_bytes()
+    if compiler.installed_library(source, c_basename(load_params("puma560"))) is not None:
+        with tempfile.TemporaryDirectory() as tmp:
+            env = {**os.environ, "MMBC_CACHE_DIR": tmp, "MMBC_PREBUILT": "1"}
+            out["installed_first_use_s"] = first_use()
+    return out
 
 
 def flag_figures(levels: tuple[str, ...] = ("-O1", "-O2", "-O3")) -> dict[str, dict[str, float]]:
@@ -438,7 +506,11 @@ def run(what: str, as_json: Path | None) -> int:
         print(f"| start | s |\n|---|---:|\n| generate the C from the model | {st['generate_s']:.2f} |\n"
               "| cold: import, compile into an empty cache, first call | "
               f"{st['cold_import_compile_first_step_s']:.2f} |\n"
-              f"| warm: import, load the cached library, first call | {st['warm_import_first_step_s']:.2f} |\n")
+              f"| warm: import, load the cached library, first call | {st['warm_import_first_step_s']:.2f} |")
+        if "installed_first_use_s" in st:
+            print(f"| after pip install: import, load the installed library, first call | "
+                  f"{st['installed_first_use_s']:.2f} |")
+        print()
         print("| flags | compile the kernel library (s) | plant_step (ns) | mmbc_step_k3 (ns) | sample_mmbc_k3 (ns) |\n"
               "|---|---:|---:|---:|---:|")
         for opt, f in res["flags"].items():
@@ -467,6 +539,12 @@ def run(what: str, as_json: Path | None) -> int:
                 if f"{kind}_{w}_cases_per_s" in sw:
                     print(f"| {label}, {w} worker{'s' if w > 1 else ''} | {sw[f'{kind}_{w}_cases_per_s']:.1f} | "
                           f"{sw[f'{kind}_{w}_overhead_ms_per_case']:.1f} |")
+    if what in ("estimators", "all"):
+        est = res["estimator_us_per_sample"] = estimator_figures(model)
+        print("\n| MMBC estimator variant (`mmbc reproduce future`) | estimator cost, Python loop (us/sample) |\n"
+              "|---|---:|")
+        for name, us in est.items():
+            print(f"| {name} | {us:.1f} |")
     flat = {"step_us.python": res.get("step_us", {}).get("python"),
             "step_us.fused_c": res.get("step_us", {}).get("fused_c"),
             "run_ms.fig2_compiled": res.get("run_ms", {}).get("fig2_compiled"),

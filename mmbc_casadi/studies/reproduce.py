@@ -1,7 +1,7 @@
 """The paper's section-3.2 studies: ``mmbc reproduce [fig2|fig3|fig4|trajectories|all]``.
 
-Each study is built on shipped scenario or sweep files (``mmbc_casadi/scenarios``), writes
-``DIR/<study>/`` (PNG and SVG figures, the JSON/CSV of every run, ``summary.md``) and
+Each study is built on shipped scenario or sweep files (``mmbc_casadi/config/scenarios``), writes
+``DIR/<study>/`` (PNG and SVG figures, the data behind them as JSON/CSV, ``summary.md``) and
 returns the measured counterpart of each of the paper's claims.  The tables are computed from
 metrics dicts (a :class:`Result`'s, or a sweep case's ``metrics.json`` through
 :func:`sweeps.load_results`); the figure-3 ensemble's time series are its cases'
@@ -15,17 +15,18 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
-from mmbc_casadi.config.scenario import load_scenario, set_dotted
+from mmbc_casadi.config.scenario import load_scenario, parse_scenario, set_dotted
 from mmbc_casadi.config.sweep import Case, load_sweep
 from mmbc_casadi.errors import SimulationError
 from mmbc_casadi.files import write_atomic
 from mmbc_casadi.loop.closed_loop import LOCK_TOLERANCE_KG, Result, simulate
 from mmbc_casadi.model import Model, load_model
 from mmbc_casadi.studies import figures
+from mmbc_casadi.studies.progress import bar as tqdm
 from mmbc_casadi.studies.sweeps import CASES_DIR, TIMESERIES_CSV, case_folder, load_results, read_timeseries, run_sweep
 
 STUDIES = ("fig2", "fig3", "fig4", "trajectories", "estimators", "compare", "future")
@@ -63,7 +64,15 @@ class StudyOutput:
 
 
 def scenario_file(name: str) -> Path:
+    """The path of a shipped scenario or sweep file, e.g. ``scenario_file("fig2.toml")``."""
     return Path(str(resources.files("mmbc_casadi.config.scenarios").joinpath(name)))
+
+
+def _write_data(out: Path, name: str, data: Any) -> Path:
+    """``out/<name>.json``: the numbers behind a study's figure and tables."""
+    path = out / f"{name}.json"
+    write_atomic(path, (json.dumps(data, indent=2) + "\n").encode())
+    return path
 
 
 def _fmt(v: float | None, unit: str = "", digits: int = 3) -> str:
@@ -101,7 +110,7 @@ def _controller_table(metrics: list[dict]) -> str:
 
 
 def _seeded_study(name: str, out: Path, model: Model, seeds: int, quick: bool, progress: bool,
-                  title: str) -> tuple[list[dict], list[Result], list[Path]]:
+                  title: str, zoom: tuple[str, ...] = ()) -> tuple[list[dict], list[Result], list[Path]]:
     """Run ``<name>.toml`` over the seeds; write every run (the first in ``out``, the others in
     ``out/seeds/seed-<s>``) and the first run's figure; return (scenarios, results, files)."""
     base = load_scenario(scenario_file(f"{name}.toml"))
@@ -111,13 +120,14 @@ def _seeded_study(name: str, out: Path, model: Model, seeds: int, quick: bool, p
     for s, r in zip(scenarios[1:], results[1:]):
         files += r.write(out / "seeds" / f"seed-{s['simulation']['seed']}")
     files += figures.tracking_figure(results[0], f"{title} (seed {scenarios[0]['simulation']['seed']})",
-                                     out / name)
+                                     out / name, zoom=zoom)
     return scenarios, results, files
 
 
 def fig2(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
     scenarios, results, files = _seeded_study("fig2", out, model, seeds, quick, progress,
-                                                 "Figure 2: trajectory 1, 2.3 kg payload, MMBC starts at â = 0")
+                                                 "Figure 2: trajectory 1, 2.3 kg payload, MMBC starts at â = 0",
+                                                 zoom=("mmbc", "smbc-informed"))
     ms = [r.metrics() for r in results]
     rms = np.array([[_j2(m, c, "rms_error_deg") for c in ("mmbc", "smbc-informed", "smbc")] for m in ms])
     peak = np.array([[_j2(m, c, "peak_abs_error_deg") for c in ("mmbc", "smbc-informed")] for m in ms])
@@ -175,7 +185,8 @@ def fig3(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> St
     payloads = sorted({c.labels["payload.mass_kg"] for c, _ in done})
     n_seeds = len({c.labels["seed"] for c, _ in done})
     files = figures.ensemble_figure(t, inf, mm, f"Figure 3: trajectory 1 over the payload ensemble "
-                                    f"({', '.join(f'{p:g}' for p in payloads)} kg × {n_seeds} seeds)", out / "fig3")
+                                    f"({', '.join(f'{p:g}' for p in payloads)} kg × {n_seeds} seeds)", out / "fig3",
+                                    sigma_over=f"all {len(done)} runs: {len(payloads)} payloads × {n_seeds} seeds")
     lines = ["| payload (kg) | " + " | ".join(f"{c} RMS / peak (deg)" for c in ("mmbc", "smbc-informed", "smbc"))
              + " | MMBC final â (kg) |", "|---|---|---|---|---|"]
     for p in payloads:
@@ -238,6 +249,15 @@ def _move_name(tr: dict) -> str:
             f"in {tr['duration_s']:g} s")
 
 
+JOINT_NAMES = ("waist", "shoulder", "elbow")
+
+
+def _moving(tr: dict) -> str:
+    """Which joints a move turns: ``"waist"``, ``"shoulder and elbow"``, ``"all joints"``."""
+    moving = [JOINT_NAMES[j] for j, (a, b) in enumerate(zip(tr["start_deg"], tr["end_deg"])) if a != b]
+    return "all joints" if len(moving) == len(JOINT_NAMES) else " and ".join(moving)
+
+
 def trajectories(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
     done = _ensemble("trajectories", "trajectories.toml", out, seeds, quick, progress)  # metrics only
     moves: dict[str, list[tuple[Case, dict]]] = {}
@@ -246,7 +266,8 @@ def trajectories(out: Path, model: Model, seeds: int, quick: bool, progress: boo
     lines = ["| move (deg, paper angles) | MMBC RMS j1 / j2 / j3 (deg) | informed RMS j1 / j2 / j3 (deg) "
              "| SMBC(â=0) RMS j2 (deg) | MMBC / informed, j2 (worst payload) |", "|---|---|---|---|---|"]
     worst = []
-    names, mm_series, inf_series = [], [], []
+    names: list[str] = []
+    series: dict[str, tuple[list[float], list[float]]] = {c: ([], []) for c in ("mmbc", "smbc-informed", "smbc")}
     for i, (move, runs) in enumerate(moves.items()):
         ms = [m for _, m in runs]
 
@@ -263,14 +284,21 @@ def trajectories(out: Path, model: Model, seeds: int, quick: bool, progress: boo
                      + " / ".join(f"{rms('smbc-informed', j):.4f}" for j in range(3))
                      + f" | {rms('smbc', JOINT):.4f} | {np.mean([np.mean(v) for v in by_pay.values()]):.2f} "
                      f"({w:.2f}) |")
-        names.append(f"move {i + 1}")
-        mm_series.append(rms("mmbc", JOINT))
-        inf_series.append(rms("smbc-informed", JOINT))
+        tr = runs[0][0].labels["trajectory"]
+        names.append(f"move {i + 1}: {_moving(tr)}\n{tuple(int(v) for v in tr['start_deg'])} →\n"
+                     f"{tuple(int(v) for v in tr['end_deg'])}, {tr['duration_s']:g} s")
+        for c, (mean, sd) in series.items():
+            v = [_j2(m, c, "rms_error_deg") for m in ms]
+            mean.append(float(np.mean(v)))
+            sd.append(float(np.std(v)))
     table = "\n".join(lines)
-    sc0 = done[0][0].scenario
-    files = figures.bar_figure(names, {figures.label("mmbc", sc0): mm_series,
-                                       figures.label("smbc-informed", sc0): inf_series}, "joint-2 RMS error (deg)",
-                               "Trajectory dependence: mean over the payload ensemble", out / "trajectories")
+    sc0 = parse_scenario(done[0][0].scenario)
+    n_runs = len(moves[next(iter(moves))])
+    files = figures.bar_figure(names, series, "joint-2 RMS error (deg), log scale",
+                               f"Trajectory dependence: joint-2 RMS error, mean ± σ over the {n_runs} runs of each "
+                               "move (payloads × seeds)", out / "trajectories", sc0, log=True)
+    files.append(_write_data(out, "trajectories", {"moves": names, "rms_j2_deg": {
+        c: {"mean": m, "std": sd} for c, (m, sd) in series.items()}, "worst_payload_ratio": worst}))
     claims = [Claim("trajectories", "the dependence on payload was minimal, whatever the trajectory",
                     f"MMBC joint-2 RMS / informed SMBC's, worst payload of each move: "
                     f"{', '.join(f'{w:.2f}' for w in worst)}", bool(max(worst) <= 1.5))]
@@ -304,10 +332,17 @@ def estimators(out: Path, model: Model, seeds: int, quick: bool, progress: bool)
     best = min(rows, key=lambda k: rows[k][0])
     claims = [Claim("estimators", "(not a claim of the paper) the default estimator is the best variant measured",
                     f"lowest ensemble-mean RMS ratio: {best} ({rows[best][0]:.2f})", best == "default")]
+    n_seeds = len({c.labels['seed'] for c in ensemble})
     intro = (f"`mmbc reproduce estimators`: each variant overrides the default `[estimator]` table; ensemble = "
-             f"`fig3.toml` with {len({c.labels['seed'] for c in ensemble})} seed(s) ({len(ensemble)} runs), lock time "
-             "on `fig2.toml`, recovery on `fig4.toml`, seed 0.")
-    return StudyOutput("estimators", table, claims, [_summary(out, "Estimator variants", intro, table, claims)])
+             f"`fig3.toml` with {n_seeds} seed(s) ({len(ensemble)} runs), lock time "
+             "on `fig2.toml`, recovery on `fig4.toml`, seed 0.  Figure `estimators.png`, data `estimators.json`.")
+    data = {name: {"overrides": ESTIMATOR_VARIANTS[name], "ratio": r[0], "worst": r[1], "lock_time_s": r[2],
+                   "recovery_time_s": r[3], "final_estimate_error_kg": r[4]} for name, r in rows.items()}
+    files = figures.variants_figure(data, f"Estimator variants: MMBC joint-2 RMS error over the informed SMBC's "
+                                    f"({len(ensemble)} runs: 5 payloads × {n_seeds} seeds)", out / "estimators",
+                                    "MMBC / informed SMBC joint-2 RMS error (log scale)")
+    files += [_write_data(out, "estimators", data), _summary(out, "Estimator variants", intro, table, claims)]
+    return StudyOutput("estimators", table, claims, files)
 
 
 COMPARED = ("mmbc", "slotine-li", "akf", "imm", "smbc-informed")
@@ -352,21 +387,8 @@ def compare(out: Path, model: Model, seeds: int, quick: bool, progress: bool) ->
     return StudyOutput("compare", table, claims, files)
 
 
-def _step_cost_us(model: Model, scenario: dict) -> float:
-    """Microseconds per MMBC run sample, Python loop: (run time - SMBC run time) / samples + the law."""
-    import time
-
-    def run_ms(name: str) -> float:
-        sc = load_scenario(set_dotted(scenario, {"controller.controllers": [name]}))
-        best = float("inf")
-        for _ in range(3):
-            t0 = time.perf_counter()
-            simulate(sc, model=model, engine="python")
-            best = min(best, time.perf_counter() - t0)
-        return best
-
-    samples = round(scenario["simulation"]["duration_s"] * scenario["simulation"]["sample_rate_hz"]) + 1
-    return 1e6 * (run_ms("mmbc") - run_ms("smbc")) / samples
+FUTURE_JOINTS = ([1, 2, 3], [2], [3], [1])
+"""The single-joint study's variants: which joints feed the bank."""
 
 
 def future(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
@@ -384,29 +406,29 @@ def future(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> 
         f2 = simulate(load_scenario(set_dotted(fig2_sc, over)), model=model).metrics()["controllers"]["mmbc"]
         f4 = simulate(load_scenario(set_dotted(drop_sc, over)), model=model).metrics()["controllers"]["mmbc"]
         return {"ratio": float(np.mean(ratio)), "worst": float(np.max(ratio)), "a_err": float(np.mean(err)),
-                "lock": f2["payload_estimate_kg"]["lock_time_s"], "recovery": f4["events"][0]["recovery_time_s"],
-                "cost_us": _step_cost_us(model, load_scenario(set_dotted(fig2_sc, over)))}
+                "lock": f2["payload_estimate_kg"]["lock_time_s"], "recovery": f4["events"][0]["recovery_time_s"]}
 
     head = ("| MMBC / informed joint-2 RMS, ensemble mean (worst) | final â error (kg) | lock, 2.3 kg (s) "
-            "| drop recovery (s) | estimator cost (µs/sample, Python loop) |")
+            "| drop recovery (s) |")
     rows = {}
-    lines = ["| joints feeding the bank " + head, "|---|---|---|---|---|---|"]
-    for joints in ([1, 2, 3], [2], [3], [1]):
+    lines = ["| joints feeding the bank " + head, "|---|---|---|---|---|"]
+    for joints in FUTURE_JOINTS:
         r = rows[f"joints {joints}"] = measure({"estimator.measured_joints": joints})
         lines.append(f"| {', '.join(map(str, joints))} | {r['ratio']:.2f} ({r['worst']:.2f}) | {r['a_err']:.3f} "
-                     f"| {_fmt(r['lock'])} | {_fmt(r['recovery'])} | {r['cost_us']:.1f} |")
+                     f"| {_fmt(r['lock'])} | {_fmt(r['recovery'])} |")
     single = "\n".join(lines)
     _, banks = load_sweep(scenario_file("bank_size.toml"), seeds=1, quick=quick)
-    lines = ["| bank (kg) " + head, "|---|---|---|---|---|---|"]
+    lines = ["| bank (kg) " + head, "|---|---|---|---|---|"]
     for bank in dict.fromkeys(json.dumps(c.labels["estimator.bank_kg"]) for c in banks):
         r = rows[bank] = measure({"estimator.bank_kg": json.loads(bank)})
         lines.append(f"| {', '.join(f'{v:g}' for v in json.loads(bank))} | {r['ratio']:.2f} ({r['worst']:.2f}) "
-                     f"| {r['a_err']:.3f} | {_fmt(r['lock'])} | {_fmt(r['recovery'])} | {r['cost_us']:.1f} |")
+                     f"| {r['a_err']:.3f} | {_fmt(r['lock'])} | {_fmt(r['recovery'])} |")
     size = "\n".join(lines)
     offset_sc = load_scenario(set_dotted(fig2_sc, {"payload.mass_kg": 3.9, "payload.offset_m": 0.3,
                                                    "controller.controllers": ["mmbc", "mmbc-centroid",
                                                                               "smbc-informed", "smbc"]}))
-    om = simulate(offset_sc, model=model).metrics()["controllers"]
+    offset = simulate(offset_sc, model=model)
+    om = offset.metrics()["controllers"]
     lines = ["| 3.9 kg with its centre of mass 0.3 m beyond the wrist centre | joint-2 RMS (deg) | joint-3 RMS (deg) "
              "| final mass estimate (kg) | final offset estimate (m) |", "|---|---|---|---|---|"]
     for c, v in om.items():
@@ -428,13 +450,25 @@ def future(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> 
                     <= 1.5 * om["smbc-informed"]["joints"][1]["rms_error_deg"])]
     intro = ("`mmbc reproduce future`: the `fig3.toml` ensemble (mean and worst over its runs), the figure-2 lock and "
              "the figure-4 recovery for each variant; the bank sizes and spacings are the axis of `bank_size.toml`.  "
-             "The cost is the MMBC run time minus the SMBC run time per sample (best of three runs), so it is the "
-             "estimator's share of the Python loop.  A joint not fed to the bank gets a measurement variance of "
-             "1e6 rad^2: it carries no information, but the filters still carry all six states, so the cost does not "
-             "fall.  The last table: `mmbc-centroid`, a bank over 6 masses x 5 offsets (`estimator.centroid_bank_kg`, "
-             "`centroid_bank_m`), against mass-only MMBC on a payload whose centre of mass is off the wrist centre.")
+             "A joint not fed to the bank gets a measurement variance of 1e6 rad^2: it carries no information.  "
+             "What each variant costs per sample is timed by `mmbc bench estimators`, not here.  The last table: "
+             "`mmbc-centroid`, a bank over 6 masses x 5 offsets (`estimator.centroid_bank_kg`, `centroid_bank_m`), "
+             "against mass-only MMBC on a payload whose centre of mass is off the wrist centre.  Figure `future.png`, "
+             "data `future.json`, the centroid run's time series in `centroid/`.")
     title = "Future work: single joint, bank size, mass and centroid"
-    return StudyOutput("future", table, claims, [_summary(out, title, intro, table, claims)])
+    shown = {(f"joints {', '.join(k.removeprefix('joints [').removesuffix(']').split(', '))} feed the bank"
+              if k.startswith("joints") else f"bank {', '.join(f'{v:g}' for v in json.loads(k))} kg"): v
+             for k, v in rows.items()}
+    files = figures.variants_figure(shown, "Future work: MMBC joint-2 RMS error over the informed SMBC's, "
+                                    f"{len(ensemble)} runs each", out / "future",
+                                    "MMBC / informed SMBC joint-2 RMS error (log scale)")
+    files += offset.write(out / "centroid")
+    files += figures.tracking_figure(offset, "Mass and centroid: 3.9 kg with its centre of mass 0.3 m beyond the "
+                                     f"wrist centre (seed {offset.scenario.simulation.seed})", out / "centroid",
+                                     probabilities=False)
+    files += [_write_data(out, "future", {"variants": rows, "centroid": om}),
+              _summary(out, title, intro, table, claims)]
+    return StudyOutput("future", table, claims, files)
 
 
 RUNNERS: dict[str, Callable[..., StudyOutput]] = {"fig2": fig2, "fig3": fig3, "fig4": fig4,

@@ -17,12 +17,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from mmbc_casadi.config.sweep import Case
 from mmbc_casadi.files import write_atomic
 from mmbc_casadi.loop.closed_loop import simulate
 from mmbc_casadi.model import load_model
+from mmbc_casadi.studies.progress import bar as progress_bar
 
 CASES_DIR = "cases"
 TIMESERIES_CSV = "timeseries.csv"
@@ -108,8 +108,8 @@ def run_sweep(cases: list[Case], out: str | Path, executor: Executor | None = No
     out = Path(out)
     todo = [c for c in cases if not is_done(out, c)]
     failed: dict[str, str] = {}
-    bar = tqdm(total=len(cases), initial=len(cases) - len(todo), desc="cases", unit="case", disable=not progress,
-               smoothing=0.1)
+    bar = progress_bar(total=len(cases), initial=len(cases) - len(todo), desc="cases", unit="case",
+                       disable=not progress, smoothing=0.1)
     write_atomic(out / "index.json", (json.dumps([{"id": c.id, **_plain(c.labels)} for c in cases], indent=2)
                                       + "\n").encode())
     try:

@@ -77,3 +77,41 @@ def test_inputs_hash_changes_with_the_parameter_file():
     p = load_params("puma560")
     edited = codegen.inputs_hash(type(p)(**{**p.__dict__, "source_text": p.source_text + "\n# edit\n"}))
     assert edited != codegen.inputs_hash(p)
+
+
+def test_every_exported_symbol_is_prefixed(rendered):
+    """The C exports ``mmbc_puma560_<kernel>`` and its companions, never a bare ``mass_matrix``; the header too."""
+    import re
+
+    prefix = codegen.symbol_prefix(load_params("puma560"))
+    c_text, h_text = rendered["mmbc_puma560.c"].decode(), rendered["mmbc_puma560.h"].decode()
+    exported = re.findall(r"^CASADI_SYMBOL_EXPORT [^(]*?\b(\w+)\(", c_text, flags=re.M)
+    assert len(exported) >= 14 * len(KERNELS)  # each kernel and its _work, _n_in, _sparsity_in, ...
+    assert [s for s in exported if not s.startswith(prefix)] == []
+    for k in KERNELS:
+        assert f"int {prefix}{k.name}(const casadi_real** arg" in h_text
+    bare = "|".join(sorted((k.name for k in KERNELS), key=len, reverse=True))
+    assert re.search(rf"(?<![\w\"])(?:{bare})\(", c_text + h_text) is None
+    assert json.loads(rendered["manifest.json"])["symbol_prefix"] == prefix
+    assert codegen.prefix_symbols('f(x); "f"; f_work(); ff();', ["f"], "p_") == 'p_f(x); "f"; p_f_work(); ff();'
+
+
+def test_unused_parameters_are_silenced_by_a_documented_pragma(rendered):
+    c_text = rendered["mmbc_puma560.c"].decode()
+    assert c_text.count('#pragma GCC diagnostic ignored "-Wunused-parameter"') == 1
+    assert c_text.index("#pragma GCC diagnostic") < c_text.index("#include <math.h>")
+
+
+def test_check_outside_a_checkout_says_so(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert codegen.main(["--check"]) == 2
+    err = capsys.readouterr().err
+    assert "no generated/ folder here" in err and "source checkout" in err and "stale" not in err
+
+
+def test_the_c_example_constants_are_current():
+    """generated/example_params.h is what ``python -m mmbc_casadi.codegen`` writes now."""
+    from mmbc_casadi.studies.bench import example_files
+
+    assert example_files(load_params("puma560")) == {
+        "example_params.h": (REPO_GENERATED / "example_params.h").read_bytes()}

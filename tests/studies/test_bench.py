@@ -1,24 +1,36 @@
-"""`mmbc bench`'s C closed-loop example: the loop in C alone against the Python loop."""
+"""The C closed-loop example, built by ``make -C codegen run`` from committed files: the loop in C alone against
+the Python loop; and the estimator-cost figures of ``mmbc bench estimators``."""
 
 from __future__ import annotations
 
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
 import pytest
-from helpers.cold import FAST_CFLAGS
 
 import mmbc_casadi
 
+CHECKOUT = Path(__file__).resolve().parents[2]
+
 
 @pytest.mark.cold
-def test_c_closed_loop_example_equals_python(model, monkeypatch):
-    """codegen/closed_loop_example.c runs the loop in C alone; it must agree with the Python loop.
+@pytest.mark.skipif(shutil.which("make") is None or shutil.which("cc") is None, reason="needs make and cc")
+def test_c_closed_loop_example_equals_python(model, tmp_path):
+    """``make -C codegen run`` builds codegen/closed_loop_example.c from generated/ alone (no Python step, the
+    committed example_params.h); its loop must agree with the Python loop.  (``make -C codegen warnings``, the
+    -Wall -Wextra -Werror compile of generated/*.c, runs in .ci/run: it doubles the compile time.)
 
-    `mmbc bench` builds the example from the generated C into one program, not against the
-    kernel library, so it cannot share the session's build; it is built at FAST_CFLAGS.
+    It links the generated C into one program, not the kernel library, so it cannot share the session's
+    build; it is built at -O0 (the same numbers: no fast-math).
     """
     from mmbc_casadi.studies import bench
 
-    monkeypatch.setenv("MMBC_CFLAGS", FAST_CFLAGS)
-    out = bench.run_c_example(model)
+    proc = subprocess.run(["make", "-s", "-C", str(CHECKOUT / "codegen"), "run", f"BUILD={tmp_path}",
+                           "CFLAGS=-O0"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
     m = mmbc_casadi.simulate(bench.example_scenario(), model=model).metrics()["controllers"]["mmbc"]
     assert out["payload_estimate_final"] == pytest.approx(m["payload_estimate_kg"]["final"], abs=1e-9)
     assert out["rms_e2_deg"] == pytest.approx(m["joints"][1]["rms_error_deg"], abs=1e-9)
