@@ -130,7 +130,7 @@ def ensemble_figure(t: np.ndarray, informed: np.ndarray, mmbc: np.ndarray, title
     ax.set_xlabel("time (s)")
     ax.set_ylabel(f"joint {joint + 1} error e = q_d − q (deg)")
     ax.set_title(title)
-    ax.legend(loc="best", fontsize=8)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=8, ncol=2, frameon=False)
     _time_axis(ax, float(t[-1]))
     fig.tight_layout()
     return save(fig, stem)
@@ -150,12 +150,13 @@ def bar_figure(groups: list[str], series: dict[str, tuple[list[float], list[floa
                label=label(name, scenario), color=STYLE[name]["color"], edgecolor="black", linewidth=0.5,
                error_kw={"elinewidth": 0.9, "ecolor": "0.3"})
     ax.set_xticks(x, groups, fontsize=8)
+    ax.set_xlabel("move: the joints it turns, start → end pose (paper angles, deg), duration", fontsize=8)
     ax.set_ylabel(ylabel)
     if log:
         ax.set_yscale("log")
     ax.set_title(title)
     ax.grid(True, axis="y", alpha=0.3, which="both")
-    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.28), ncol=len(series), frameon=False)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=len(series), frameon=False)
     fig.tight_layout()
     return save(fig, stem)
 
@@ -178,7 +179,7 @@ def axis_figure(rows: list[dict], axis: str, stem: Path, title: str | None = Non
     mine = [r for r in rows if r["axis"] == axis]
     numeric = all(isinstance(r["value"], (int, float)) and not isinstance(r["value"], bool) for r in mine)
     x = [r["value"] for r in mine] if numeric else list(range(len(mine)))
-    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    fig, ax = plt.subplots(figsize=(7.5, 4.6))
     names = [n.removesuffix("_rms_mean_deg") for n in mine[0] if n.endswith("_rms_mean_deg")] if mine else []
     for name in names:
         key = f"{name}_rms_mean_deg"
@@ -188,10 +189,10 @@ def axis_figure(rows: list[dict], axis: str, stem: Path, title: str | None = Non
         std = np.array([r[f"{name}_rms_std_deg"] for r in mine])
         ax.errorbar(x, mean, yerr=std, marker="o", capsize=3, label=NAMES_FOR_AXES.get(name, name), **style(name))
     readable = axis_name(axis)
-    ax.set_xlabel(readable if numeric else f"{readable} (case)")
+    ax.set_xlabel(readable)
     if not numeric:
-        ax.set_xticks(x, [str(r["value"])[:28] for r in mine], fontsize=7, rotation=20, ha="right")
-    ax.set_ylabel("joint-2 RMS tracking error (deg)\nmean ± σ over the seeds")
+        ax.set_xticks(x, [value_text(r["value"]) for r in mine], fontsize=7, rotation=20, ha="right")
+    ax.set_ylabel("joint-2 RMS error (deg):\nmean ± σ over its cases")
     ax.set_yscale("log")
     ax.set_title(title or f"Joint-2 RMS tracking error against the {readable}")
     ax.grid(True, alpha=0.3, which="both")
@@ -200,7 +201,19 @@ def axis_figure(rows: list[dict], axis: str, stem: Path, title: str | None = Non
     return save(fig, stem)
 
 
-NAMES_FOR_AXES = {"smbc-informed": "SMBC with full payload information", "smbc": "SMBC, fixed â",
+def value_text(value: Any) -> str:
+    """A sweep axis value as a tick label: a trajectory as ``(0, -135, 135) → (90, -90, 45), 1.5 s``."""
+    if isinstance(value, dict) and {"start_deg", "end_deg"} <= set(value):
+        text = (f"{tuple(int(v) for v in value['start_deg'])} →\n{tuple(int(v) for v in value['end_deg'])}")
+        return text + (f", {value['duration_s']:g} s" if "duration_s" in value else "")
+    if isinstance(value, dict):
+        return ", ".join(f"{k}={v}" for k, v in value.items())
+    if isinstance(value, list):
+        return ", ".join(f"{v:g}" if isinstance(v, float) else str(v) for v in value)
+    return str(value)
+
+
+NAMES_FOR_AXES = {"smbc-informed": "SMBC with full payload information", "smbc": "SMBC with a fixed â",
                   "mmbc": "MMBC (Δ-MMAE estimate)"}
 
 

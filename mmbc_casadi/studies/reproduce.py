@@ -456,9 +456,14 @@ def future(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> 
              "against mass-only MMBC on a payload whose centre of mass is off the wrist centre.  Figure `future.png`, "
              "data `future.json`, the centroid run's time series in `centroid/`.")
     title = "Future work: single joint, bank size, mass and centroid"
-    shown = {(f"joints {', '.join(k.removeprefix('joints [').removesuffix(']').split(', '))} feed the bank"
-              if k.startswith("joints") else f"bank {', '.join(f'{v:g}' for v in json.loads(k))} kg"): v
-             for k, v in rows.items()}
+    def variant_name(key: str) -> str:
+        if not key.startswith("joints"):
+            return f"bank {', '.join(f'{v:g}' for v in json.loads(key))} kg"
+        joints = json.loads(key.removeprefix("joints "))
+        return (f"joint {joints[0]} alone feeds the bank" if len(joints) == 1 else
+                f"joints {', '.join(map(str, joints))} feed the bank")
+
+    shown = {variant_name(k): v for k, v in rows.items()}
     files = figures.variants_figure(shown, "Future work: MMBC joint-2 RMS error over the informed SMBC's, "
                                     f"{len(ensemble)} runs each", out / "future",
                                     "MMBC / informed SMBC joint-2 RMS error (log scale)")

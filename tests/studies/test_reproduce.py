@@ -25,17 +25,23 @@ def _finite(obj) -> bool:
 @pytest.mark.usefixtures("kernel_library")  # the subprocess finds the session's build
 def test_reproduce_quick_writes_every_study(tmp_path):
     out = tmp_path / "results"
-    res = subprocess.run([sys.executable, "-m", "mmbc_casadi", "reproduce", "--quick", "--no-progress",
+    res = subprocess.run([sys.executable, "-m", "mmbc_casadi", "reproduce", "--quick",
                           "--out", str(out)], capture_output=True, text=True, timeout=900, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     assert "| study | paper's claim | measured | holds |" in res.stdout
-    for study in STUDIES:
+    # stderr is not a terminal here: progress comes as plain lines, no carriage-return redraws
+    assert "\r" not in res.stderr and "studies: 7/7 (" in res.stderr and "cases: 2/2 (" in res.stderr
+    for study in STUDIES:  # every study writes its figure and the data behind it, as the README says
         folder = out / study
         summary = (folder / "summary.md").read_text()
         assert "| paper's claim | measured | holds |" in summary
-        if study not in ("estimators", "future"):  # tables only
-            assert (folder / f"{study}.png").stat().st_size > 10_000
-            assert (folder / f"{study}.svg").is_file()
+        assert (folder / f"{study}.png").stat().st_size > 10_000
+        assert (folder / f"{study}.svg").is_file()
+        assert list(folder.glob("*.json")) or list(folder.glob("*/*.json"))
+    for study in ("estimators", "future", "trajectories"):
+        assert _finite(json.loads((out / study / f"{study}.json").read_text()))
+    assert "cost" not in (out / "future" / "summary.md").read_text().split("|---", 1)[0].rsplit("\n", 2)[-2]
+    assert "µs" not in (out / "future" / "summary.md").read_text()  # timings live in `mmbc bench estimators`
     for study in ("fig2", "fig4"):
         m = json.loads((out / study / "metrics.json").read_text())
         assert set(m["controllers"]) == {"mmbc", "smbc", "smbc-informed"} and _finite(m["controllers"])
@@ -73,3 +79,27 @@ def test_fig3_tables_are_the_cases_metrics_and_its_figure_their_time_series(tmp_
         assert abs(np.sqrt(np.mean(e**2)) - m["controllers"]["mmbc"]["joints"][1]["rms_error_deg"]) < 1e-8
     samples = len(sweeps.read_timeseries(sweeps.case_folder(out, cases[0]) / sweeps.TIMESERIES_CSV)["mmbc"]["t_s"])
     assert f"of the {samples} samples" in study.claims[0].measured
+
+
+def test_sweep_axis_names_and_no_seed_plot(tmp_path):
+    """`mmbc sweep` plots the RMS error against each axis with a readable name and a title, and none against
+    the seed (every figure is already a mean over the seeds)."""
+    from mmbc_casadi import cli
+    from mmbc_casadi.studies import figures
+
+    assert figures.axis_name("payload.mass_kg") == "payload mass (kg)"
+    assert figures.axis_name("controller.natural_frequency_rad_s") == "controller natural frequency (rad/s)"
+    assert figures.axis_name("trajectory") == "trajectory"
+    spec = tmp_path / "s.toml"
+    spec.write_text(f'base = "{reproduce_file("fig2.toml")}"\nseeds = 2\n[axes]\n"payload.mass_kg" = [1.0, 2.0]\n'
+                    '"controller.natural_frequency_rad_s" = [15.0]\n')
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--no-progress"]) == 0
+    assert sorted(p.name for p in out.glob("rms_vs_*.png")) == ["rms_vs_controller_natural_frequency_rad_s.png",
+                                                              "rms_vs_payload_mass_kg.png"]
+
+
+def reproduce_file(name: str):
+    from mmbc_casadi.studies.reproduce import scenario_file
+
+    return scenario_file(name)
