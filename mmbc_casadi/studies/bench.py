@@ -278,10 +278,11 @@ print(time.perf_counter() - t0)
 """
 
 
-def estimator_figures(model: Model) -> dict[str, float]:
+def estimator_figures(model: Model, repeats: int = 25) -> dict[str, float]:
     """Microseconds per sample of MMBC's estimator in the Python loop, for the variants of ``mmbc reproduce future``.
 
-    The estimator's share: the figure-2 MMBC run minus the figure-2 SMBC run, per sample (medians of timed runs).
+    The estimator's share: the figure-2 MMBC run minus the figure-2 SMBC run, per sample.  Each is the best of
+    ``repeats`` runs, the two timed alternately, so that load on the machine counts as little as it can.
     """
     from mmbc_casadi.config.sweep import load_sweep
     from mmbc_casadi.studies.reproduce import FUTURE_JOINTS
@@ -293,12 +294,20 @@ def estimator_figures(model: Model) -> dict[str, float]:
         variants[f"bank {', '.join(f'{v:g}' for v in bank)} kg"] = {"estimator.bank_kg": list(bank)}
     samples = round(base.simulation.duration_s * base.simulation.sample_rate_hz) + 1
 
-    def run_s(sc: Scenario) -> float:
-        return time_call(lambda: simulate(sc, model=model, engine="python"), repeats=5, min_time=0.05)[0]
+    smbc_sc = base.with_overrides({"controller.controllers": ["smbc"]})
 
-    smbc = run_s(base.with_overrides({"controller.controllers": ["smbc"]}))
-    return {name: 1e6 * (run_s(base.with_overrides({**over, "controller.controllers": ["mmbc"]})) - smbc) / samples
-            for name, over in variants.items()}
+    def seconds(sc: Scenario) -> float:
+        t0 = time.perf_counter()
+        simulate(sc, model=model, engine="python")
+        return time.perf_counter() - t0
+
+    out = {}
+    for name, over in variants.items():
+        sc = base.with_overrides({**over, "controller.controllers": ["mmbc"]})
+        seconds(sc)  # warm-up
+        pairs = [(seconds(sc), seconds(smbc_sc)) for _ in range(repeats)]
+        out[name] = 1e6 * (min(p[0] for p in pairs) - min(p[1] for p in pairs)) / samples
+    return out
 
 
 def startup_figures() -> dict:
