@@ -12,12 +12,42 @@ from pathlib import Path
 import numpy as np
 
 from mmbc_casadi.arm.params import ArmParams, load_params
-from mmbc_casadi.errors import ValidationError
-from mmbc_casadi.runtime.loader import KernelSet, load_kernels
-from mmbc_casadi.validate import number, vector
+from mmbc_casadi.errors import SimulationError, ValidationError, did_you_mean
+from mmbc_casadi.kernels.declaration import KERNELS_BY_NAME
+from mmbc_casadi.runtime.loader import BACKENDS, KernelSet, load_kernels
+from mmbc_casadi.validate import number, one_of, vector
 
 # Public argument names of kernel ports.
 _API_NAME = {"qd": "qdot", "qdd": "qddot", "friction_scale": "friction"}
+
+MAX_STEP_S = 1.0
+"""s; the longest ``dt`` (or RK4 sub-step ``h``) the API integrates over: the period of the slowest sample rate."""
+
+_STEP_PORTS = ("dt", "h")
+
+
+def _check_kernel_args(kernel: str, ports: list[str], args: dict[str, object]) -> None:
+    """Raise ValidationError for an unknown kernel, a missing argument or one the kernel does not take."""
+    if kernel not in KERNELS_BY_NAME:
+        raise ValidationError("kernel", f"unknown {kernel!r}{did_you_mean(str(kernel), KERNELS_BY_NAME)}; "
+                              f"allowed: {', '.join(KERNELS_BY_NAME)}")
+    names = [_API_NAME.get(p, p) for p in ports]
+    for name in names:
+        if name not in args:
+            raise ValidationError(name, f"missing: {kernel} takes {', '.join(names)}")
+    for name in args:
+        if name not in names:
+            raise ValidationError(name, f"{kernel} takes no such argument{did_you_mean(name, names)}; "
+                                  f"it takes {', '.join(names)}")
+
+
+def _check_finite_result(kernel: str, outputs: list[np.ndarray], args: dict[str, object]) -> None:
+    """Raise SimulationError when a kernel's result is not finite (e.g. an RK4 step far too long)."""
+    if all(np.all(np.isfinite(v)) for v in outputs):
+        return
+    step = next((f" over dt = {args[p]} s" for p in _STEP_PORTS if p in args), "")
+    raise SimulationError(f"{kernel}: the result is not finite{step}; the inputs are outside what the model "
+                          "integrates (use a shorter step)")
 
 
 class Model:
@@ -56,6 +86,7 @@ class Model:
 
     def _call(self, kernel: str, **args: object) -> list[np.ndarray]:
         k = self.kernels[kernel]
+        _check_kernel_args(kernel, list(k.inp), args)
         for port, buf in k.inp.items():
             name = _API_NAME.get(port, port)
             value = args[name]
@@ -63,8 +94,10 @@ class Model:
                 buf[:] = number("payload", value, 0.0, self.params.payload_max_kg, unit="kg")
             elif port == "friction_scale":
                 buf[:] = 1.0 if value else 0.0
+            elif port in _STEP_PORTS:
+                buf[:] = number(name, value, 0.0, MAX_STEP_S, open_low=True, unit="s")
             elif buf.size == 1:
-                buf[:] = number(name, value, 0.0 if port in ("dt", "h") else -np.inf)
+                buf[:] = number(name, value)
             elif buf.ndim == 1:
                 buf[:] = vector(name, value, buf.shape[0])
             else:
@@ -73,7 +106,9 @@ class Model:
                     raise ValidationError(name, f"expected a finite array of shape {buf.shape}")
                 buf[:] = arr
         k()
-        return [np.array(v) for v in k.out.values()]
+        res = [np.array(v) for v in k.out.values()]
+        _check_finite_result(kernel, res, args)
+        return res
 
     def along(self, kernel: str, **args: object) -> list[np.ndarray]:
         """Evaluate ``kernel`` at N points: each argument a constant or an array with N rows.
@@ -95,7 +130,10 @@ class Model:
             One array per output of the kernel, in its declared order, each of shape (N, ...) with the
             output's shape after the first axis (N = 1 when no argument is stacked).
         """
+        if kernel not in KERNELS_BY_NAME:
+            _check_kernel_args(kernel, [], args)
         k = self.kernels.fresh(kernel)
+        _check_kernel_args(kernel, list(k.inp), args)
         rows: dict[str, np.ndarray] = {}
         count = None
         for port, buf in k.inp.items():
@@ -106,6 +144,8 @@ class Model:
                 raise ValidationError(name, "must be finite")
             if port == "payload" and not (np.all(value >= 0) and np.all(value <= self.params.payload_max_kg)):
                 raise ValidationError("payload", f"must be in [0, {self.params.payload_max_kg:g}] kg")
+            if port in _STEP_PORTS and not (np.all(value > 0) and np.all(value <= MAX_STEP_S)):
+                raise ValidationError(name, f"must be in (0, {MAX_STEP_S:g}] s")
             if value.shape == buf.shape or value.size == buf.size == 1:
                 buf[...] = value.reshape(buf.shape)
             elif value.shape[1:] == buf.shape and (count is None or value.shape[0] == count):
@@ -120,7 +160,9 @@ class Model:
         logs = {port: column_major(v) for port, v in rows.items()}
         outs = {o: np.empty((count, *buf.shape[::-1])) for o, buf in k.out.items()}
         k.schedule({**logs, **outs}, 0, count - 1)
-        return [np.swapaxes(v, 1, 2) if v.ndim == 3 else v for v in outs.values()]
+        res = [np.swapaxes(v, 1, 2) if v.ndim == 3 else v for v in outs.values()]
+        _check_finite_result(kernel, res, args)
+        return res
 
     def mass_matrix(self, q: np.ndarray, payload: float = 0.0) -> np.ndarray:
         """M(q; a) = D + N^2 M (kg m^2), symmetric positive definite.
@@ -391,7 +433,7 @@ class Model:
         qw : array_like, shape (n,)
             Diagonal of the process-noise intensity Q (N^2 m^2 s).
         dt : float
-            Sample period (s), at least 0.
+            Sample period (s), in (0, 1].
         friction : bool, optional
             Include the joints' viscous and Coulomb friction (default True).
 
@@ -422,7 +464,7 @@ class Model:
         payload : float
             Payload mass (kg), from 0 to the arm's ``payload_max_kg``.
         dt : float
-            Step length (s), at least 0.
+            Step length (s), in (0, MAX_STEP_S] = (0, 1].
         friction : bool, optional
             Include the joints' viscous and Coulomb friction (default True).
 
@@ -432,6 +474,13 @@ class Model:
             Joint angles after ``dt`` (rad).
         qdot : ndarray, shape (n,)
             Joint velocities after ``dt`` (rad/s).
+
+        Raises
+        ------
+        ValidationError
+            A bad argument, ``dt`` outside (0, 1] s included.
+        SimulationError
+            The integration's result is not finite (the step is too long for the motion).
         """
         x = np.concatenate([vector("q", q, self.n), vector("qdot", qdot, self.n)])
         (out,) = self._call("plant_step", x=x, tau=tau, payload=payload, dt=dt, friction=friction)
@@ -561,10 +610,14 @@ def load_model(name: str | Path = "puma560", backend: str = "auto") -> Model:
     Raises
     ------
     ValidationError
-        An unknown model name or a bad parameter file.
+        A ``name`` that is not a string or path, an unknown model name, a bad parameter file, or an
+        unknown ``backend``.
     KernelError
-        An unknown ``backend``; no working compiler with ``backend="compiled"``; or generated
-        kernels that are missing or stale.
+        No working compiler with ``backend="compiled"``; or generated kernels that are missing or stale.
     """
+    if not isinstance(name, (str, Path)):
+        raise ValidationError("name", f"expected a model name or a parameter file path, got {type(name).__name__} "
+                              f"{name!r}")
+    one_of("backend", backend, BACKENDS)
     params = load_params(name)
     return Model(params, load_kernels(params, backend))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -50,8 +52,40 @@ def test_unknown_model_name():
 
 
 def test_unknown_backend():
-    with pytest.raises(mmbc_casadi.errors.KernelError, match="backend: unknown 'gpu'"):
+    with pytest.raises(mmbc_casadi.errors.ValidationError, match=r"^backend: got 'gpu'; allowed: auto, compiled, vm"):
         mmbc_casadi.load_model(backend="gpu")
+
+
+@pytest.mark.parametrize("name", [None, 3, ["puma560"]])
+def test_load_model_of_a_non_name_is_a_validation_error(name):
+    with pytest.raises(mmbc_casadi.errors.ValidationError, match=r"^name: expected a model name or a parameter file"):
+        mmbc_casadi.load_model(name)
+
+
+@pytest.mark.parametrize(("kernel", "args", "message"), [
+    ("nope", {"q": [0, 0, 0]}, "kernel: unknown 'nope'"),
+    ("mass_matrx", {"q": [0, 0, 0]}, "kernel: unknown 'mass_matrx' (did you mean 'mass_matrix'?)"),
+    ("mass_matrix", {"q": [0, 0, 0]}, "payload: missing: mass_matrix takes q, payload"),
+    ("mass_matrix", {"q": [0, 0, 0], "payload": 1.0, "qdot": [0, 0, 0]}, "qdot: mass_matrix takes no such argument"),
+])
+def test_along_names_the_bad_kernel_or_argument(model, kernel, args, message):
+    with pytest.raises(mmbc_casadi.errors.ValidationError) as err:
+        model.along(kernel, **args)
+    assert str(err.value).startswith(message), str(err.value)
+
+
+@pytest.mark.parametrize("dt", [1e6, 0.0, -1.0, math.inf])
+def test_plant_step_refuses_steps_it_cannot_integrate(model, dt):
+    with pytest.raises(mmbc_casadi.errors.ValidationError, match=r"^dt: must be"):
+        model.plant_step([0, -1.5, 1.5], [0, 0, 0], [0, 0, 0], 1.0, dt)
+
+
+def test_a_step_that_does_not_stay_finite_is_an_error_not_nan(model):
+    """The longest step allowed, with torques no arm could take, blows up: an error, never inf or NaN returned."""
+    with pytest.raises(mmbc_casadi.errors.SimulationError, match=r"^plant_step: the result is not finite over dt = 1"):
+        model.plant_step([0, -1.5, 1.5], [0, 0, 0], [1e9, -1e9, 1e9], 1.0, 1.0)
+    q, qd = model.plant_step([0, -1.5, 1.5], [0, 0, 0], [0, 0, 0], 1.0, 1 / 142)
+    assert np.all(np.isfinite(q)) and np.all(np.isfinite(qd))
 
 
 def test_numpy_scalars_are_numbers(model):

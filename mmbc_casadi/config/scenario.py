@@ -25,6 +25,7 @@ from typing import Any, Literal, get_args, overload
 from mmbc_casadi.arm.params import BUILTIN_MODELS, ArmParams, load_params
 from mmbc_casadi.errors import ValidationError, did_you_mean, reject_unknown
 from mmbc_casadi.estimators.base import lookup, registered
+from mmbc_casadi.sim.controller import check_sampled_loop
 from mmbc_casadi.sim.trajectory import PROFILES
 from mmbc_casadi.validate import boolean, integer, items, number, numbers, one_of
 
@@ -110,8 +111,8 @@ class Simulation:
         default=True, metadata=_doc("viscous + Coulomb friction in the plant (and its compensation)"))
 
     def _checked(self) -> Simulation:
-        """Validated: duration in (0, 600] s, rate in [1, 10000] Hz, 1-1000 sub-steps."""
-        return Simulation(
+        """Validated: duration in (0, 600] s and at least one period, rate in [1, 10000] Hz, 1-1000 sub-steps."""
+        sim = Simulation(
             duration_s=number("simulation.duration_s", self.duration_s, 0.0, MAX_DURATION_S, open_low=True, unit="s"),
             sample_rate_hz=number("simulation.sample_rate_hz", self.sample_rate_hz, 1.0, MAX_SAMPLE_RATE_HZ,
                                   unit="Hz"),
@@ -121,6 +122,15 @@ class Simulation:
             quantization=boolean("simulation.quantization", self.quantization),
             friction=boolean("simulation.friction", self.friction),
         )
+        if sim.samples < 1:
+            raise ValidationError("simulation.duration_s", f"{sim.duration_s:g} s is shorter than one control period "
+                                  f"({1 / sim.sample_rate_hz:g} s at {sim.sample_rate_hz:g} Hz): no sample would run")
+        return sim
+
+    @property
+    def samples(self) -> int:
+        """Control periods simulated: the duration times the rate, rounded (the last sample is at samples / rate)."""
+        return round(self.duration_s * self.sample_rate_hz)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -177,6 +187,10 @@ class PayloadEvent:
                                   f"{after:g}")
         if t >= end:
             raise ValidationError(f"{name}.time_s", f"{t:g} s is not before the end ({end:g} s)")
+        last = sim.samples / sim.sample_rate_hz
+        if t > last + 1e-12:
+            raise ValidationError(f"{name}.time_s", f"{t:g} s is after the last control sample ({last:g} s at "
+                                  f"{sim.sample_rate_hz:g} Hz): it would never apply")
         return cls(time_s=t, mass_kg=number(f"{name}.mass_kg", raw["mass_kg"], 0.0, arm.max_kg, unit="kg"))
 
 
@@ -217,7 +231,8 @@ class Controller:
                       "your own as 'module:Class' or 'file.py:Class' (a path relative to the scenario file)"))
 
     def _checked(self, arm: _Arm, sim: Simulation) -> Controller:
-        """Validated: natural frequency up to pi times the sample rate (rad/s), known controllers, once each."""
+        """Validated: natural frequency up to pi times the sample rate (rad/s) and a stable sampled loop, known
+        controllers, once each."""
         nyquist = math.pi * sim.sample_rate_hz
         kw = dict(
             natural_frequency_rad_s=number("controller.natural_frequency_rad_s", self.natural_frequency_rad_s, 0.0,
@@ -236,6 +251,8 @@ class Controller:
                 one_of(f"controller.controllers[{i}]", c, allowed_controllers())
         if len(set(names)) != len(names):
             raise ValidationError("controller.controllers", f"lists a controller twice: {names}")
+        # the sampled loop at the design inertia; the model's inertia range is checked when the gains are made
+        check_sampled_loop(kw["natural_frequency_rad_s"], kw["damping_ratio"], 1.0 / sim.sample_rate_hz)
         return Controller(**kw, controllers=tuple(names))
 
 

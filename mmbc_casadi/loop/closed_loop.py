@@ -25,13 +25,17 @@ from mmbc_casadi.sim.controller import design_gains
 from mmbc_casadi.sim.plant import draw_torque_noise, payload_schedule
 from mmbc_casadi.sim.trajectory import Trajectory
 
-__all__ = ["ENGINES", "LOCK_TOLERANCE_KG", "Result", "Run", "check_diverged", "check_torque_feasible", "simulate"]
+__all__ = ["ENGINES", "LOCK_TOLERANCE_KG", "Result", "Run", "check_diverged", "check_saturation",
+           "check_torque_feasible", "simulate"]
 
 MAX_JOINT_SPEED = 50.0
 """rad/s; beyond it the simulation is declared diverged."""
 
 MAX_TRACKING_ERROR = math.radians(45.0)
 """rad; a tracking error beyond it means the loop is unstable: the run stops with an error."""
+
+MAX_SATURATED_SHARE = 0.5
+"""A run whose applied torque sits at a limit in more than this share of its samples has failed."""
 
 ENGINES = ("auto", "python", "fused")
 
@@ -64,10 +68,16 @@ def simulate(scenario: Scenario | Mapping[str, Any] | str | Path | None = None, 
     ValidationError
         Bad scenario, engine or override (before anything runs), or an infeasible trajectory.
     SimulationError
-        A run diverged or its estimator's state stopped being finite.
+        A run diverged, its estimator's state stopped being finite, or its torque saturated in most
+        samples (:data:`MAX_SATURATED_SHARE`).
     """
-    if engine not in ENGINES:
+    if not isinstance(engine, str) or engine not in ENGINES:
         raise ValidationError("engine", f"got {engine!r}; allowed: {', '.join(ENGINES)}")
+    if scenario is not None and not isinstance(scenario, (Scenario, Mapping, str, Path)):
+        raise ValidationError("scenario", f"expected a Scenario, a mapping of its tables, a scenario file or None, "
+                              f"got {type(scenario).__name__} {scenario!r:.60}")
+    if model is not None and not isinstance(model, Model):
+        raise ValidationError("model", f"expected a Model (load_model(...)) or None, got {type(model).__name__}")
     dotted = {k.replace("__", "."): v for k, v in overrides.items()}
     sc = scenario if isinstance(scenario, Scenario) and not dotted else parse_scenario(scenario, dotted)
     model = model or load_model(sc.model)
@@ -85,13 +95,14 @@ def simulate(scenario: Scenario | Mapping[str, Any] | str | Path | None = None, 
     elif engine == "fused":
         fused.check(sc, estimators)
     run_controller = fused.run_controller if engine == "fused" else python_engine.run_controller
-    gains = design_gains(model, desired[0], ctl.natural_frequency_rad_s, ctl.damping_ratio)
+    gains = design_gains(model, desired[0], ctl.natural_frequency_rad_s, ctl.damping_ratio, dt)
     truth = payload_schedule(sc.payload, t)
     result = Result(sc, gains)
     for name, cls in estimators.items():
         noise = draw_torque_noise(np.random.default_rng(sim.seed), steps, model.n, sim.torque_noise, dt)
         logs = run_controller(cls, model, sc, gains, desired, truth, noise, dt)
         check_diverged(name, t, logs.x, desired[0])
+        check_saturation(name, t, logs.tau, model.params.array("torque_limit_nm"))
         result.runs[name] = Run(name, t, logs.x[:, :model.n], desired[0], logs.tau, truth, logs.a_hat, logs.p,
                                 logs.saturated, logs.offset)
     return result
@@ -109,6 +120,24 @@ def check_torque_feasible(model: Model, scenario: Mapping[str, Any], t: np.ndarr
         k, i = (int(v) for v in over[0])
         raise ValidationError("trajectory", f"joint {i + 1} needs {abs(tau[k, i]):.1f} N m at t = {t[k]:.3f} s with "
                               f"{a:g} kg, above its limit of {limit[i]:g} N m; slow the move or lighten the payload")
+
+
+def check_saturation(name: str, t: np.ndarray, tau: np.ndarray, limit: np.ndarray) -> None:
+    """Raise a SimulationError when the applied torque sat at a limit in more than MAX_SATURATED_SHARE of the samples.
+
+    A loop saturated most of the time is bang-bang control, not the controller under study: its
+    numbers are not a result.  ``tau`` is the (samples, n) applied torque (N m), ``limit`` the
+    joints' limits (N m).
+    """
+    at_limit = (np.abs(tau) >= limit * (1 - 1e-12)).any(axis=1)
+    count = int(at_limit.sum())
+    if count <= MAX_SATURATED_SHARE * len(t):
+        return
+    k = int(np.argmax(at_limit))
+    joint = int(np.argmax(np.abs(tau[k]) / limit)) + 1
+    raise SimulationError(f"{name}: the torque saturated in {count} of {len(t)} samples (more than "
+                          f"{MAX_SATURATED_SHARE:.0%}), the first at t = {t[k]:.4f} s (joint {joint}): bang-bang "
+                          "control, not a result; lower the gains or slow the move")
 
 
 def check_diverged(name: str, t: np.ndarray, x: np.ndarray, q_des: np.ndarray) -> None:

@@ -11,11 +11,16 @@ minimal-inertia configuration with no payload, as the paper's gains were designe
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from mmbc_casadi.errors import ValidationError
 from mmbc_casadi.model import Model
+
+STABILITY_MARGIN = 1.0 - 1e-6
+"""Largest closed-loop pole radius accepted for the sampled PD loop: unstable from 1 on (less a rounding margin)."""
 
 
 @dataclass(frozen=True)
@@ -25,10 +30,127 @@ class Gains:
     j_min: np.ndarray  # kg m^2, the inertia they were designed for
 
 
-def design_gains(model: Model, q_path: np.ndarray, natural_frequency: float, damping_ratio: float) -> Gains:
-    """PD gains for ``natural_frequency`` (rad/s) and ``damping_ratio`` at the minimal inertia on ``q_path``."""
+def sampled_pole_radius(natural_frequency: float, damping_ratio: float, dt: float, inertia_ratio: float = 1.0) -> float:
+    """Largest closed-loop pole radius of one joint's sampled PD loop.
+
+    The joint is a double integrator J qdd = u (eq. 18's model terms cancel the rest) with the
+    torque held over each period; u_k = -Kp e_k - Kv (e_k - e_{k-1}) / dt uses the sampled error
+    and its backward difference, as the controller does.  With Kp = wn^2 J_min and
+    Kv = 2 zeta wn J_min, the loop depends on wn dt, zeta and J_min / J.
+
+    Parameters
+    ----------
+    natural_frequency : float
+        The design natural frequency wn (rad/s).
+    damping_ratio : float
+        The design damping ratio zeta.
+    dt : float
+        Control period (s).
+    inertia_ratio : float
+        J_min / J, the design inertia over the joint's actual inertia (1 at the design point).
+
+    Returns
+    -------
+    float
+        The spectral radius of the three-state closed-loop matrix; below 1 is stable.
+    """
+    kp = inertia_ratio * natural_frequency**2 * dt**2  # Kp dt^2 / J
+    kv = inertia_ratio * 2 * damping_ratio * natural_frequency * dt  # Kv dt / J
+    # state [e_k, dt * edot_k, e_{k-1}]
+    a = np.array([[1 - (kp + kv) / 2, 1.0, kv / 2],
+                  [-(kp + kv), 1.0, kv],
+                  [1.0, 0.0, 0.0]])
+    return float(np.max(np.abs(np.linalg.eigvals(a))))
+
+
+def max_stable_frequency(damping_ratio: float, dt: float) -> float:
+    """The largest natural frequency (rad/s) whose sampled loop at the design point is within the margin.
+
+    Parameters
+    ----------
+    damping_ratio : float
+        The design damping ratio.
+    dt : float
+        Control period (s).
+
+    Returns
+    -------
+    float
+        wn (rad/s), by bisection to 0.1 %.
+    """
+    lo, hi = 0.0, math.pi / dt
+    while hi - lo > 1e-3 * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if sampled_pole_radius(mid, damping_ratio, dt) <= STABILITY_MARGIN else (lo, mid)
+    return lo
+
+
+def check_sampled_loop(natural_frequency: float, damping_ratio: float, dt: float,
+                       inertia_ratios: np.ndarray | tuple[float, ...] = (1.0,),
+                       field: str = "controller.natural_frequency_rad_s") -> None:
+    """Refuse PD gains whose sampled closed loop is unstable.
+
+    Parameters
+    ----------
+    natural_frequency : float
+        wn (rad/s).
+    damping_ratio : float
+        zeta.
+    dt : float
+        Control period (s).
+    inertia_ratios : array_like
+        J_min / J at which to check (1: the design point).
+    field : str
+        The name the error starts with.
+
+    Raises
+    ------
+    ValidationError
+        A pole radius above :data:`STABILITY_MARGIN`, with the largest frequency allowed.
+    """
+    worst = max(sampled_pole_radius(natural_frequency, damping_ratio, dt, float(r)) for r in inertia_ratios)
+    if worst > STABILITY_MARGIN:
+        raise ValidationError(field, f"{natural_frequency:g} rad/s with damping {damping_ratio:g} at "
+                              f"{1 / dt:g} Hz makes the sampled loop unstable (a closed-loop pole at radius "
+                              f"{worst:.3g}, not below 1); at most "
+                              f"{max_stable_frequency(damping_ratio, dt):.1f} rad/s at this rate and damping")
+
+
+def design_gains(model: Model, q_path: np.ndarray, natural_frequency: float, damping_ratio: float,
+                 dt: float | None = None) -> Gains:
+    """PD gains for ``natural_frequency`` (rad/s) and ``damping_ratio`` at the minimal inertia on ``q_path``.
+
+    Parameters
+    ----------
+    model : Model
+        The arm.
+    q_path : ndarray, shape (samples, n)
+        The desired positions (rad).
+    natural_frequency : float
+        wn (rad/s).
+    damping_ratio : float
+        zeta.
+    dt : float, optional
+        Control period (s): when given, the sampled loop's poles are checked for every joint from
+        its inertia with no payload to its inertia with the heaviest payload along the path.
+
+    Returns
+    -------
+    Gains
+        Kp = wn^2 J_min, Kv = 2 zeta wn J_min.
+
+    Raises
+    ------
+    ValidationError
+        With ``dt``: gains that make the sampled loop unstable (:func:`check_sampled_loop`).
+    """
     (m,) = model.along("mass_matrix", q=np.asarray(q_path), payload=0.0)
     j_min = np.diagonal(m, axis1=1, axis2=2).min(axis=0)
+    if dt is not None:
+        (m_max,) = model.along("mass_matrix", q=np.asarray(q_path), payload=model.params.payload_max_kg)
+        j_max = np.diagonal(m_max, axis1=1, axis2=2).max(axis=0)
+        ratios = np.geomspace(float(np.min(j_min / j_max)), 1.0, 9)
+        check_sampled_loop(natural_frequency, damping_ratio, dt, ratios)
     return Gains(kp=natural_frequency**2 * j_min, kv=2 * damping_ratio * natural_frequency * j_min, j_min=j_min)
 
 

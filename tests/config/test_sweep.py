@@ -119,15 +119,20 @@ def test_terminated_process_resumes(tmp_path):
     assert f"{len(cases) - partial} run, {partial} already done" in res.stdout or partial == len(cases)
 
 
+RUNAWAY = Path(__file__).resolve().parent.parent / "helpers" / "runaway.py"
+
+
 @pytest.mark.usefixtures("kernel_library")  # the subprocess finds the session's build
 def test_a_failing_case_is_recorded_and_counted(tmp_path):
-    spec = {"base": {}, "axes": {"simulation.sample_rate_hz": [142.0, 5.0]}}  # 5 Hz diverges at run time
+    failing = [["smbc"], [f"{RUNAWAY}:Runaway"]]  # the second diverges at run time
+    spec = {"base": SHORT, "axes": {"controller.controllers": failing}}
     _, cases = sweep.load_sweep(spec)
     res = sweeps.run_sweep(cases, tmp_path, None, progress=False)
     assert res["done"] == 1 and len(res["failed"]) == 1
     err = json.loads(next(tmp_path.glob("cases/*/error.json")).read_text())
-    assert "diverged" in err["error"] and err["labels"]["simulation.sample_rate_hz"] == 5.0
-    (tmp_path / "s.toml").write_text('[axes]\n"simulation.sample_rate_hz" = [142.0, 5.0]\n')
+    assert "diverged" in err["error"] and err["labels"]["controller.controllers"] == failing[1]
+    (tmp_path / "s.toml").write_text(f"[base.simulation]\nduration_s = 1.0\n[base.trajectory]\nduration_s = 0.9\n"
+                                     f"[axes]\n\"controller.controllers\" = {json.dumps(failing)}\n")
     cli = subprocess.run([sys.executable, "-m", "mmbc_casadi", "sweep", str(tmp_path / "s.toml"), "--out",
                           str(tmp_path / "o"), "--workers", "1", "--no-progress"], capture_output=True, text=True,
                          cwd=tempfile.gettempdir(), timeout=300)

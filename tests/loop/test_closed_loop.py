@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -94,10 +96,20 @@ def test_infeasible_trajectory_is_rejected_before_running(model):
         mmbc_casadi.simulate(trajectory__duration_s=0.3, simulation__duration_s=1.0, model=model)
 
 
-def test_diverging_gains_stop_with_a_clear_error(model):
+def test_a_diverging_run_stops_with_a_clear_error(model):
+    from helpers import runaway
+
     from mmbc_casadi.errors import SimulationError
 
-    with pytest.raises(SimulationError, match=r"diverged at t = [\d.]+ s"):
+    with pytest.raises(SimulationError, match=r"Runaway: the simulation diverged at t = 0\.[5-9]\d* s \("):
+        mmbc_casadi.simulate(controller__controllers=[f"{runaway.__file__}:Runaway"], model=model)
+
+
+def test_gains_unstable_at_the_sample_rate_are_refused_before_running(model):
+    from mmbc_casadi.errors import ValidationError
+
+    with pytest.raises(ValidationError, match=r"^controller\.natural_frequency_rad_s: 15 rad/s .* at 5 Hz makes the "
+                       r"sampled loop unstable .*; at most 3\.5 rad/s"):
         mmbc_casadi.simulate(simulation__sample_rate_hz=5.0, controller__controllers=["smbc"], model=model)
 
 
@@ -110,3 +122,74 @@ def test_vm_backend_runs_the_same_loop(model, vm_model, engine):
     for name in a.runs:
         np.testing.assert_allclose(b.runs[name].q, a.runs[name].q, rtol=0, atol=1e-12)
         np.testing.assert_allclose(b.runs[name].payload_estimate, a.runs[name].payload_estimate, rtol=0, atol=1e-12)
+
+
+def _resolved(**changes):
+    """The full resolved scenario (all five tables, every key) with ``changes`` = {table: {key: value}}."""
+    sc = mmbc_casadi.load_scenario()
+    for table, kv in changes.items():
+        sc[table] = {**sc[table], **kv}
+    return sc
+
+
+@pytest.mark.parametrize(("scenario", "field"), [
+    (_resolved(estimator={"probability_floor": 0.9}), "estimator.probability_floor"),  # K = 3: the floor must be < 1/3
+    (_resolved(estimator={"bank_kg": [2.5, 2.5, 2.5]}), "estimator.bank_kg"),
+    (_resolved(simulation={"substeps": 0}), "simulation.substeps"),
+    (_resolved(simulation={"torque_noise": math.nan}), "simulation.torque_noise"),
+    ([1, 2], "scenario"),
+    (5, "scenario"),
+])
+def test_every_mapping_and_every_value_given_to_simulate_is_validated(model, scenario, field):
+    """A resolved dict (all five tables) is validated like a file; a non-scenario is a ValidationError."""
+    with pytest.raises(ValidationError) as err:
+        mmbc_casadi.simulate(scenario, model=model)
+    assert err.value.field == field, str(err.value)
+
+
+def test_partial_tables_take_their_defaults(model):
+    result = mmbc_casadi.simulate({"payload": {"mass_kg": 1.0}, "simulation": {"duration_s": 1.0},
+                                   "trajectory": {"duration_s": 0.9}, "controller": {"controllers": ["smbc"]}},
+                                  model=model)
+    assert result.scenario.estimator.bank_kg == (0.0, 2.5, 5.0) and len(result.runs["smbc"].t) == 143
+
+
+@pytest.mark.parametrize(("kwargs", "field", "needle"), [
+    ({"model": "puma560"}, "model", "expected a Model"),
+    ({"engine": ["fused"]}, "engine", "allowed: auto, python, fused"),
+    ({"simulation__duration_s": 0.003, "trajectory__duration_s": 0.002}, "simulation.duration_s",
+     "shorter than one control period"),
+    ({"simulation__duration_s": 1.003, "trajectory__duration_s": 0.9, "payload__events": [{"time_s": 1.002,
+                                                                                            "mass_kg": 0.0}]},
+     "payload.events[0].time_s", "after the last control sample (1 s at 142 Hz): it would never apply"),
+    ({"controller__natural_frequency_rad_s": 200.0}, "controller.natural_frequency_rad_s",
+     "makes the sampled loop unstable"),
+    ({"controller__natural_frequency_rad_s": 446.0}, "controller.natural_frequency_rad_s", "at most 99.6 rad/s"),
+])
+def test_runs_that_would_be_wrong_are_refused_before_running(kwargs, field, needle):
+    with pytest.raises(ValidationError) as err:
+        mmbc_casadi.simulate(**kwargs)
+    assert err.value.field == field and needle in str(err.value), str(err.value)
+
+
+def test_the_pole_check_matches_the_runs():
+    """Below the limit the design loop is stable and runs; every shipped frequency and rate is well inside."""
+    from mmbc_casadi.sim.controller import max_stable_frequency, sampled_pole_radius
+
+    dt = 1 / 142
+    limit = max_stable_frequency(1.0, dt)
+    assert sampled_pole_radius(0.99 * limit, 1.0, dt) < 1 < sampled_pole_radius(1.01 * limit, 1.0, dt)
+    assert sampled_pole_radius(15.0, 1.0, dt) < 0.93  # the paper's design
+
+
+def test_a_run_saturated_most_of_the_time_is_a_failed_run(model, monkeypatch):
+    from mmbc_casadi.errors import SimulationError
+    from mmbc_casadi.loop import closed_loop
+
+    kw = {"controller__natural_frequency_rad_s": 99.0, "controller__controllers": ["smbc"]}  # near the pole limit
+    sat = mmbc_casadi.simulate(model=model, **kw).runs["smbc"].saturated
+    assert 0.2 * 285 < sat < 0.5 * 285  # saturated in a third of the samples: still a result
+    monkeypatch.setattr(closed_loop, "MAX_SATURATED_SHARE", 0.2)
+    with pytest.raises(SimulationError, match=rf"^smbc: the torque saturated in {sat} of 285 samples \(more than "
+                       r"20%\), the first at t = [\d.]+ s \(joint \d\)"):
+        mmbc_casadi.simulate(model=model, **kw)
