@@ -7,21 +7,32 @@ traceback).
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 from mmbc_casadi.errors import MMBCError, ValidationError
 
+FIELD_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
+"""A ``--set`` field: dotted names of letters, digits and underscores."""
+
 
 def parse_sets(items: list[str]) -> dict:
-    """``["payload.mass_kg=3.0", ...]`` -> ``{"payload.mass_kg": 3.0}``; values are TOML."""
+    """``["payload.mass_kg=3.0", ...]`` -> ``{"payload.mass_kg": 3.0}``; values are TOML, one per line."""
     import tomllib
 
     out = {}
     for item in items:
+        if "\n" in item or "\r" in item:
+            raise ValidationError("--set", f"one FIELD=VALUE per --set, on one line; got a line break in {item!r}")
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise ValidationError("--set", f"expected FIELD=VALUE, got {item!r}")
+        if not FIELD_NAME.fullmatch(key.strip()):
+            raise ValidationError("--set", f"{key.strip()!r} is not a field name (dotted names such as "
+                                  "payload.mass_kg)")
         try:
             out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
@@ -29,13 +40,58 @@ def parse_sets(items: list[str]) -> dict:
     return out
 
 
+RUN_FILES = ("metrics.json", "timeseries.csv")
+"""What ``mmbc simulate`` writes into its folder."""
+
+
+def check_run_folder(out: Path, force: bool) -> Path:
+    """Refuse, before running, an ``--out`` that cannot take a run's files, or would lose other results.
+
+    Parameters
+    ----------
+    out : Path
+        The run's folder.
+    force : bool
+        Allow replacing a previous run's folder (one holding only :data:`RUN_FILES`).
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    ValidationError
+        ``--out`` is a file, a device, under a file or unwritable; or it is not empty and
+        ``force`` is not given; or, with ``force``, it holds anything a run does not write.
+    """
+    from mmbc_casadi.files import PARTIAL, check_output_folder
+
+    check_output_folder(out, "--out")
+    if not out.is_dir():
+        return out
+    entries = sorted(p for p in out.iterdir() if PARTIAL not in p.name)
+    if not entries:
+        return out
+    names = ", ".join(p.name for p in entries[:3]) + (", ..." if len(entries) > 3 else "")
+    if not force:
+        raise ValidationError("--out", f"{out} is not empty ({names}); give --force to replace a previous run's "
+                              "results, or choose another folder")
+    foreign = [p.name for p in entries if p.name not in RUN_FILES or p.is_symlink() or not p.is_file()]
+    if foreign:
+        raise ValidationError("--out", f"{out} holds what a run does not write ({', '.join(foreign[:3])}); --force "
+                              "replaces only a previous run's folder: choose another folder")
+    return out
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from mmbc_casadi.config.scenario import load_scenario
     from mmbc_casadi.loop.closed_loop import simulate
 
+    check_run_folder(args.out, args.force)
     scenario = load_scenario(args.scenario, overrides=parse_sets(args.set))
     result = simulate(scenario, engine=args.engine)
-    written = result.write(args.out)
+    written = result.write(args.out, replace=args.force)
     print(summary_table(result.metrics()))
     print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
@@ -57,8 +113,10 @@ def summary_table(metrics: dict) -> str:
 def _reproduce(args: argparse.Namespace) -> int:
     import time
 
+    from mmbc_casadi.files import check_output_folder
     from mmbc_casadi.studies.reproduce import claims_table, reproduce
 
+    check_output_folder(args.out, "--out")
     t0 = time.perf_counter()
     outputs = reproduce(args.study, args.out, seeds=args.seeds, quick=args.quick, progress=not args.no_progress)
     print(claims_table(outputs))
@@ -70,33 +128,146 @@ SWEEP_FAILURE_BASE = 10
 """``mmbc sweep`` exits 10 + N when N cases failed (N capped at 100): never confused with 1 or 2."""
 
 
+def check_sweep_folder(out: Path, ids: list[str], force: bool) -> Path:
+    """Refuse, before running, a sweep ``--out`` that is unusable or holds something other than this sweep.
+
+    Parameters
+    ----------
+    out : Path
+        The sweep folder.
+    ids : list of str
+        This sweep's case ids.
+    force : bool
+        Allow a folder that holds another sweep's cases (they stay; the summary becomes this sweep's).
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    ValidationError
+        ``--out`` is a file, a device, under a file or unwritable; a non-empty folder that is not a
+        sweep's; or, without ``force``, another sweep's.
+    """
+    import json
+
+    from mmbc_casadi.files import check_output_folder
+
+    check_output_folder(out, "--out")
+    if not out.is_dir() or not any(out.iterdir()):
+        return out
+    try:
+        index = json.loads((out / "index.json").read_bytes())
+        theirs = {row["id"] for row in index}
+    except (OSError, ValueError, TypeError, KeyError):
+        raise ValidationError("--out", f"{out} is not empty and is not a sweep's folder (no readable index.json); "
+                              "choose an empty or new folder") from None
+    if theirs != set(ids) and not force:
+        raise ValidationError("--out", f"{out} holds another sweep ({len(theirs - set(ids))} of its {len(theirs)} "
+                              "cases are not this sweep's); give --force to run this one there too (its summary "
+                              "replaced), or choose another folder")
+    return out
+
+
+MAX_WORKERS = os.cpu_count() or 1
+"""The most local worker processes ``mmbc sweep --workers`` starts: one per CPU."""
+
+
+def connect_dask(address: str, timeout: float) -> object:
+    """A Dask client on ``address``, checked: connected within ``timeout`` s, with workers that run this package.
+
+    Parameters
+    ----------
+    address : str
+        The scheduler, e.g. ``tcp://host:8786``.
+    timeout : float
+        Seconds to wait for the scheduler, and then for a first worker.
+
+    Returns
+    -------
+    distributed.Client
+        Connected; close it when done.
+
+    Raises
+    ------
+    ValidationError
+        Named ``--scheduler``: dask.distributed missing, no scheduler answering, no workers, or
+        workers that cannot import this package (the message says what to install).
+    """
+    try:
+        import dask
+        from dask.distributed import Client
+    except ImportError:
+        raise ValidationError("--scheduler", "needs dask.distributed: pip install 'mmbc-casadi[distributed]'") from None
+    from importlib import metadata
+
+    def first_line(exc: BaseException) -> str:
+        return (str(exc).strip().splitlines() or [""])[0][:200]
+
+    try:
+        with dask.config.set({"distributed.comm.timeouts.connect": f"{timeout}s"}):
+            client = Client(address, timeout=timeout)
+    except Exception as exc:  # OSError, TimeoutError, ValueError (a malformed address), a non-Dask peer...
+        raise ValidationError("--scheduler", f"no Dask scheduler answered at {address} within {timeout:g} s "
+                              f"({type(exc).__name__}: {first_line(exc)}); check the address, or start one with "
+                              "'dask scheduler'") from None
+    try:
+        try:
+            client.wait_for_workers(1, timeout=timeout)
+        except Exception:
+            raise ValidationError("--scheduler", f"the scheduler at {address} has no workers (waited {timeout:g} s);"
+                                  f" start some with 'dask worker {address}'") from None
+        try:
+            client.run(exec, "import mmbc_casadi.studies.sweeps")
+        except Exception as exc:
+            version = metadata.version("mmbc-casadi")
+            raise ValidationError("--scheduler", f"the workers at {address} cannot run the sweep "
+                                  f"({type(exc).__name__}: {first_line(exc)}); install this package on every "
+                                  f"worker: pip install 'mmbc-casadi=={version}'") from None
+    except BaseException:
+        client.close()
+        raise
+    return client
+
+
 def _sweep(args: argparse.Namespace) -> int:
-    import os
     import time
 
     from mmbc_casadi.config.sweep import load_sweep
+    from mmbc_casadi.files import check_output_folder
     from mmbc_casadi.studies import figures
-    from mmbc_casadi.studies.sweeps import load_results, run_sweep, summary, write_summary
+    from mmbc_casadi.studies.sweeps import ignore_interrupts, load_results, run_sweep, summary, write_summary
 
-    _, cases = load_sweep(args.sweep, seeds=args.seeds)  # every case validated before anything runs
+    check_output_folder(args.out, "--out")
+    # every case validated before anything runs (a progress bar while expanding a large sweep)
+    _, cases = load_sweep(args.sweep, seeds=args.seeds, progress=not args.no_progress)
+    check_sweep_folder(args.out, [c.id for c in cases], args.force)
     axes = [k for k in cases[0].labels if k != "seed"] + ["seed"]
     t0 = time.perf_counter()
-    if args.scheduler:
-        try:
-            from dask.distributed import Client
-        except ImportError:
-            raise ValidationError("--scheduler", "needs dask.distributed: "
-                                  "pip install 'mmbc-casadi[distributed]'") from None
-        with Client(args.scheduler) as client:
-            outcome = run_sweep(cases, args.out, client.get_executor(), progress=not args.no_progress,
-                                timeseries=args.timeseries)
-    elif args.workers == 1:
-        outcome = run_sweep(cases, args.out, None, progress=not args.no_progress, timeseries=args.timeseries)
-    else:
-        from concurrent.futures import ProcessPoolExecutor
+    kw = {"progress": not args.no_progress, "timeseries": args.timeseries}
+    try:
+        if args.scheduler:
+            client = connect_dask(args.scheduler, args.connect_timeout)
+            try:
+                outcome = run_sweep(cases, args.out, client.get_executor(), **kw)
+            finally:
+                client.close()
+        elif args.workers == 1:
+            outcome = run_sweep(cases, args.out, None, **kw)
+        else:
+            from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(max_workers=args.workers or os.cpu_count()) as pool:
-            outcome = run_sweep(cases, args.out, pool, progress=not args.no_progress, timeseries=args.timeseries)
+            pool = ProcessPoolExecutor(max_workers=min(args.workers or MAX_WORKERS, len(cases)),
+                                       initializer=ignore_interrupts)
+            try:
+                outcome = run_sweep(cases, args.out, pool, **kw)
+            finally:
+                pool.shutdown(wait=True, cancel_futures=True)
+    except KeyboardInterrupt:
+        print("mmbc: interrupted; the finished cases are kept: rerun the same command to resume", file=sys.stderr)
+        return 130
     wall = time.perf_counter() - t0
     rows = summary(load_results(args.out, cases), axes)
     write_summary(args.out, rows)
@@ -113,9 +284,37 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
+    from mmbc_casadi.files import check_output_file
     from mmbc_casadi.studies import bench
 
+    if args.json is not None:
+        check_output_file(args.json, "--json")
     return bench.run(args.what, args.json)
+
+
+def _workers(text: str) -> int:
+    value = _positive_int(text)
+    if value > MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"at most {MAX_WORKERS} (one per CPU), got {value}")
+    return value
+
+
+def _timeout(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not 0.1 <= value <= 300:
+        raise argparse.ArgumentTypeError(f"expected 0.1 to 300 s, got {text}")
+    return value
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the package's error format: one line on stderr, exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"mmbc: error: {message} (see {self.prog} --help)", file=sys.stderr)
+        raise SystemExit(2)
 
 
 def _positive_int(text: str) -> int:
@@ -129,7 +328,7 @@ def _positive_int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="mmbc", description="Multiple Model-Based Control of a PUMA-560")
+    parser = _Parser(prog="mmbc", description="Multiple Model-Based Control of a PUMA-560")
     sub = parser.add_subparsers(dest="command", required=True)
     s = sub.add_parser("simulate", help="run one scenario, write metrics.json and timeseries.csv")
     s.add_argument("scenario", nargs="?", default=None, help="scenario TOML (default: the built-in defaults)")
@@ -138,6 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a scenario field, e.g. --set payload.mass_kg=3.0 (repeatable)")
     s.add_argument("--engine", default="auto", choices=["auto", "python", "fused"],
                    help="auto (default): one compiled call per sample where the estimator allows, else python")
+    s.add_argument("--force", action="store_true", help="replace the results of a previous run in --out")
     s.set_defaults(run=_simulate)
     r = sub.add_parser("reproduce", help="reproduce the paper's studies (figures 2-4, trajectory dependence)")
     r.add_argument("study", nargs="?", default="all",
@@ -150,8 +350,12 @@ def build_parser() -> argparse.ArgumentParser:
     w = sub.add_parser("sweep", help="run a sweep file's cases (process pool or Dask), resumable")
     w.add_argument("sweep", type=Path, help="sweep TOML: base scenario, seeds, [axes]")
     w.add_argument("--out", type=Path, required=True, help="output folder (rerun to resume)")
-    w.add_argument("--workers", type=_positive_int, default=None, help="local processes (default: the CPU count)")
+    w.add_argument("--workers", type=_workers, default=None,
+                   help=f"local processes, at most {MAX_WORKERS} (default: the CPU count)")
     w.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on this Dask scheduler instead")
+    w.add_argument("--connect-timeout", type=_timeout, default=15.0, metavar="SECONDS",
+                   help="wait this long for the scheduler, then for a worker (default 15)")
+    w.add_argument("--force", action="store_true", help="use an --out that holds another sweep's cases")
     w.add_argument("--seeds", type=_positive_int, default=None, help="override the file's seeds")
     w.add_argument("--timeseries", action="store_true", help="also write each case's timeseries.csv")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -178,6 +382,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("mmbc: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # never a traceback: one line (MMBC_DEBUG=1 shows it)
+        if os.environ.get("MMBC_DEBUG"):
+            raise
+        text = (str(exc).strip().splitlines() or [""])[0]
+        print(f"mmbc: error: {type(exc).__name__}: {text} (MMBC_DEBUG=1 shows the traceback)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

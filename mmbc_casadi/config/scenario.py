@@ -25,6 +25,7 @@ from typing import Any, Literal, get_args, overload
 from mmbc_casadi.arm.params import BUILTIN_MODELS, ArmParams, load_params
 from mmbc_casadi.errors import ValidationError, did_you_mean, reject_unknown
 from mmbc_casadi.estimators.base import lookup, registered
+from mmbc_casadi.files import read_input
 from mmbc_casadi.sim.controller import check_sampled_loop
 from mmbc_casadi.sim.trajectory import PROFILES
 from mmbc_casadi.validate import boolean, integer, items, number, numbers, one_of
@@ -87,6 +88,28 @@ class _Arm:
     def of(cls, params: ArmParams) -> _Arm:
         lim = tuple((math.degrees(lo), math.degrees(hi)) for lo, hi in params.joint_limits)
         return cls(params.dof, params.payload_max_kg, lim)
+
+
+_ARMS: dict[tuple, _Arm] = {}
+
+
+def _arm_of(model: str) -> _Arm:
+    """The checks' view of the arm ``model``, read once per parameter file version (a sweep validates many cases).
+
+    A parameter file's errors are named ``model``.
+    """
+    try:
+        st = None if model in BUILTIN_MODELS else Path(model).stat()
+    except OSError:
+        st = None
+    key = (model, None if st is None else (st.st_mtime_ns, st.st_size, st.st_ino))
+    if key not in _ARMS or (st is None and model not in BUILTIN_MODELS):
+        try:
+            _ARMS[key] = _Arm.of(load_params(model))
+        except ValidationError as exc:
+            what = str(exc).split(": ", 1)[1] if exc.field == "name" else str(exc)
+            raise ValidationError("model", what) from None
+    return _ARMS[key]
 
 
 # --- the tables ------------------------------------------------------------------------------
@@ -405,7 +428,7 @@ class Scenario:
         for name, cls in TABLES.items():
             if not isinstance(getattr(self, name), cls):
                 raise ValidationError(name, f"expected a {cls.__name__}, got {type(getattr(self, name)).__name__}")
-        arm = _Arm.of(load_params(model))
+        arm = _arm_of(model)
         sim = self.simulation._checked()
         checked = {"simulation": sim, "trajectory": self.trajectory._checked(arm, sim),
                    "payload": self.payload._checked(arm, sim), "controller": self.controller._checked(arm, sim),
@@ -526,12 +549,10 @@ def set_dotted(data: Scenario | Mapping[str, Any], dotted: Mapping[str, Any]) ->
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; unreadable, non-UTF-8 or malformed files raise ValidationError."""
+    """Read a TOML file; unreadable, non-UTF-8 or malformed files, and anything but a regular file of at most
+    :data:`mmbc_casadi.files.MAX_INPUT_BYTES`, raise ValidationError."""
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise ValidationError(str(p), f"cannot read: {exc.strerror}") from None
+    data = read_input(p)
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -7,7 +7,9 @@ range ``{start, stop, step}`` of numbers (stop included; integers if all three a
 cases are the cartesian product of the axes times the seeds; each has a stable id, a hash of
 its resolved scenario.  An axis over ``simulation.seed`` gives each case its seed (then
 ``seeds`` must be 1 or absent).  Every case is validated before anything runs, two cases may
-not resolve to the same scenario (a repeated axis value), and an error names the field.
+not resolve to the same scenario (a repeated axis value), and an error names the field.  A
+sweep has at most :data:`MAX_CASES` cases; a case keeps only its overrides of the base (its
+resolved scenario is made again when asked for), so memory stays small while expanding.
 
 Running the cases (executors, resume, failures, summaries) is :mod:`mmbc_casadi.studies.sweeps`;
 this module only reads and checks files and imports nothing of the loop.
@@ -19,8 +21,8 @@ import hashlib
 import itertools
 import json
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -28,21 +30,32 @@ from mmbc_casadi.config.scenario import load_scenario, read_toml, set_dotted
 from mmbc_casadi.errors import ValidationError, reject_unknown
 
 SWEEP_KEYS = ("base", "seeds", "axes", "description")
-MAX_CASES = 1_000_000
+MAX_CASES = 100_000
+"""The most cases a sweep may have: each is validated before anything runs (about 0.35 ms and 1 KB a case)."""
+PROGRESS_FROM = 2_000
+"""Sweeps of at least this many cases show a progress bar while they are expanded and validated."""
 SEED_FIELD = "simulation.seed"
 
 
 @dataclass(frozen=True)
 class Case:
-    """One case of a sweep: its id, its labels and its resolved scenario.
+    """One case of a sweep: its id, its labels, and its scenario as overrides of the sweep's base.
 
     ``labels`` maps each axis name to the case's value, and ``"seed"`` to its noise seed (an
-    axis over ``simulation.seed`` is labelled ``"seed"`` only).
+    axis over ``simulation.seed`` is labelled ``"seed"`` only).  ``base`` is the sweep's
+    resolved base scenario (one dict shared by every case) and ``overrides`` the case's dotted
+    fields; :attr:`scenario` resolves them.
     """
 
     id: str
     labels: dict[str, Any]
-    scenario: dict[str, Any]
+    base: dict[str, Any] = field(repr=False)
+    overrides: dict[str, Any] = field(repr=False)
+
+    @property
+    def scenario(self) -> dict[str, Any]:
+        """The case's resolved scenario (validated when the sweep was loaded; made again on each access)."""
+        return load_scenario(set_dotted(self.base, self.overrides))
 
 
 def case_id(scenario: Mapping[str, Any]) -> str:
@@ -94,9 +107,9 @@ def _check_overlap(names: list[str]) -> None:
                 raise ValidationError(f"axes.{b}", f"overlaps the axis {a!r} (both set {b}); give one of them")
 
 
-def _duplicate(names: list[str], first: tuple[dict, tuple], second: tuple[dict, tuple]) -> ValidationError:
-    """The error for two combinations of axis values that resolve to the same scenario."""
-    (la, ia), (lb, ib) = first, second
+def _duplicate(names: list[str], axes: dict[str, list], ia: tuple, ib: tuple) -> ValidationError:
+    """The error for two combinations of axis values (indices ``ia``, ``ib``) that resolve to the same scenario."""
+    la, lb = ({k: axes[k][i] for k, i in zip(names, idx)} for idx in (ia, ib))
     k = next(n for n, (i, j) in enumerate(zip(ia, ib)) if i != j)
     axis, a, b = names[k], la[names[k]], lb[names[k]]
     where = f"entries {ia[k] + 1} and {ib[k] + 1}"
@@ -108,8 +121,8 @@ def _duplicate(names: list[str], first: tuple[dict, tuple], second: tuple[dict, 
     return ValidationError(f"axes.{axis}", f"{what}: the sweep would run the same case twice; give each value once")
 
 
-def load_sweep(source: str | Path | Mapping[str, Any], seeds: int | None = None,
-               quick: bool = False) -> tuple[dict[str, Any], list[Case]]:
+def load_sweep(source: str | Path | Mapping[str, Any], seeds: int | None = None, quick: bool = False,
+               progress: bool | Callable[[int, int], None] = False) -> tuple[dict[str, Any], list[Case]]:
     """Read and validate a sweep file: its base scenario and every case, before anything runs.
 
     Parameters
@@ -121,6 +134,9 @@ def load_sweep(source: str | Path | Mapping[str, Any], seeds: int | None = None,
         Overrides the file's ``seeds``.
     quick : bool
         Keep one seed and the first and last value of each axis (smoke tests).
+    progress : bool or callable
+        True: a progress bar on stderr while validating a sweep of :data:`PROGRESS_FROM` cases or
+        more; a callable ``f(done, total)`` is called as cases are validated.
 
     Returns
     -------
@@ -134,7 +150,8 @@ def load_sweep(source: str | Path | Mapping[str, Any], seeds: int | None = None,
     ValidationError
         Naming the field: an unknown key, a bad axis or range, a case that does not
         validate, ``seeds > 1`` together with an axis over ``simulation.seed``, overlapping
-        axes, or two cases that resolve to the same scenario (a repeated value).
+        axes, two cases that resolve to the same scenario (a repeated value), or more than
+        :data:`MAX_CASES` cases.
     """
     if isinstance(source, Mapping):
         raw, folder = dict(source), Path.cwd()
@@ -166,9 +183,11 @@ def load_sweep(source: str | Path | Mapping[str, Any], seeds: int | None = None,
         axes = {k: [v[i] for i in sorted({0, len(v) - 1})] for k, v in axes.items()}
     total = math.prod(len(v) for v in axes.values()) * n_seeds
     if total > MAX_CASES:
-        raise ValidationError("axes", f"{total} cases is more than {MAX_CASES}")
+        raise ValidationError("axes", f"{total} cases is more than the {MAX_CASES} a sweep may have (each is "
+                              "validated and listed before anything runs); split the sweep or coarsen its axes")
+    report = _progress(progress, total)
     cases = []
-    seen: dict[str, tuple[dict, tuple]] = {}
+    seen: dict[str, tuple] = {}
     for index in itertools.product(*(range(len(axes[k])) for k in names)):
         labels = {k: axes[k][i] for k, i in zip(names, index)}
         try:
@@ -177,15 +196,38 @@ def load_sweep(source: str | Path | Mapping[str, Any], seeds: int | None = None,
             raise ValidationError(f"axes.{exc.field}", str(exc).split(": ", 1)[1]) from None
         for s in range(n_seeds):
             # the seed is the axis' (or the base's) unless the file asks for several seeds per case
-            seeded = scenario if n_seeds == 1 else set_dotted(scenario, {SEED_FIELD: base["simulation"]["seed"] + s})
+            overrides = labels if n_seeds == 1 else {**labels, SEED_FIELD: base["simulation"]["seed"] + s}
+            seeded = scenario if n_seeds == 1 else set_dotted(scenario, {SEED_FIELD: overrides[SEED_FIELD]})
             try:
                 resolved = load_scenario(seeded)
             except ValidationError as exc:
                 raise ValidationError(exc.field, f"{str(exc).split(': ', 1)[1]} (in the case {labels})") from None
             cid = case_id(resolved)
             if cid in seen:
-                raise _duplicate(names, seen[cid], (labels, index))
-            seen[cid] = (labels, index)
+                raise _duplicate(names, axes, seen[cid], index)
+            seen[cid] = index
             shown = {k: v for k, v in labels.items() if k != SEED_FIELD}
-            cases.append(Case(cid, {**shown, "seed": resolved["simulation"]["seed"]}, resolved))
+            cases.append(Case(cid, {**shown, "seed": resolved["simulation"]["seed"]}, base, overrides))
+            report(len(cases))
+    report(None)
     return base, cases
+
+
+def _progress(progress: bool | Callable[[int, int], None], total: int) -> Callable[[int | None], None]:
+    """``f(done)`` reporting validation progress (``f(None)`` at the end): a callable's, a bar's, or nothing."""
+    if callable(progress):
+        return lambda done: progress(total if done is None else done, total)
+    if not progress or total < PROGRESS_FROM:
+        return lambda done: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc="validating", unit="case", smoothing=0.1, mininterval=0.5)
+
+    def report(done: int | None) -> None:
+        if done is None:
+            bar.close()
+        elif done % 500 == 0 or done == total:
+            bar.n = done
+            bar.refresh()
+
+    return report

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from mmbc_casadi.files import write_atomic
+from mmbc_casadi.files import write_folder_atomic
 from mmbc_casadi.sim.controller import Gains
 
 LOCK_TOLERANCE_KG = 0.3
@@ -168,22 +168,30 @@ class Result:
                             f"{run.payload_estimate[i]:.9g}", *probs])
         return buf.getvalue()
 
-    def write(self, out: Path) -> list[Path]:
-        """Write ``metrics.json`` and ``timeseries.csv`` into ``out``, each atomically.
+    def write(self, out: Path, replace: bool = False) -> list[Path]:
+        """Write ``metrics.json`` and ``timeseries.csv`` into the folder ``out``, as one set.
+
+        Both files are written into a temporary folder beside ``out``, renamed to ``out`` at the
+        end (:func:`mmbc_casadi.files.write_folder_atomic`): a reader sees the previous set or the
+        new one, never a mix, and a writer killed half-way leaves no partial ``out``.
 
         Parameters
         ----------
         out : Path
-            The folder (created if missing).
+            The run's folder (created; its parents too).
+        replace : bool
+            Replace an existing, non-empty ``out`` as a whole; else it must be missing or empty.
 
         Returns
         -------
         list of Path
             The files written.
+
+        Raises
+        ------
+        FileExistsError
+            ``out`` is not empty and ``replace`` is False.
         """
-        out = Path(out)
-        files = {out / "metrics.json": (json.dumps(self.metrics(), indent=2) + "\n").encode(),
-                 out / "timeseries.csv": self.timeseries_csv().encode()}
-        for path, data in files.items():
-            write_atomic(path, data)
-        return list(files)
+        files = {"metrics.json": (json.dumps(self.metrics(), indent=2) + "\n").encode(),
+                 "timeseries.csv": self.timeseries_csv().encode()}
+        return write_folder_atomic(Path(out), files, replace=replace)

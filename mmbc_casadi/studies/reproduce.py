@@ -107,9 +107,9 @@ def _seeded_study(name: str, out: Path, model: Model, seeds: int, quick: bool, p
     base = load_scenario(scenario_file(f"{name}.toml"))
     scenarios = _seeded(base, 1 if quick else seeds)
     results = [simulate(s, model=model) for s in tqdm(scenarios, desc=name, disable=not progress, leave=False)]
-    files = results[0].write(out)
+    files = results[0].write(out, replace=True)  # the study's folder, rewritten as a whole
     for s, r in zip(scenarios[1:], results[1:]):
-        files += r.write(out / "seeds" / f"seed-{s['simulation']['seed']}")
+        files += r.write(out / "seeds" / f"seed-{s['simulation']['seed']}", replace=True)
     files += figures.tracking_figure(results[0], f"{title} (seed {scenarios[0]['simulation']['seed']})",
                                      out / name)
     return scenarios, results, files
@@ -318,7 +318,7 @@ def compare(out: Path, model: Model, seeds: int, quick: bool, progress: bool) ->
     every = {"controller.controllers": list(COMPARED)}
     f2 = simulate(load_scenario(load_scenario(scenario_file("fig2.toml")), overrides=every), model=model)
     f4 = simulate(load_scenario(load_scenario(scenario_file("fig4.toml")), overrides=every), model=model)
-    files = f2.write(out / "fig2") + f4.write(out / "fig4")
+    files = f2.write(out / "fig2", replace=True) + f4.write(out / "fig4", replace=True)
     _, ensemble = load_sweep(scenario_file("fig3.toml"), seeds=min(seeds, 2), quick=quick)
     rms: dict[str, list[float]] = {c: [] for c in COMPARED}
     locks: dict[str, list[float | None]] = {c: [] for c in COMPARED}

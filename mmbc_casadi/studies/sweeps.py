@@ -2,30 +2,39 @@
 
 The cases come from :func:`mmbc_casadi.config.sweep.load_sweep`.  Each case writes
 ``OUT/cases/<id>/metrics.json`` (and ``timeseries.csv`` when asked) through a temporary file
-and a rename as it finishes, ``metrics.json`` last, so its presence marks the case done and a
-killed sweep resumes with nothing lost or duplicated.  A case that raises writes
-``error.json`` instead and the sweep goes on.  ``OUT/index.json`` lists the cases.
+and a rename as it finishes, ``metrics.json`` last, so a valid ``metrics.json`` (and, when
+asked, a ``timeseries.csv``) marks the case done and a killed sweep resumes with nothing lost or
+duplicated; a finished case whose files are unreadable is run again.  A case that raises
+writes ``error.json`` instead and the sweep goes on.  ``OUT/index.json`` lists the cases.  One
+sweep at a time may run in a folder (a lock, ``OUT/.sweep.lock``, released when its process
+ends however it ends).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
-from concurrent.futures import Executor, as_completed
+import os
+import signal
+from collections.abc import Iterator
+from concurrent.futures import Executor, Future, as_completed
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
-from mmbc_casadi.config.sweep import Case
+from mmbc_casadi.config.sweep import Case, case_id
+from mmbc_casadi.errors import ValidationError
 from mmbc_casadi.files import write_atomic
 from mmbc_casadi.loop.closed_loop import simulate
 from mmbc_casadi.model import load_model
 
 CASES_DIR = "cases"
 TIMESERIES_CSV = "timeseries.csv"
+LOCK_FILE = ".sweep.lock"
 
 
 def case_folder(out: str | Path, case: Case) -> Path:
@@ -73,9 +82,121 @@ def _run_and_write(case: Case, out: str, timeseries: bool) -> tuple[str, str | N
     return case.id, None
 
 
-def is_done(out: str | Path, case: Case) -> bool:
-    """Whether ``case`` has finished in the sweep folder ``out`` (its ``metrics.json`` exists)."""
-    return (case_folder(out, case) / "metrics.json").is_file()
+def _valid_metrics(data: Any, case: Case) -> bool:
+    """Whether ``data`` (a parsed ``metrics.json``) is a finished run of ``case``: its id, each controller's numbers."""
+    try:
+        if data["case"]["id"] != case.id or case_id(data["scenario"]) != case.id:  # the scenario it ran is this case's
+            return False
+        controllers = data["controllers"]
+        if list(controllers) != list(data["scenario"]["controller"]["controllers"]):
+            return False
+        for c in controllers.values():
+            for j in c["joints"]:
+                for key in ("peak_abs_error_deg", "rms_error_deg", "final_error_deg"):
+                    float(j[key])
+            float(c["payload_estimate_kg"]["final"])
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return False
+    return True
+
+
+def read_metrics(out: str | Path, case: Case) -> dict[str, Any] | None:
+    """``case``'s metrics from its ``metrics.json``; None when missing, unreadable or not a finished run of it.
+
+    Parameters
+    ----------
+    out : str or Path
+        The sweep folder.
+    case : Case
+        The case.
+
+    Returns
+    -------
+    dict or None
+        The parsed file.
+    """
+    path = case_folder(out, case) / "metrics.json"
+    try:
+        data = json.loads(path.read_bytes())
+    except (OSError, ValueError):
+        return None
+    return data if _valid_metrics(data, case) else None
+
+
+def _timeseries_present(out: str | Path, case: Case) -> bool:
+    """Whether ``case``'s ``timeseries.csv`` is a regular file with its header and at least one row."""
+    try:
+        with (case_folder(out, case) / TIMESERIES_CSV).open("rb") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return False
+    return head.startswith(b"t_s,controller,") and head.count(b"\n") >= 2
+
+
+def is_done(out: str | Path, case: Case, timeseries: bool = False) -> bool:
+    """Whether ``case`` has finished in the sweep folder ``out``.
+
+    Parameters
+    ----------
+    out : str or Path
+        The sweep folder.
+    case : Case
+        The case.
+    timeseries : bool
+        Also require its ``timeseries.csv``.
+
+    Returns
+    -------
+    bool
+        A valid ``metrics.json`` of this case (and, with ``timeseries``, a ``timeseries.csv``).
+    """
+    return read_metrics(out, case) is not None and (not timeseries or _timeseries_present(out, case))
+
+
+@contextlib.contextmanager
+def sweep_lock(out: str | Path) -> Iterator[None]:
+    """Hold the sweep folder ``out`` for this process: a second sweep in it is refused, never run twice.
+
+    The lock is an ``flock`` on ``out/.sweep.lock``: the system releases it when the process ends,
+    however it ends, so a killed sweep never leaves the folder locked.
+
+    Parameters
+    ----------
+    out : str or Path
+        The sweep folder (created).
+
+    Yields
+    ------
+    None
+        While the folder is held.
+
+    Raises
+    ------
+    ValidationError
+        Another process holds the folder.
+    """
+    import fcntl
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    fd = os.open(out / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "?"
+            raise ValidationError(str(out), f"another sweep (pid {holder}) is running in this folder; wait for it to "
+                                  "finish, or use another folder") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)
+
+
+def ignore_interrupts() -> None:
+    """Worker initializer: SIGINT is the parent's to handle, so an interrupted sweep prints no worker tracebacks."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def run_sweep(cases: list[Case], out: str | Path, executor: Executor | None = None, progress: bool = True,
@@ -83,7 +204,10 @@ def run_sweep(cases: list[Case], out: str | Path, executor: Executor | None = No
     """Run every case not done yet in ``out``.
 
     Each case's files are written as it finishes (temporary file + rename), so a killed
-    sweep resumes where it stopped, with nothing lost and nothing duplicated.
+    sweep resumes where it stopped, with nothing lost and nothing duplicated.  A case counts as
+    done when its ``metrics.json`` is a valid run of it and, with ``timeseries``, its
+    ``timeseries.csv`` is there; any other case runs (again).  The folder is locked for the
+    sweep (:func:`sweep_lock`).  On KeyboardInterrupt the cases not started are cancelled.
 
     Parameters
     ----------
@@ -104,30 +228,41 @@ def run_sweep(cases: list[Case], out: str | Path, executor: Executor | None = No
     dict
         ``{"done": cases run now, "skipped": cases already done, "failed": {id: error}}``.
         The metrics are in the files: :func:`load_results`.
+
+    Raises
+    ------
+    ValidationError
+        Another sweep holds ``out``.
     """
     out = Path(out)
-    todo = [c for c in cases if not is_done(out, c)]
-    failed: dict[str, str] = {}
-    bar = tqdm(total=len(cases), initial=len(cases) - len(todo), desc="cases", unit="case", disable=not progress,
-               smoothing=0.1)
-    write_atomic(out / "index.json", (json.dumps([{"id": c.id, **_plain(c.labels)} for c in cases], indent=2)
-                                      + "\n").encode())
-    try:
-        if executor is None:
-            for case in todo:
-                _, err = _run_and_write(case, str(out), timeseries)
-                if err:
-                    failed[case.id] = err
-                bar.update()
-        else:
-            futures = [executor.submit(_run_and_write, c, str(out), timeseries) for c in todo]
-            for fut in as_completed(futures):
-                cid, err = fut.result()
-                if err:
-                    failed[cid] = err
-                bar.update()
-    finally:
-        bar.close()
+    with sweep_lock(out):
+        todo = [c for c in cases if not is_done(out, c, timeseries)]
+        failed: dict[str, str] = {}
+        bar = tqdm(total=len(cases), initial=len(cases) - len(todo), desc="cases", unit="case",
+                   disable=not progress, smoothing=0.1)
+        write_atomic(out / "index.json", (json.dumps([{"id": c.id, **_plain(c.labels)} for c in cases], indent=2)
+                                          + "\n").encode())
+        futures: list[Future] = []
+        try:
+            if executor is None:
+                for case in todo:
+                    _, err = _run_and_write(case, str(out), timeseries)
+                    if err:
+                        failed[case.id] = err
+                    bar.update()
+            else:
+                futures = [executor.submit(_run_and_write, c, str(out), timeseries) for c in todo]
+                for fut in as_completed(futures):
+                    cid, err = fut.result()
+                    if err:
+                        failed[cid] = err
+                    bar.update()
+        except KeyboardInterrupt:
+            for fut in futures:  # cases not started are dropped; a running case finishes, its files whole
+                fut.cancel()
+            raise
+        finally:
+            bar.close()
     return {"done": len(todo) - len(failed), "skipped": len(cases) - len(todo), "failed": failed}
 
 
@@ -149,13 +284,14 @@ def load_results(out: str | Path, cases: list[Case]) -> list[tuple[Case, dict]]:
     Returns
     -------
     list of (Case, dict)
-        In sweep order; a case not finished (not run, or failed) is left out.
+        In sweep order; a case not finished (not run, failed, or with an unreadable ``metrics.json``)
+        is left out.
     """
     res = []
     for c in cases:
-        path = case_folder(out, c) / "metrics.json"
-        if path.is_file():
-            res.append((c, json.loads(path.read_text())))
+        m = read_metrics(out, c)
+        if m is not None:
+            res.append((c, m))
     return res
 
 
