@@ -11,7 +11,7 @@ import os
 import re
 import sys
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from mmbc_casadi.errors import MMBCError, ValidationError
 
@@ -206,13 +206,25 @@ def connect_dask(address: str, timeout: float) -> object:
     def first_line(exc: BaseException) -> str:
         return (str(exc).strip().splitlines() or [""])[0][:200]
 
-    try:
-        with dask.config.set({"distributed.comm.timeouts.connect": f"{timeout}s"}):
-            client = Client(address, timeout=timeout)
-    except Exception as exc:  # OSError, TimeoutError, ValueError (a malformed address), a non-Dask peer...
+    import threading
+
+    outcome: list[Any] = []
+
+    def connect() -> None:  # in a thread: a peer that accepts and never answers must not hang the command
+        try:
+            with dask.config.set({"distributed.comm.timeouts.connect": f"{timeout}s"}):
+                outcome.append(Client(address, timeout=timeout))
+        except Exception as exc:  # OSError, TimeoutError, ValueError (a malformed address), a non-Dask peer...
+            outcome.append(exc)
+
+    thread = threading.Thread(target=connect, daemon=True)
+    thread.start()
+    thread.join(1.5 * timeout + 1)
+    if not outcome or isinstance(outcome[0], Exception):
+        why = (f"{type(outcome[0]).__name__}: {first_line(outcome[0])}" if outcome else "no answer")
         raise ValidationError("--scheduler", f"no Dask scheduler answered at {address} within {timeout:g} s "
-                              f"({type(exc).__name__}: {first_line(exc)}); check the address, or start one with "
-                              "'dask scheduler'") from None
+                              f"({why}); check the address, or start one with 'dask scheduler'")
+    client = outcome[0]
     try:
         try:
             client.wait_for_workers(1, timeout=timeout)

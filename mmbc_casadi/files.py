@@ -175,7 +175,7 @@ def check_output_file(path: str | Path, field: str) -> Path:
     path = Path(path)
     try:
         st = path.stat()
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):  # a missing file; under a file is found below
         st = None
     except OSError as exc:
         raise ValidationError(field, f"{path}: cannot be used ({exc.strerror})") from None

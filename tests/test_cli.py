@@ -60,3 +60,51 @@ def test_cli_bad_sweep_exits_2_and_writes_nothing(tmp_path):
                          capture_output=True, text=True, cwd=tempfile.gettempdir(), timeout=120)
     assert res.returncode == 2 and "estimator.bank_kg" in res.stderr and "Traceback" not in res.stderr
     assert not out.exists()
+
+
+def test_a_second_run_into_one_folder_is_refused_unless_forced(tmp_path, capsys, model):
+    from mmbc_casadi import cli
+
+    out = tmp_path / "run"
+    args = ["simulate", "--out", str(out), "--set", "controller.controllers=['smbc']",
+            "--set", "simulation.duration_s=1.0", "--set", "trajectory.duration_s=0.9"]
+    assert cli.main(args) == 0
+    first = (out / "metrics.json").read_bytes()
+    capsys.readouterr()
+    assert cli.main([*args, "--set", "payload.mass_kg=1.0"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"mmbc: error: --out: {out} is not empty") and "--force" in err and err.count("\n") == 1
+    assert (out / "metrics.json").read_bytes() == first
+    assert cli.main([*args, "--set", "payload.mass_kg=1.0", "--force"]) == 0
+    assert json.loads((out / "metrics.json").read_text())["scenario"]["payload"]["mass_kg"] == 1.0
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "timeseries.csv"]
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary folder left
+    (out / "notes.txt").write_text("mine")
+    capsys.readouterr()
+    assert cli.main([*args, "--force"]) == 2
+    assert "holds what a run does not write (notes.txt)" in capsys.readouterr().err
+
+
+def test_a_folder_named_like_an_output_file_is_refused_before_running(tmp_path, capsys):
+    from mmbc_casadi import cli
+
+    out = tmp_path / "run"
+    (out / "metrics.json").mkdir(parents=True)
+    assert cli.main(["simulate", "--out", str(out), "--force"]) == 2
+    assert "holds what a run does not write (metrics.json)" in capsys.readouterr().err
+
+
+def test_a_killed_writer_leaves_nothing_the_next_write_keeps(tmp_path):
+    """SIGKILL while writing leaves the temporary folder of a dead process: the next write beside it removes it."""
+    from mmbc_casadi.files import write_folder_atomic
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    stale = tmp_path / f".run.partial-{dead.stdout.strip()}-abc"
+    stale.mkdir()
+    (stale / "timeseries.csv").write_bytes(b"x" * 1000)
+    write_folder_atomic(tmp_path / "run", {"metrics.json": b"{}", "timeseries.csv": b"t_s\n"})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+    with pytest.raises(FileExistsError):
+        write_folder_atomic(tmp_path / "run", {"metrics.json": b"{1}"})
+    write_folder_atomic(tmp_path / "run", {"metrics.json": b"{1}"}, replace=True)
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["metrics.json"]  # the set, never a mix

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -50,6 +51,12 @@ MALFORMED = [
     (S, b"[payload\n", "not valid TOML"),
     (S, b"model = \"puma600\"\n", "model"),
     (S, b"[payload]\nmass_kg = 1" + b"0" * 400 + b"\n", "payload.mass_kg"),
+    (S, b"[simulation]\nduration_s = 120.0\nsample_rate_hz = 10000.0\n", "more than the 500000 a run may have"),
+    (S, b"[simulation]\nduration_s = 0.003\n[trajectory]\nduration_s = 0.002\n", "shorter than one control period"),
+    (S, b"[simulation]\nduration_s = 1.003\n[trajectory]\nduration_s = 0.9\n[payload]\n"
+        b"events = [{time_s = 1.002, mass_kg = 0.0}]\n", "after the last control sample"),
+    (S, b"[controller]\nnatural_frequency_rad_s = 300.0\n", "makes the sampled loop unstable"),
+    (W, b"[axes]\n\"controller.natural_frequency_rad_s\" = [15.0, 200.0]\n", "sampled loop unstable"),
     (W, b"[axes]\n\"payload.mas_kg\" = [1.0]\n", "axes.payload.mas_kg"),
     (W, b"[axes]\n\"payload.mass_kg\" = []\n", "axes.payload.mass_kg"),
     (W, b"[axes]\n\"payload.mass_kg\" = [1.0, -2.0]\n", "payload.mass_kg"),
@@ -141,3 +148,113 @@ def test_validators_return_canonical_types():
     assert validate.integer("n", 2**63 - 1, 0, 2**63 - 1) == 2**63 - 1
     assert validate.numbers("v", (1, 2.5)) == [1.0, 2.5] and validate.items("v", (1, "a")) == [1, "a"]
     assert validate.vector("q", (1, 2, 3), 3).dtype == float
+
+
+# --- inputs that are not regular files, output paths, --set, options (issue 13) -------------------------
+
+
+def _one_line(capsys, needle):
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("mmbc: error: ") and "Traceback" not in err, err
+    assert needle in err, err
+
+
+@pytest.mark.parametrize("kind", [S, W])
+def test_devices_fifos_and_huge_files_are_refused_without_reading_them(kind, tmp_path, capsys):
+    import os
+
+    from mmbc_casadi.files import MAX_INPUT_BYTES
+
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)  # no writer: reading it would block forever
+    huge = tmp_path / "huge.toml"
+    huge.write_bytes(b"#" * (MAX_INPUT_BYTES + 1))
+    for path, needle in (("/dev/zero", "not a regular file (a character device)"), (fifo, "(a FIFO)"),
+                         (huge, f"larger than the {MAX_INPUT_BYTES} bytes allowed"), (tmp_path, "(a folder)")):
+        out = tmp_path / "out"
+        args = ["simulate", str(path), "--out", str(out)] if kind == S else ["sweep", str(path), "--out", str(out),
+                                                                              "--workers", "1", "--no-progress"]
+        assert cli.main(args) == 2
+        _one_line(capsys, needle)
+        assert not out.exists()
+
+
+@pytest.mark.parametrize(("setting", "needle"), [
+    ("payload.mass_kg=1.0\nsimulation.seed = 3", "--set: one FIELD=VALUE per --set, on one line"),
+    ("payload.mass_kg=1.0\r", "got a line break"),
+    ("payload mass=1.0", "--set: 'payload mass' is not a field name"),
+    ("model=foo.toml", "model: unknown model 'foo.toml'"),
+    ("model=3", "model: got 3"),
+])
+def test_bad_set_values_are_refused(setting, needle, tmp_path, capsys):
+    assert cli.main(["simulate", "--set", setting, "--out", str(tmp_path / "o")]) == 2
+    _one_line(capsys, needle)
+    assert not (tmp_path / "o").exists()
+
+
+def _outs(tmp_path):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    return [(afile, "is a file, not a folder"), (Path("/dev/null"), "is a character device, not a folder"),
+            (afile / "sub", f"is under {afile}, which is a file")]
+
+
+@pytest.mark.parametrize("command", ["simulate", "reproduce", "sweep"])
+def test_an_unusable_out_is_refused_before_running(command, tmp_path, capsys, monkeypatch):
+    from mmbc_casadi.loop import closed_loop
+
+    monkeypatch.setattr(closed_loop, "simulate", None)  # any run would fail: nothing may run
+    spec = tmp_path / "s.toml"
+    spec.write_text("")
+    for out, _ in _outs(tmp_path):
+        args = {"simulate": ["simulate"], "reproduce": ["reproduce", "fig2", "--no-progress"],
+                "sweep": ["sweep", str(spec), "--workers", "1", "--no-progress"]}[command]
+        assert cli.main([*args, "--out", str(out)]) == 2
+        _one_line(capsys, f"--out: {out} ")
+    assert (tmp_path / "afile").read_text() == "x"
+
+
+def test_bench_json_and_codegen_out_are_checked_before_running(tmp_path, capsys):
+    from mmbc_casadi import codegen
+
+    assert cli.main(["bench", "kernels", "--json", str(tmp_path)]) == 2
+    _one_line(capsys, f"--json: {tmp_path} is a folder, not a file")
+    (tmp_path / "afile").write_text("x")
+    assert cli.main(["bench", "kernels", "--json", str(tmp_path / "afile" / "x.json")]) == 2
+    _one_line(capsys, "afile is a file, not a folder")
+    assert codegen.checked_main(["--out", "/dev/null"]) == 2
+    err = capsys.readouterr().err
+    assert err == "error: --out: /dev/null is a character device, not a folder\n"
+
+
+def test_workers_have_an_upper_bound(tmp_path, capsys):
+    from mmbc_casadi.cli import MAX_WORKERS
+
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["sweep", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o"), "--workers", str(MAX_WORKERS + 1)])
+    assert stop.value.code == 2
+    _one_line(capsys, f"argument --workers: at most {MAX_WORKERS} (one per CPU)")
+
+
+_SWEEP_KEYS = st.sampled_from(["base", "seeds", "axes", "description", "seed", "axis"])
+_VALUES = st.recursive(st.none() | st.booleans() | st.integers(-3, 5) | st.floats(-2.0, 12.0) | st.text(max_size=4),
+                       lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=6), inner,
+                                                                                   max_size=3), max_leaves=6)
+_AXES = st.dictionaries(st.sampled_from(["payload.mass_kg", "simulation.seed", "estimator.bank_kg", "payload",
+                                         "controller.damping_ratio", "payload.mas_kg"]),
+                        _VALUES | st.fixed_dictionaries({"start": _VALUES, "stop": _VALUES, "step": _VALUES}),
+                        max_size=2)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.dictionaries(_SWEEP_KEYS, _VALUES, max_size=3), _AXES)
+def test_any_sweep_mapping_loads_or_raises_one_line(raw, axes):
+    from mmbc_casadi.config.sweep import MAX_CASES, load_sweep
+
+    spec = {**raw, "axes": axes} if axes else raw
+    try:
+        _, cases = load_sweep(spec)
+    except ValidationError as exc:
+        assert str(exc).startswith(f"{exc.field}: ") and "\n" not in str(exc)
+        return
+    assert 1 <= len(cases) <= MAX_CASES and len({c.id for c in cases}) == len(cases)

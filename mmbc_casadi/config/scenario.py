@@ -45,6 +45,8 @@ ESTIMATES: tuple[str, ...] = get_args(Estimate)
 MAX_SAMPLE_RATE_HZ = 10_000.0
 MAX_SUBSTEPS = 1000
 MAX_DURATION_S = 600.0
+MAX_SAMPLES = 500_000
+"""The most control periods a run may have (e.g. 50 s at 10 kHz): its logs and time series are held in memory."""
 MAX_OFFSET_M = 0.5
 NOISE = "N^2 m^2 s"  # the unit of a torque noise strength
 
@@ -134,7 +136,8 @@ class Simulation:
         default=True, metadata=_doc("viscous + Coulomb friction in the plant (and its compensation)"))
 
     def _checked(self) -> Simulation:
-        """Validated: duration in (0, 600] s and at least one period, rate in [1, 10000] Hz, 1-1000 sub-steps."""
+        """Validated: duration in (0, 600] s, from one to MAX_SAMPLES periods, rate in [1, 10000] Hz, 1-1000
+        sub-steps."""
         sim = Simulation(
             duration_s=number("simulation.duration_s", self.duration_s, 0.0, MAX_DURATION_S, open_low=True, unit="s"),
             sample_rate_hz=number("simulation.sample_rate_hz", self.sample_rate_hz, 1.0, MAX_SAMPLE_RATE_HZ,
@@ -145,6 +148,10 @@ class Simulation:
             quantization=boolean("simulation.quantization", self.quantization),
             friction=boolean("simulation.friction", self.friction),
         )
+        if sim.samples > MAX_SAMPLES:
+            raise ValidationError("simulation", f"{sim.duration_s:g} s at {sim.sample_rate_hz:g} Hz is {sim.samples} "
+                                  f"control periods, more than the {MAX_SAMPLES} a run may have (every controller's "
+                                  "time series is held in memory); shorten the run or lower the rate")
         if sim.samples < 1:
             raise ValidationError("simulation.duration_s", f"{sim.duration_s:g} s is shorter than one control period "
                                   f"({1 / sim.sample_rate_hz:g} s at {sim.sample_rate_hz:g} Hz): no sample would run")

@@ -83,11 +83,11 @@ def _axis_values(name: str, spec: Any) -> list[Any]:
         if all(isinstance(v, int) for v in (start, stop, step)):
             count = (stop - start) // step + 1
             if count > MAX_CASES:
-                raise ValidationError(field, f"{count} values is too many")
+                raise ValidationError(field, f"{count} values is more than the {MAX_CASES} cases a sweep may have")
             return [start + i * step for i in range(count)]
         count = math.floor((stop - start) / step + 1e-9) + 1
         if count > MAX_CASES:
-            raise ValidationError(field, f"{count} values is too many")
+            raise ValidationError(field, f"{count} values is more than the {MAX_CASES} cases a sweep may have")
         return [round(start + i * step, 12) for i in range(count)]
     if not isinstance(spec, list) or not spec:
         raise ValidationError(field, f"expected a non-empty list or a {{start, stop, step}} range, got {spec!r}")

@@ -4,6 +4,8 @@ The cache folder is ``$MMBC_CACHE_DIR`` or ``~/.cache/mmbc_casadi``.  A library'
 name carries the hash of its C source, compiler and flags, so a rebuilt library is never
 confused with an old one already loaded in this process.  Libraries are written to a
 temporary file and renamed into place, so processes compiling at once never see half a file.
+A new library is stamped with its checksum only after a check (``verify``) has loaded it and
+called it: a compiler that exits 0 but writes garbage never poisons the cache.
 """
 
 from __future__ import annotations
@@ -12,9 +14,13 @@ import hashlib
 import os
 import shlex
 import shutil
+import struct
 import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
+
+from mmbc_casadi.errors import ValidationError
 
 DEFAULT_FLAGS = ("-O1", "-fPIC", "-shared")
 """-O1: the fastest to compile for kernels about as fast as -O3 (`mmbc bench startup` measures both)."""
@@ -24,11 +30,27 @@ def cache_dir() -> Path:
     return Path(os.environ.get("MMBC_CACHE_DIR") or Path.home() / ".cache" / "mmbc_casadi")
 
 
+def _split(variable: str, text: str) -> list[str]:
+    """``text`` split as a shell would; a malformed value (``'"x'``) is a ValidationError naming ``variable``."""
+    try:
+        return shlex.split(text)
+    except ValueError as exc:
+        raise ValidationError(variable, f"cannot split {text!r} into words ({exc}); quote it as a shell "
+                              "would") from None
+
+
 def find_compiler() -> str | None:
-    """The C compiler to use: ``$MMBC_CC`` (an empty value means none), else cc, gcc, clang."""
+    """The C compiler to use: ``$MMBC_CC`` (an empty value means none), else cc, gcc, clang.
+
+    Raises
+    ------
+    ValidationError
+        ``MMBC_CC`` cannot be split into words (an unclosed quote).
+    """
     if "MMBC_CC" in os.environ:
         cc = os.environ["MMBC_CC"].strip()
-        return (shutil.which(shlex.split(cc)[0]) and cc) if cc else None
+        words = _split("MMBC_CC", cc) if cc else []
+        return (shutil.which(words[0]) and cc) if words else None
     for name in ("cc", "gcc", "clang"):
         if shutil.which(name):
             return name
@@ -37,7 +59,7 @@ def find_compiler() -> str | None:
 
 def compiler_flags() -> tuple[str, ...]:
     extra = os.environ.get("MMBC_CFLAGS")
-    return tuple(shlex.split(extra)) if extra else DEFAULT_FLAGS
+    return tuple(_split("MMBC_CFLAGS", extra)) if extra else DEFAULT_FLAGS
 
 
 def library_path(source: bytes, cc: str, flags: tuple[str, ...], stem: str, folder: Path) -> Path:
@@ -70,11 +92,87 @@ def discard(library: Path) -> None:
     shutil.rmtree(library.parent, ignore_errors=True)
 
 
-def compile_library(source: bytes, stem: str, cc: str, folder: Path) -> Path:
+SHT_DYNSYM = 11
+
+
+def elf_symbols(path: Path) -> set[str] | None:
+    """The names a shared object defines (its dynamic symbol table), read without loading it.
+
+    Parameters
+    ----------
+    path : Path
+        The library.
+
+    Returns
+    -------
+    set of str or None
+        The defined symbols; an empty set for a file that is not a well-formed ELF object, and
+        None where libraries are not ELF (not Linux), when no check is made.
+    """
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return set()
+    if data[:4] != b"\x7fELF":
+        return set() if os.uname().sysname == "Linux" else None
+    try:
+        wide, end = data[4] == 2, "<" if data[5] == 1 else ">"
+        if wide:
+            shoff = struct.unpack_from(end + "Q", data, 0x28)[0]
+            shentsize, shnum = struct.unpack_from(end + "HH", data, 0x3A)
+            sec_fmt, sym_fmt = end + "IIQQQQIIQQ", end + "IBBHQQ"
+        else:
+            shoff = struct.unpack_from(end + "I", data, 0x20)[0]
+            shentsize, shnum = struct.unpack_from(end + "HH", data, 0x2E)
+            sec_fmt, sym_fmt = end + "IIIIIIIIII", end + "IIIBBH"
+        sections = [struct.unpack_from(sec_fmt, data, shoff + i * shentsize) for i in range(shnum)]
+        names: set[str] = set()
+        for sec in sections:
+            if sec[1] != SHT_DYNSYM:
+                continue
+            offset, size, link, entsize = sec[4], sec[5], sec[6], sec[9]
+            str_off = sections[link][4]
+            for j in range(size // entsize):
+                sym = struct.unpack_from(sym_fmt, data, offset + j * entsize)
+                name_off, shndx = sym[0], sym[3] if wide else sym[5]
+                if shndx != 0 and name_off:
+                    stop = data.index(b"\0", str_off + name_off)
+                    names.add(data[str_off + name_off:stop].decode("ascii", "replace"))
+        return names
+    except (struct.error, IndexError, ValueError, ZeroDivisionError):
+        return set()
+
+
+def compile_library(source: bytes, stem: str, cc: str, folder: Path,
+                    verify: Callable[[Path], str | None] | None = None) -> Path:
     """Return the cached library for ``source``, compiling it if it is not there yet.
 
     The library and its checksum are built in a temporary folder that is renamed into
     place in one step; a process that loses the race uses the winner's library.
+
+    Parameters
+    ----------
+    source : bytes
+        The C source.
+    stem : str
+        The library's name without ``.so``.
+    cc : str
+        The compiler command.
+    folder : Path
+        The cache's library folder.
+    verify : callable, optional
+        ``verify(library)`` -> None when the newly built library loads and answers, else the
+        reason; called before the checksum is written, so a failing library is never stamped.
+
+    Returns
+    -------
+    Path
+        The library.
+
+    Raises
+    ------
+    CompileError
+        The compiler failed, or its output failed ``verify``.
     """
     flags = compiler_flags()
     target = library_path(source, cc, flags, stem, folder)
@@ -95,6 +193,9 @@ def compile_library(source: bytes, stem: str, cc: str, folder: Path) -> Path:
             tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
             raise CompileError(f"{' '.join(cmd[:3])} ... failed: {' | '.join(tail)}")
         src.unlink()
+        problem = verify(out) if verify is not None else None
+        if problem:
+            raise CompileError(f"{' '.join(cmd[:3])} ... wrote a library that does not work ({problem})")
         out.with_suffix(".sha256").write_text(_digest(out) + "\n")
         for _ in range(2):
             try:

@@ -12,6 +12,9 @@ import ctypes
 import hashlib
 import json
 import os
+import shutil
+import subprocess
+import sys
 import tempfile
 import warnings
 from dataclasses import dataclass, field
@@ -193,33 +196,158 @@ class KernelSet:
         return VMKernel(self[name]._f, KERNELS_BY_NAME[name], self.params.dof, given)  # type: ignore[union-attr]
 
 
+def _read_generated(folder: Any, base: str, where: str) -> tuple[bytes, dict]:
+    """The C source and manifest in ``folder``, both checked for shape; a KernelError naming what is wrong."""
+    try:
+        manifest = json.loads(folder.joinpath("manifest.json").read_text("utf-8"))
+        source = folder.joinpath(f"{base}.c").read_bytes()
+    except (OSError, ValueError) as exc:  # missing, a folder in place of a file, unreadable, not JSON
+        raise KernelError(f"{where}: generated kernels missing or unreadable ({type(exc).__name__}: "
+                          f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+    if not isinstance(manifest, dict):
+        raise KernelError(f"{where}/manifest.json: expected a JSON object, got {type(manifest).__name__}")
+    files = manifest.get("files")
+    if not isinstance(files, dict) or not isinstance(files.get(f"{base}.c"), str):
+        raise KernelError(f"{where}/manifest.json: no 'files' table with the hash of {base}.c")
+    if not isinstance(manifest.get("inputs_hash"), str):
+        raise KernelError(f"{where}/manifest.json: no 'inputs_hash'")
+    if hashlib.sha256(source).hexdigest() != files[f"{base}.c"]:
+        raise KernelError(f"{where}/{base}.c does not match its manifest (edited by hand?)")
+    return source, manifest
+
+
+_GENERATED_HERE: set[str] = set()
+"""SHA-256 of C sources this process generated itself (no need to check them against the model again)."""
+
+
 def _generated_files(params: ArmParams) -> tuple[bytes, dict]:
-    """C source and manifest for ``params``: shipped ones for a built-in model, else generated."""
+    """C source and manifest for ``params``: shipped ones for a built-in model, else generated.
+
+    A shipped folder that is missing, malformed or stale is refused with the command that
+    regenerates it; a cached folder of a user's parameter file that is malformed is generated again.
+    """
     base = c_basename(params)
     want = inputs_hash(params)
     if params.name in BUILTIN_MODELS and params.source_text == _builtin_text(params.name):
-        pkg = shipped("_generated", "generated")
         try:
-            manifest = json.loads(pkg.joinpath("manifest.json").read_text("utf-8"))
-            source = pkg.joinpath(f"{base}.c").read_bytes()
-        except (FileNotFoundError, json.JSONDecodeError) as exc:
-            raise KernelError(f"generated kernels missing or unreadable ({exc}); "
-                              "run 'python -m mmbc_casadi.codegen'") from None
+            source, manifest = _read_generated(shipped("_generated", "generated"), base, "generated")
+        except KernelError as exc:
+            raise KernelError(f"{exc}; run 'python -m mmbc_casadi.codegen'") from None
         if manifest.get("inputs_hash") != want:
             raise KernelError(
                 "generated/ is stale: it was made from another model, parameter file or CasADi version "
                 "than the one installed; run 'python -m mmbc_casadi.codegen' and reinstall"
             )
-        if hashlib.sha256(source).hexdigest() != manifest["files"].get(f"{base}.c"):
-            raise KernelError(f"generated/{base}.c does not match its manifest (edited by hand?); "
-                              "run 'python -m mmbc_casadi.codegen'")
         return source, manifest
     folder = _writable(compiler.cache_dir() / "models") / f"{params.name}-{want[:16]}"
-    if not (folder / "manifest.json").is_file():
-        from mmbc_casadi.kernels import generate  # a parameter file of the user's: build its model once
+    try:
+        source, manifest = _read_generated(folder, base, str(folder))
+        if manifest["inputs_hash"] != want:
+            raise KernelError(f"{folder}/manifest.json: made from other inputs")
+        return source, manifest
+    except KernelError as exc:
+        if folder.exists():
+            warnings.warn(f"{exc}; generating it again", KernelBackendWarning, stacklevel=3)
+            shutil.rmtree(folder, ignore_errors=True)
+    from mmbc_casadi.kernels import generate  # a parameter file of the user's: build its model once
 
-        generate.write(generate.render(params), folder)
-    return (folder / f"{base}.c").read_bytes(), json.loads((folder / "manifest.json").read_text("utf-8"))
+    files = generate.render(params)
+    generate.write(files, folder)
+    _GENERATED_HERE.add(hashlib.sha256(files[f"{base}.c"]).hexdigest())
+    return _read_generated(folder, base, str(folder))
+
+
+def expected_symbols() -> set[str]:
+    """The names the loader looks up in a kernel library: each kernel's function and its ``_work`` sizes."""
+    return {name for k in KERNELS for name in (k.name, f"{k.name}_work")}
+
+
+def probe(library: str, dof: int) -> str | None:
+    """Load ``library``, bind every kernel and evaluate the mass matrix: None if it answers, else the reason.
+
+    Run in a subprocess on a newly built library (:func:`verify_library`), so a library that
+    crashes when loaded cannot take the caller down.
+
+    Parameters
+    ----------
+    library : str
+        The shared object.
+    dof : int
+        The arm's joints.
+
+    Returns
+    -------
+    str or None
+        What is wrong, or None.
+    """
+    try:
+        lib = ctypes.CDLL(library)
+        kernels = {k.name: CompiledKernel(lib, k, dof) for k in KERNELS}
+    except (OSError, AttributeError, KernelError) as exc:
+        return f"{type(exc).__name__}: {exc}"
+    k = kernels["mass_matrix"]
+    k.inp["q"][:] = 0.3
+    k.inp["payload"][:] = 1.0
+    k()
+    m = k.out["M"]
+    if not (np.all(np.isfinite(m)) and np.allclose(m, m.T, rtol=1e-9, atol=1e-12) and np.all(np.diag(m) > 0)):
+        return f"mass_matrix gave {m.tolist()}, not a symmetric matrix with a positive diagonal"
+    return None
+
+
+def verify_library(library: Path, dof: int) -> str | None:
+    """Whether a newly built ``library`` defines the kernels and answers (checked in a subprocess).
+
+    Parameters
+    ----------
+    library : Path
+        The shared object.
+    dof : int
+        The arm's joints.
+
+    Returns
+    -------
+    str or None
+        What is wrong, or None when it works.
+    """
+    names = compiler.elf_symbols(library)
+    if names is not None:
+        missing = sorted(expected_symbols() - names)
+        if missing:
+            return f"{len(missing)} kernel symbols missing, e.g. {missing[0]}"
+    code = ("import sys; from mmbc_casadi.runtime.loader import probe; r = probe(sys.argv[1], int(sys.argv[2])); "
+            "print(r or ''); sys.exit(1 if r else 0)")
+    try:
+        res = subprocess.run([sys.executable, "-c", code, str(library), str(dof)], capture_output=True, text=True,
+                             timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"could not be checked: {exc}"
+    if res.returncode != 0:
+        lines = (res.stdout.strip() or res.stderr.strip() or f"exit code {res.returncode}").splitlines()
+        return lines[-1]
+    return None
+
+
+def check_source(params: ArmParams, source: bytes) -> None:
+    """Refuse C that is not what the installed model generates (as ``python -m mmbc_casadi.codegen --check`` does).
+
+    Called before a library is built from ``source`` (once per source, compiler and flags), so a
+    hand-edited ``.c`` with a manifest edited to match is never compiled and run.
+
+    Raises
+    ------
+    KernelError
+        ``source`` differs from the model's generated C.
+    """
+    if hashlib.sha256(source).hexdigest() in _GENERATED_HERE:
+        return
+    from mmbc_casadi.kernels import generate
+
+    base = c_basename(params)
+    if generate.render(params)[f"{base}.c"] != source:
+        raise KernelError(f"{base}.c differs from what the model {params.name!r} generates, though its manifest "
+                          "matches it (edited by hand?); run 'python -m mmbc_casadi.codegen'")
+    _GENERATED_HERE.add(hashlib.sha256(source).hexdigest())
 
 
 def _builtin_text(name: str) -> str:
@@ -248,7 +376,35 @@ def _load_compiled(params: ArmParams, source: bytes, manifest: dict, cc: str) ->
         warnings.warn(f"cached kernel library {target} is corrupt (checksum mismatch); rebuilding",
                       KernelBackendWarning, stacklevel=3)
         compiler.discard(target)
-    path = compiler.compile_library(source, stem, cc, folder)
+    elif target.parent.exists():
+        names = compiler.elf_symbols(target)  # read without loading it
+        if names is not None and not expected_symbols() <= names:
+            warnings.warn(f"cached kernel library {target} does not define the kernels (not built from this "
+                          "source); rebuilding", KernelBackendWarning, stacklevel=3)
+            compiler.discard(target)
+    verify = None
+    if not compiler.is_intact(target):  # a build: the source is checked against the model while it compiles
+        import threading
+
+        verdict: list[BaseException | None] = []
+
+        def check() -> None:
+            try:
+                check_source(params, source)
+                verdict.append(None)
+            except BaseException as exc:  # handed to the main thread
+                verdict.append(exc)
+
+        thread = threading.Thread(target=check, daemon=True)
+        thread.start()
+
+        def verify(lib: Path) -> str | None:
+            thread.join()
+            if verdict and verdict[0] is not None:
+                raise verdict[0]
+            return verify_library(lib, params.dof)
+
+    path = compiler.compile_library(source, stem, cc, folder, verify=verify)
     lib = ctypes.CDLL(str(path))
     kernels = {k.name: CompiledKernel(lib, k, params.dof) for k in KERNELS}
     return KernelSet(params, "compiled", manifest, path, kernels)
@@ -283,7 +439,7 @@ def load_kernels(params: ArmParams, backend: str = "auto") -> KernelSet:
         ks = load_vm(params)
     else:
         source, manifest = _generated_files(params)
-        cc = compiler.find_compiler()
+        cc = compiler.find_compiler()  # a malformed MMBC_CC is a ValidationError
         try:
             if cc is None:
                 raise compiler.CompileError("no C compiler found (set MMBC_CC, or install gcc)")

@@ -299,3 +299,136 @@ def test_seeds_and_an_axis_over_the_seed_are_refused(spec, seeds):
     assert err.value.field == "seeds"
     assert "give either seeds = N or an axis over simulation.seed, not both" in str(err.value)
     assert "\n" not in str(err.value)
+
+
+# --- sweep folders, signals, schedulers, limits (issue 13) ----------------------------------------------
+
+TWO = {"base": SHORT, "axes": {"payload.mass_kg": [0.9, 2.9]}}
+
+
+@pytest.mark.parametrize("content", [b"", b'{"controllers": {', b"{}", b"[]", b'{"case": {"id": "x"}}'])
+def test_bad_finished_cases_are_run_again_on_resume(content, tmp_path):
+    _, cases = sweep.load_sweep(TWO)
+    sweeps.run_sweep(cases, tmp_path, None, progress=False)
+    good = json.loads((sweeps.case_folder(tmp_path, cases[1]) / "metrics.json").read_text())
+    (sweeps.case_folder(tmp_path, cases[1]) / "metrics.json").write_bytes(content)
+    assert [c.id for c, _ in sweeps.load_results(tmp_path, cases)] == [cases[0].id]  # never counted, never a crash
+    res = sweeps.run_sweep(cases, tmp_path, None, progress=False)
+    assert res == {"done": 1, "skipped": 1, "failed": {}}
+    assert sweeps.load_results(tmp_path, cases)[1][1] == good
+
+
+def test_a_rerun_with_timeseries_writes_the_missing_series(tmp_path):
+    _, cases = sweep.load_sweep(TWO)
+    sweeps.run_sweep(cases, tmp_path, None, progress=False)
+    assert not list(tmp_path.glob("cases/*/timeseries.csv"))
+    res = sweeps.run_sweep(cases, tmp_path, None, progress=False, timeseries=True)
+    assert res["done"] == 2 and len(list(tmp_path.glob("cases/*/timeseries.csv"))) == 2
+    assert sweeps.run_sweep(cases, tmp_path, None, progress=False, timeseries=True)["skipped"] == 2
+
+
+def test_a_second_sweep_in_the_same_folder_is_refused(tmp_path):
+    _, cases = sweep.load_sweep(TWO)
+    with sweeps.sweep_lock(tmp_path), pytest.raises(ValidationError, match=r"another sweep \(pid \d+\) is running"):
+        sweeps.run_sweep(cases, tmp_path, None, progress=False)
+    assert not (tmp_path / "cases").exists()
+    assert sweeps.run_sweep(cases, tmp_path, None, progress=False)["done"] == 2  # released with its holder
+
+
+def test_cli_refuses_a_folder_of_something_else_or_another_sweep(tmp_path, capsys):
+    spec = tmp_path / "s.toml"
+    spec.write_text('[base.simulation]\nduration_s = 1.0\n[base.trajectory]\nduration_s = 0.9\n'
+                    '[axes]\n"payload.mass_kg" = [0.9]\n')
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    assert cli.main(["sweep", str(spec), "--out", str(other), "--workers", "1", "--no-progress"]) == 2
+    assert "is not a sweep's folder" in capsys.readouterr().err
+    out = tmp_path / "out"
+    (out / "index.json").parent.mkdir()
+    (out / "index.json").write_text('[{"id": "0123456789abcdef"}]')
+    assert cli.main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--no-progress"]) == 2
+    assert "holds another sweep" in capsys.readouterr().err and not (out / "cases").exists()
+
+
+def test_too_many_cases_are_refused_with_the_limit():
+    with pytest.raises(ValidationError, match=rf"^axes: 1000000 cases is more than the {sweep.MAX_CASES} a sweep "):
+        sweep.load_sweep({"axes": {"payload.mass_kg": {"start": 0.0, "stop": 9.99, "step": 0.01},
+                                   "simulation.seed": {"start": 0, "stop": 999, "step": 1}}})
+    with pytest.raises(ValidationError, match=rf"^axes.simulation.seed: 200000 values is more than the "
+                       rf"{sweep.MAX_CASES} "):
+        sweep.load_sweep({"axes": {"simulation.seed": {"start": 0, "stop": 199999, "step": 1}}})
+
+
+def test_validation_reports_progress():
+    seen = []
+    _, cases = sweep.load_sweep({"axes": {"payload.mass_kg": [0.5, 1.0, 1.5]}}, progress=lambda d, t: seen.append(d))
+    assert seen[-1] == 3 == len(cases) and seen == sorted(seen)
+
+
+@pytest.mark.usefixtures("kernel_library")
+def test_sigint_stops_a_sweep_at_once_without_worker_tracebacks_and_it_resumes(tmp_path):
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(f'base = "{scenario_file("fig2.toml")}"\nseeds = 30\n')
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "mmbc_casadi", "sweep", str(spec), "--out", str(out), "--workers", "2",
+           "--no-progress"]
+    proc = subprocess.Popen(cmd, cwd=tempfile.gettempdir(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and not list(out.glob("cases/*/metrics.json")):
+            time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C does: the parent and its workers
+        t0 = time.time()
+        _, err = proc.communicate(timeout=20)
+        stopped = time.time() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130 and stopped < 5, (proc.returncode, stopped, err)
+    assert "Traceback" not in err and err.strip().endswith("rerun the same command to resume"), err
+    done = len(list(out.glob("cases/*/metrics.json")))
+    assert 1 <= done < 30
+    res = subprocess.run(cmd, cwd=tempfile.gettempdir(), capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0 and f"{30 - done} run, {done} already done" in res.stdout, res.stderr
+
+
+@pytest.mark.parametrize("reply", [None, b"HTTP/1.1 200 OK\r\nContent-Length: 2\r\n\r\nhi"])
+def test_a_scheduler_that_is_not_dask_gives_one_line_and_exit_2(reply, tmp_path):
+    """A listener on 127.0.0.1 that never answers, or answers as an HTTP server: no hang, no traceback."""
+    import socket
+    import threading
+
+    pytest.importorskip("dask.distributed")
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen()
+    port = listener.getsockname()[1]
+    conns = []
+
+    def serve():
+        while True:
+            try:
+                conn, _ = listener.accept()
+            except OSError:
+                return
+            conns.append(conn)
+            if reply:
+                conn.sendall(reply)
+
+    threading.Thread(target=serve, daemon=True).start()
+    spec = tmp_path / "s.toml"
+    spec.write_text("")
+    try:
+        t0 = time.time()
+        res = subprocess.run([sys.executable, "-m", "mmbc_casadi", "sweep", str(spec), "--out", str(tmp_path / "o"),
+                              "--scheduler", f"tcp://127.0.0.1:{port}", "--connect-timeout", "0.5"],
+                             capture_output=True, text=True, timeout=60, cwd=tempfile.gettempdir())
+    finally:
+        listener.close()
+        for c in conns:
+            c.close()
+    assert res.returncode == 2 and time.time() - t0 < 30, res.stderr
+    assert res.stderr.startswith(f"mmbc: error: --scheduler: no Dask scheduler answered at tcp://127.0.0.1:{port} "
+                                 "within 0.5 s") and res.stderr.count("\n") == 1, res.stderr

@@ -160,3 +160,147 @@ def test_custom_parameter_file_generates_its_own_kernels(tmp_path, monkeypatch, 
     q = np.radians([0.0, -135.0, 135.0])
     assert light.params.joints[2].mass_kg == 3.0
     assert abs(light.gravity(q)[1]) < abs(model.gravity(q)[1])
+
+
+# --- the cache's and the generated files' guards (issue 13) --------------------------------------------
+
+
+def test_a_malformed_mmbc_cc_is_one_line(monkeypatch, tmp_path):
+    from mmbc_casadi.errors import ValidationError
+
+    monkeypatch.setenv("MMBC_CC", '"x')
+    with pytest.raises(ValidationError, match=r"^MMBC_CC: cannot split '\"x' into words"):
+        compiler.find_compiler()
+    monkeypatch.setenv("MMBC_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(runtime, "_CACHE", {})
+    res = subprocess.run([sys.executable, "-m", "mmbc_casadi", "simulate", "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True, timeout=120, cwd=tempfile.gettempdir())
+    assert res.returncode == 2 and res.stderr.startswith("mmbc: error: MMBC_CC: ") and res.stderr.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_compiler_that_writes_garbage_never_poisons_the_cache(tmp_path, monkeypatch):
+    """It exits 0, but its library neither loads nor answers: refused before the checksum is written."""
+    fake = tmp_path / "fakecc"
+    fake.write_text('#!/bin/sh\nwhile [ "$1" != "-o" ]; do shift; done\necho garbage > "$2"\n')
+    fake.chmod(0o755)
+    monkeypatch.setenv("MMBC_CC", str(fake))
+    monkeypatch.setenv("MMBC_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(runtime, "_CACHE", {})
+    with pytest.raises(KernelError, match=r"wrote a library that does not work \(\d+ kernel symbols missing"):
+        runtime.load_kernels(load_params("puma560"), "compiled")
+    assert not list((tmp_path / "cache").rglob("*.sha256")) and not list((tmp_path / "cache").rglob("*.so"))
+
+
+def test_a_library_that_does_not_answer_is_found_by_the_probe(kernel_library, tmp_path):
+    assert runtime.verify_library(kernel_library, 3) is None
+    assert "kernel symbols missing" in runtime.verify_library(tmp_path / "missing.so", 3)
+
+
+def _libm() -> Path:
+    import ctypes.util
+
+    name = ctypes.util.find_library("m")
+    for folder in ("/lib/x86_64-linux-gnu", "/usr/lib/x86_64-linux-gnu", "/lib64", "/usr/lib64", "/lib", "/usr/lib"):
+        if name and (Path(folder) / name).is_file():
+            return Path(folder) / name
+    pytest.skip("no libm found")
+
+
+def test_a_foreign_library_with_a_matching_checksum_is_discarded_and_rebuilt(seed_cache, tmp_path, monkeypatch,
+                                                                              kernel_library):
+    """libm under the kernels' name, with its own correct .sha256: its symbols give it away (read without loading
+    it), and it is rebuilt (here the rebuild is the session's library; test_corrupt_... compiles for real)."""
+    lib = seed_cache(tmp_path)
+    lib.write_bytes(_libm().read_bytes())
+    lib.with_suffix(".sha256").write_text(compiler._digest(lib) + "\n")
+    assert compiler.is_intact(lib) and "cos" in compiler.elf_symbols(lib)
+    monkeypatch.setenv("MMBC_CACHE_DIR", str(tmp_path))
+    built = []
+    monkeypatch.setattr(compiler, "compile_library",
+                        lambda *a, **k: built.append(lib.parent.exists()) or kernel_library)
+    params = load_params("puma560")
+    source, manifest = runtime._generated_files(params)
+    with pytest.warns(runtime.KernelBackendWarning, match="does not define the kernels .*; rebuilding"):
+        ks = runtime._load_compiled(params, source, manifest, compiler.find_compiler())
+    assert built == [False] and ks.library == kernel_library  # discarded before the rebuild
+
+
+@pytest.fixture
+def generated_copy(tmp_path):
+    """A copy of generated/ (C, header, manifest) to break."""
+    folder = tmp_path / "gen"
+    src = runtime.shipped("_generated", "generated")
+    folder.mkdir()
+    for name in ("manifest.json", "mmbc_puma560.c", "mmbc_puma560.h"):
+        (folder / name).write_bytes(src.joinpath(name).read_bytes())
+    return folder
+
+
+def _manifest(folder, value):
+    import json
+
+    (folder / "manifest.json").write_text(json.dumps(value))
+
+
+@pytest.mark.parametrize(("breakage", "message"), [
+    (lambda f: _manifest(f, []), "manifest.json: expected a JSON object, got list"),
+    (lambda f: _manifest(f, {"inputs_hash": "x"}), "manifest.json: no 'files' table with the hash of mmbc_puma560.c"),
+    (lambda f: _manifest(f, {"files": {"mmbc_puma560.c": 3}}), "no 'files' table"),
+    (lambda f: (f / "manifest.json").write_text("{"), "missing or unreadable (JSONDecodeError"),
+    (lambda f: ((f / "mmbc_puma560.c").unlink(), (f / "mmbc_puma560.c").mkdir()), "missing or unreadable"),
+    (lambda f: (f / "mmbc_puma560.c").write_bytes(b"int x;\n"), "does not match its manifest (edited by hand?)"),
+])
+def test_malformed_generated_files_are_refused_with_a_message(generated_copy, breakage, message):
+    breakage(generated_copy)
+    with pytest.raises(KernelError) as err:
+        runtime._read_generated(generated_copy, "mmbc_puma560", "generated")
+    assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_malformed_shipped_manifest_names_the_command(generated_copy, monkeypatch):
+    _manifest(generated_copy, [])
+    monkeypatch.setattr(runtime, "shipped", lambda *a: generated_copy)
+    with pytest.raises(KernelError, match=r"expected a JSON object, got list; run 'python -m mmbc_casadi.codegen'"):
+        runtime._generated_files(load_params("puma560"))
+
+
+def test_an_edited_c_file_with_a_matching_manifest_is_refused(generated_copy, monkeypatch):
+    """The manifest's hash of the .c is updated to match the edit: the C is compared with what the model generates."""
+    import hashlib
+    import json
+
+    c = generated_copy / "mmbc_puma560.c"
+    c.write_bytes(c.read_bytes().replace(b"9.81", b"9.91", 1) + b"/* edited */\n")
+    manifest = json.loads((generated_copy / "manifest.json").read_text())
+    manifest["files"]["mmbc_puma560.c"] = hashlib.sha256(c.read_bytes()).hexdigest()
+    _manifest(generated_copy, manifest)
+    monkeypatch.setattr(runtime, "shipped", lambda *a: generated_copy)
+    params = load_params("puma560")
+    source, _ = runtime._generated_files(params)  # the manifest matches the file
+    with pytest.raises(KernelError, match=r"mmbc_puma560\.c differs from what the model 'puma560' generates, though "
+                       r"its manifest matches it"):
+        runtime.check_source(params, source)
+
+
+def test_a_broken_model_folder_in_the_cache_is_generated_again(tmp_path, monkeypatch, generated_copy):
+    import json
+
+    from mmbc_casadi.kernels import generate
+
+    monkeypatch.setenv("MMBC_CACHE_DIR", str(tmp_path))
+    text = runtime._builtin_text("puma560") + "\n# my copy\n"
+    (tmp_path / "mine.toml").write_text(text)
+    params = load_params(tmp_path / "mine.toml")
+    manifest = json.loads((generated_copy / "manifest.json").read_text())
+    manifest["inputs_hash"] = runtime.inputs_hash(params)
+    files = {n: (generated_copy / n).read_bytes() for n in ("mmbc_puma560.c", "mmbc_puma560.h")}
+    files["manifest.json"] = json.dumps(manifest).encode()
+    renders = []
+    monkeypatch.setattr(generate, "render", lambda p: renders.append(p) or dict(files))  # no CasADi needed
+    source, _ = runtime._generated_files(params)
+    folder = next((tmp_path / "models").iterdir())
+    _manifest(folder, [])
+    with pytest.warns(runtime.KernelBackendWarning, match="expected a JSON object, got list; generating it again"):
+        again, manifest = runtime._generated_files(params)
+    assert again == source and isinstance(manifest["files"], dict) and len(renders) == 2
