@@ -40,7 +40,9 @@ from mmbc_casadi.estimators.delta_mmae import (
     Reading,
     StartCovariance,
 )
+from mmbc_casadi.files import read_input
 from mmbc_casadi.kernels.declaration import WINDOWS
+from mmbc_casadi.sim.controller import check_sampled_loop
 from mmbc_casadi.sim.trajectory import PROFILES
 from mmbc_casadi.validate import boolean, integer, items, number, numbers, one_of
 
@@ -51,6 +53,8 @@ PAPER_CONTROLLERS = ("mmbc", "smbc", "smbc-informed")
 MAX_SAMPLE_RATE_HZ = 10_000.0
 MAX_SUBSTEPS = 1000
 MAX_DURATION_S = 600.0
+MAX_SAMPLES = 500_000
+"""The most control periods a run may have (e.g. 50 s at 10 kHz): its logs and time series are held in memory."""
 MAX_OFFSET_M = 0.5
 NOISE = "N^2 m^2 s"  # the unit of a torque noise strength
 
@@ -96,6 +100,28 @@ class _Arm:
         return cls(params.dof, params.payload_max_kg, lim)
 
 
+_ARMS: dict[tuple, _Arm] = {}
+
+
+def _arm_of(model: str) -> _Arm:
+    """The checks' view of the arm ``model``, read once per parameter file version (a sweep validates many cases).
+
+    A parameter file's errors are named ``model``.
+    """
+    try:
+        st = None if model in BUILTIN_MODELS else Path(model).stat()
+    except OSError:
+        st = None
+    key = (model, None if st is None else (st.st_mtime_ns, st.st_size, st.st_ino))
+    if key not in _ARMS or (st is None and model not in BUILTIN_MODELS):
+        try:
+            _ARMS[key] = _Arm.of(load_params(model))
+        except ValidationError as exc:
+            what = str(exc).split(": ", 1)[1] if exc.field == "name" else str(exc)
+            raise ValidationError("model", what) from None
+    return _ARMS[key]
+
+
 # --- the tables ------------------------------------------------------------------------------
 # A table's ``_checked`` returns it validated, with canonical types (floats, tuples,
 # PayloadEvent), or raises ValidationError naming the first bad field.  Some bounds depend on
@@ -118,8 +144,9 @@ class Simulation:
         default=True, metadata=_doc("viscous + Coulomb friction in the plant (and its compensation)"))
 
     def _checked(self) -> Simulation:
-        """Validated: duration in (0, 600] s, rate in [1, 10000] Hz, 1-1000 sub-steps."""
-        return Simulation(
+        """Validated: duration in (0, 600] s, from one to MAX_SAMPLES periods, rate in [1, 10000] Hz, 1-1000
+        sub-steps."""
+        sim = Simulation(
             duration_s=number("simulation.duration_s", self.duration_s, 0.0, MAX_DURATION_S, open_low=True, unit="s"),
             sample_rate_hz=number("simulation.sample_rate_hz", self.sample_rate_hz, 1.0, MAX_SAMPLE_RATE_HZ,
                                   unit="Hz"),
@@ -129,6 +156,19 @@ class Simulation:
             quantization=boolean("simulation.quantization", self.quantization),
             friction=boolean("simulation.friction", self.friction),
         )
+        if sim.samples > MAX_SAMPLES:
+            raise ValidationError("simulation", f"{sim.duration_s:g} s at {sim.sample_rate_hz:g} Hz is {sim.samples} "
+                                  f"control periods, more than the {MAX_SAMPLES} a run may have (every controller's "
+                                  "time series is held in memory); shorten the run or lower the rate")
+        if sim.samples < 1:
+            raise ValidationError("simulation.duration_s", f"{sim.duration_s:g} s is shorter than one control period "
+                                  f"({1 / sim.sample_rate_hz:g} s at {sim.sample_rate_hz:g} Hz): no sample would run")
+        return sim
+
+    @property
+    def samples(self) -> int:
+        """Control periods simulated: the duration times the rate, rounded (the last sample is at samples / rate)."""
+        return round(self.duration_s * self.sample_rate_hz)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -185,6 +225,10 @@ class PayloadEvent:
                                   f"{after:g}")
         if t >= end:
             raise ValidationError(f"{name}.time_s", f"{t:g} s is not before the end ({end:g} s)")
+        last = sim.samples / sim.sample_rate_hz
+        if t > last + 1e-12:
+            raise ValidationError(f"{name}.time_s", f"{t:g} s is after the last control sample ({last:g} s at "
+                                  f"{sim.sample_rate_hz:g} Hz): it would never apply")
         return cls(time_s=t, mass_kg=number(f"{name}.mass_kg", raw["mass_kg"], 0.0, arm.max_kg, unit="kg"))
 
 
@@ -225,7 +269,8 @@ class Controller:
                       "your own as 'module:Class' or 'file.py:Class' (a path relative to the scenario file)"))
 
     def _checked(self, arm: _Arm, sim: Simulation) -> Controller:
-        """Validated: natural frequency up to pi times the sample rate (rad/s), known controllers, once each."""
+        """Validated: natural frequency up to pi times the sample rate (rad/s) and a stable sampled loop, known
+        controllers, once each."""
         nyquist = math.pi * sim.sample_rate_hz
         kw = dict(
             natural_frequency_rad_s=number("controller.natural_frequency_rad_s", self.natural_frequency_rad_s, 0.0,
@@ -244,6 +289,8 @@ class Controller:
                 one_of(f"controller.controllers[{i}]", c, allowed_controllers())
         if len(set(names)) != len(names):
             raise ValidationError("controller.controllers", f"lists a controller twice: {names}")
+        # the sampled loop at the design inertia; the model's inertia range is checked when the gains are made
+        check_sampled_loop(kw["natural_frequency_rad_s"], kw["damping_ratio"], 1.0 / sim.sample_rate_hz)
         return Controller(**kw, controllers=tuple(names))
 
 
@@ -425,7 +472,7 @@ class Scenario:
         for name, cls in TABLES.items():
             if not isinstance(getattr(self, name), cls):
                 raise ValidationError(name, f"expected a {cls.__name__}, got {type(getattr(self, name)).__name__}")
-        arm = _Arm.of(load_params(model))
+        arm = _arm_of(model)
         sim = self.simulation._checked()
         checked = {"simulation": sim, "trajectory": self.trajectory._checked(arm, sim),
                    "payload": self.payload._checked(arm, sim), "controller": self.controller._checked(arm, sim),
@@ -546,12 +593,10 @@ def set_dotted(data: Scenario | Mapping[str, Any], dotted: Mapping[str, Any]) ->
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; unreadable, non-UTF-8 or malformed files raise ValidationError."""
+    """Read a TOML file; unreadable, non-UTF-8 or malformed files, and anything but a regular file of at most
+    :data:`mmbc_casadi.files.MAX_INPUT_BYTES`, raise ValidationError."""
     p = Path(path)
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        raise ValidationError(str(p), f"cannot read: {exc.strerror}") from None
+    data = read_input(p)
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:

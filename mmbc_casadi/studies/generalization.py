@@ -142,11 +142,13 @@ def cases_of(draws: list[dict[str, Any]]) -> list[Case]:
     """One case per draw and group: the references and the comparators together, each variant alone."""
     groups = {"references": (list(REFERENCES) + list(COMPARATORS), {}),
               **{name: (["mmbc"], over) for name, over in VARIANTS.items()}}
+    base = load_scenario()
     cases = []
     for i, draw in enumerate(draws):
         for group, (controllers, over) in groups.items():
-            sc = load_scenario(overrides={**draw, **over, "controller.controllers": controllers})
-            cases.append(Case(case_id(sc), {"draw": i, "group": group}, sc))
+            overrides = {**draw, **over, "controller.controllers": controllers}
+            sc = load_scenario(overrides=overrides)
+            cases.append(Case(case_id(sc), {"draw": i, "group": group}, base, overrides))
     return cases
 
 
