@@ -2,7 +2,8 @@
 
     mmbc bench all --json docs/bench.json > docs/bench.md && python docs/refresh_readme.py
     python docs/refresh_readme.py --reference     # the scenario reference only
-    mmbc reproduce --out results && python docs/refresh_readme.py --results results   # the studies' tables
+    mmbc reproduce --out results && mmbc reproduce generalization --seed 1 --out results-train \
+        && python docs/refresh_readme.py --results results results-train   # the studies' tables
 
 Each README block between ``<!-- bench:NAME -->`` and ``<!-- /bench:NAME -->`` is replaced
 by the benchmark table whose header starts as listed in HEADERS; the scenario reference (from
@@ -44,8 +45,9 @@ def _block(readme: str, name: str, body: str) -> str:
     return readme
 
 
-def refresh_results(readme: str, results: Path) -> str:
-    """``readme`` with the claims, generalization, informed and estimators blocks from ``results/*/summary.md``."""
+def refresh_results(readme: str, results: Path, train: Path) -> str:
+    """``readme`` with the studies' blocks from ``results/*/summary.md``, and the generalization study's
+    training-seed table from ``train/generalization/summary.md``."""
     from mmbc_casadi.studies.reproduce import STUDIES
 
     rows = ["| study | paper's claim | measured | holds |", "|---|---|---|---|"]
@@ -57,8 +59,13 @@ def refresh_results(readme: str, results: Path) -> str:
     general = _tables((results / "generalization" / "summary.md").read_text())
     readme = _block(readme, "generalization", general[0])
     readme = _block(readme, "informed", general[-1])
+    readme = _block(readme, "generalization-train", _tables((train / "generalization" / "summary.md").read_text())[0])
     readme = _block(readme, "estimators", _tables((results / "estimators" / "summary.md").read_text())[0])
     readme = _block(readme, "compare", _tables((results / "compare" / "summary.md").read_text())[0])
+    readme = _block(readme, "fig3", next(t for t in _tables((results / "fig3" / "summary.md").read_text())
+                                         if t.startswith("| payload (kg)")))
+    readme = _block(readme, "trajectories", next(t for t in _tables((results / "trajectories" / "summary.md")
+                                                                    .read_text()) if t.startswith("| move")))
     future = _tables((results / "future" / "summary.md").read_text())
     readme = _block(readme, "future-joints", next(t for t in future if t.startswith("| joints feeding")))
     return _block(readme, "future-bank", next(t for t in future if t.startswith("| bank (kg)")))
@@ -71,7 +78,8 @@ def main() -> None:
         (ROOT / "README.md").write_text(refresh_reference((ROOT / "README.md").read_text()))
         return
     if sys.argv[1:2] == ["--results"]:
-        (ROOT / "README.md").write_text(refresh_results((ROOT / "README.md").read_text(), Path(sys.argv[2])))
+        (ROOT / "README.md").write_text(refresh_results((ROOT / "README.md").read_text(), Path(sys.argv[2]),
+                                                        Path(sys.argv[3])))
         return
     bench = (ROOT / "docs" / "bench.md").read_text()
     tables = [b.strip() for b in bench.split("\n\n") if b.strip().startswith("|")]
