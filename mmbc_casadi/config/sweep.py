@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mmbc_casadi.config.scenario import load_scenario, read_toml, set_dotted
+from mmbc_casadi.config.scenario import load_scenario, read_toml, resolve_source, set_dotted
 from mmbc_casadi.errors import ValidationError, reject_unknown
 
 SWEEP_KEYS = ("base", "seeds", "axes", "description")
@@ -128,8 +128,8 @@ def load_sweep(source: str | Path | Mapping[str, Any], seeds: int | None = None,
     Parameters
     ----------
     source : str, Path or mapping
-        A sweep TOML file, or its content as a dict (``base`` is then relative to the
-        current folder).
+        A sweep TOML file, the name of a shipped one (``"fig3"``), or its content as a dict
+        (``base`` is then relative to the current folder).
     seeds : int, optional
         Overrides the file's ``seeds``.
     quick : bool
@@ -156,6 +156,7 @@ def load_sweep(source: str | Path | Mapping[str, Any], seeds: int | None = None,
     if isinstance(source, Mapping):
         raw, folder = dict(source), Path.cwd()
     else:
+        source = resolve_source(source)  # a path, or the name of a shipped sweep ("fig3")
         raw, folder = read_toml(source), Path(source).parent
     reject_unknown("", raw, SWEEP_KEYS)
     base_spec = raw.get("base", {})

@@ -432,3 +432,10 @@ def test_a_scheduler_that_is_not_dask_gives_one_line_and_exit_2(reply, tmp_path)
     assert res.returncode == 2 and time.time() - t0 < 30, res.stderr
     assert res.stderr.startswith(f"mmbc: error: --scheduler: no Dask scheduler answered at tcp://127.0.0.1:{port} "
                                  "within 0.5 s") and res.stderr.count("\n") == 1, res.stderr
+
+
+def test_a_shipped_sweep_is_named_from_anywhere(tmp_path, monkeypatch):
+    """``load_sweep("fig3")`` from a folder that holds no such file reads the shipped sweep."""
+    monkeypatch.chdir(tmp_path)
+    base, cases = sweep.load_sweep("fig3", quick=True)
+    assert len(cases) == 2 and base["trajectory"]["duration_s"] == 1.5

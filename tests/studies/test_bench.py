@@ -35,3 +35,19 @@ def test_c_closed_loop_example_equals_python(model, tmp_path):
     assert out["payload_estimate_final"] == pytest.approx(m["payload_estimate_kg"]["final"], abs=1e-9)
     assert out["rms_e2_deg"] == pytest.approx(m["joints"][1]["rms_error_deg"], abs=1e-9)
     assert out["lock_time_s"] == pytest.approx(m["payload_estimate_kg"]["lock_time_s"], abs=1e-12)
+
+
+@pytest.mark.cold
+def test_the_c_example_stops_on_a_non_finite_likelihood(model, tmp_path):
+    """A NaN payload in the C example's plant makes the readings NaN: the example exits 1 naming the time."""
+    import subprocess
+
+    from mmbc_casadi.studies import bench
+
+    header = bench.example_header(bench.example_scenario(), model)
+    assert "#define PAYLOAD 2.3\n" in header
+    exe = bench.build_c_program("closed_loop_example.c", {"example_params.h": header.replace(
+        "#define PAYLOAD 2.3\n", "#define PAYLOAD NAN\n")}, tmp_path, opt="-O0")  # -O0: the quickest build
+    res = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert res.returncode == 1 and res.stdout == ""
+    assert res.stderr.startswith("error: t = 0.0070 s: a filter gave a non-finite likelihood")
