@@ -40,6 +40,7 @@ from mmbc_casadi.config.sweep import Case, case_id
 from mmbc_casadi.errors import ValidationError
 from mmbc_casadi.files import write_atomic
 from mmbc_casadi.loop.closed_loop import check_torque_feasible
+from mmbc_casadi.loop.plotting import style as style_of
 from mmbc_casadi.model import Model
 from mmbc_casadi.sim.trajectory import Trajectory
 from mmbc_casadi.studies import figures
@@ -268,10 +269,12 @@ def run(out: Path, model: Model, seed: int = TEST_SEED, n: int = DEFAULT_CASES, 
     return summary
 
 
-_STYLE = {"mmbc": ("tab:blue", "-"), "mmbc, closed-loop model": ("tab:cyan", "--"),
-          "mmbc, interpolated estimate": ("tab:olive", "--"), "previous default": ("tab:brown", "-."),
-          "paper-literal": ("tab:gray", ":"), "akf": ("tab:green", ":"), "imm": ("tab:purple", "-."),
-          "slotine-li": ("tab:orange", (0, (5, 1, 1, 1)))}
+VARIANT_STYLE: dict[str, dict[str, Any]] = {
+    "mmbc, closed-loop model": {"color": "tab:olive", "linestyle": "--"},
+    "mmbc, interpolated estimate": {"color": "tab:pink", "linestyle": "--"},
+    "previous default": {"color": "tab:brown", "linestyle": "-."},
+    "paper-literal": {"color": "tab:gray", "linestyle": ":"}}
+"""Lines of the estimator variants; the controllers keep the package's one style (:data:`plotting.STYLE`)."""
 
 RECOVERY_FLOOR = -0.5
 """Recoveries below this are drawn at it (the left edge of the recovery panel)."""
@@ -299,8 +302,7 @@ def cdf_figure(per: dict[str, dict[str, list]], stem: Path, title: str) -> list[
             # a lock or follow that never happened keeps the curve below 1; an undefined recovery is left out
             total = len(values) if key in ("lock_s", "follow_s") else len(finite)
             y = np.arange(1, len(finite) + 1) / max(total, 1)
-            color, ls = _STYLE.get(name, (None, "-"))
-            ax.step(finite, y, where="post", label=name, color=color, linestyle=ls)
+            ax.step(finite, y, where="post", label=name, **VARIANT_STYLE.get(name, style_of(name)))
         if target is not None:
             ax.axvline(target, color="0.4", linewidth=0.8, linestyle=":")
         ax.set_xlabel(label)
