@@ -17,7 +17,8 @@ import re
 from pathlib import Path
 
 HEADERS = {"kernels": "| kernel |", "steps": "| one MMBC", "runs": "| figure-2 run", "startup": "| start |",
-           "flags": "| flags", "bank": "| bank size", "substeps": "| RK4 sub-steps", "sweep": "| sweep of"}
+           "flags": "| flags", "bank": "| bank size", "substeps": "| RK4 sub-steps", "sweep": "| sweep of",
+           "estimators": "| MMBC estimator variant"}
 ROOT = Path(__file__).resolve().parents[1]
 
 

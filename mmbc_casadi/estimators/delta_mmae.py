@@ -110,7 +110,8 @@ def bank_constants(bank_kg: np.ndarray, probability_floor: float, likelihood_mem
     """
     bank = np.asarray(bank_kg, dtype=float)
     fit = np.linalg.pinv(np.vander(bank, 3)) if len(bank) >= 3 else np.zeros((3, len(bank)))
-    return {"bank_kg": bank.copy(), "fit": np.asfortranarray(fit), "floor": np.array([probability_floor]),
+    fit = fit[:, 0].copy() if len(bank) == 1 else np.asfortranarray(fit)  # a (3, 1) port is a vector
+    return {"bank_kg": bank.copy(), "fit": fit, "floor": np.array([probability_floor]),
             "memory": np.array([np.exp(-dt / likelihood_memory_s)]),
             "window_memories": np.exp(-dt / np.asarray(window_memories_s, dtype=float)),
             "window_gamma": np.array([window_gamma]), "interpolate": np.array([ESTIMATE_MODES[estimate]])}
