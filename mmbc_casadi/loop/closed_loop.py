@@ -83,12 +83,8 @@ def simulate(scenario: Scenario | Mapping[str, Any] | str | Path | None = None, 
     model = model or load_model(sc.model)
     sim, ctl = sc.simulation, sc.controller
     estimators = {name: lookup(name) for name in ctl.controllers}
-    dt = 1.0 / sim.sample_rate_hz
-    steps = round(sim.duration_s * sim.sample_rate_hz)
-    t = np.arange(steps + 1) * dt
-    traj = Trajectory(np.radians(sc.trajectory.start_deg), np.radians(sc.trajectory.end_deg),
-                      sc.trajectory.duration_s, sc.trajectory.profile)
-    desired = traj.table(t)
+    t, desired = desired_motion(sc)
+    dt, steps = 1.0 / sim.sample_rate_hz, len(t) - 1
     check_torque_feasible(model, sc, t, *desired)
     if engine == "auto":
         engine = "python" if fused.unsupported(sc, estimators) else "fused"
@@ -108,7 +104,16 @@ def simulate(scenario: Scenario | Mapping[str, Any] | str | Path | None = None, 
     return result
 
 
-def check_torque_feasible(model: Model, scenario: Mapping[str, Any], t: np.ndarray, q: np.ndarray, qd: np.ndarray,
+def desired_motion(sc: Scenario) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The sample times (s) of ``sc``'s run and the desired position (rad), velocity (rad/s) and
+    acceleration (rad/s^2) at each, every array one row per sample."""
+    sim, tr = sc.simulation, sc.trajectory
+    t = np.arange(round(sim.duration_s * sim.sample_rate_hz) + 1) * (1.0 / sim.sample_rate_hz)
+    traj = Trajectory(np.radians(tr.start_deg), np.radians(tr.end_deg), tr.duration_s, tr.profile)
+    return t, traj.table(t)
+
+
+def check_torque_feasible(model: Model, scenario: Scenario, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
                           qdd: np.ndarray) -> None:
     """Reject a trajectory whose inverse dynamics exceed a joint's torque limit (heaviest payload)."""
     a = max([scenario.payload.mass_kg] + [e.mass_kg for e in scenario.payload.events])

@@ -35,14 +35,13 @@ from typing import Any
 
 import numpy as np
 
-from mmbc_casadi.config.scenario import load_scenario
+from mmbc_casadi.config.scenario import load_scenario, parse_scenario
 from mmbc_casadi.config.sweep import Case, case_id
 from mmbc_casadi.errors import ValidationError
 from mmbc_casadi.files import write_atomic
-from mmbc_casadi.loop.closed_loop import check_torque_feasible
+from mmbc_casadi.loop.closed_loop import check_torque_feasible, desired_motion
 from mmbc_casadi.loop.plotting import style as style_of
 from mmbc_casadi.model import Model
-from mmbc_casadi.sim.trajectory import Trajectory
 from mmbc_casadi.studies import figures
 from mmbc_casadi.studies.sweeps import load_results, run_sweep
 
@@ -121,22 +120,14 @@ def draw_scenarios(seed: int, n: int, model: Model) -> list[dict[str, Any]]:
 
 
 def _feasible(over: Mapping[str, Any], model: Model) -> bool:
+    """Whether the scenario of ``over`` validates and its move stays within the torque limits."""
     try:
-        sc = load_scenario(overrides=over)
-        dt = 1.0 / sc["simulation"]["sample_rate_hz"]
-        t = np.arange(round(sc["simulation"]["duration_s"] / dt) + 1) * dt
-        tr = sc["trajectory"]
-        traj = Trajectory(np.radians(tr["start_deg"]), np.radians(tr["end_deg"]), tr["duration_s"], tr["profile"])
-        check_torque_feasible(model, _typed(sc), t, *traj.table(t))
+        sc = parse_scenario(overrides=over)
+        t, desired = desired_motion(sc)
+        check_torque_feasible(model, sc, t, *desired)
     except ValidationError:
         return False
     return True
-
-
-def _typed(sc: dict) -> Any:
-    from mmbc_casadi.config.scenario import parse_scenario
-
-    return parse_scenario(sc)
 
 
 def cases_of(draws: list[dict[str, Any]]) -> list[Case]:
@@ -173,7 +164,8 @@ def measures(results: list[tuple[Case, dict]], draws: list[dict[str, Any]]) -> d
         ms = by_draw[i]
         smbc, informed = ms["smbc"], ms["smbc-informed"]
         gap_j2 = smbc["joints"][JOINT]["rms_error_deg"] - informed["joints"][JOINT]["rms_error_deg"]
-        gap_all = _rms_all(smbc) - _rms_all(informed)
+        smbc_all = _rms_all(smbc)
+        gap_all = smbc_all - _rms_all(informed)
         static = not draw["payload.events"]
         for name in names:
             m, row = ms[name], out[name]
@@ -185,7 +177,7 @@ def measures(results: list[tuple[Case, dict]], draws: list[dict[str, Any]]) -> d
             j2 = m["joints"][JOINT]["rms_error_deg"]
             row["recovery_j2"].append((smbc["joints"][JOINT]["rms_error_deg"] - j2) / gap_j2
                                       if gap_j2 >= RECOVERY_MIN_GAP_DEG else None)
-            row["recovery_all"].append((_rms_all(smbc) - _rms_all(m)) / gap_all
+            row["recovery_all"].append((smbc_all - _rms_all(m)) / gap_all
                                        if gap_all >= RECOVERY_MIN_GAP_DEG else None)
             row["rms_ratio_j2"].append(j2 / informed["joints"][JOINT]["rms_error_deg"])
             row["hold_abs_kg"].append(est["hold_abs_error_kg"])
