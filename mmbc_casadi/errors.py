@@ -14,7 +14,8 @@ class ValidationError(MMBCError, ValueError):
     """Bad input: the message names the field and the allowed values."""
 
     def __init__(self, field: str, message: str) -> None:
-        super().__init__(f"{field}: {message}")
+        field = one_line(field)
+        super().__init__(f"{field}: {one_line(message)}")
         self.field = field
 
 
@@ -24,6 +25,13 @@ class KernelError(MMBCError, RuntimeError):
 
 class SimulationError(MMBCError, RuntimeError):
     """The simulation diverged or produced non-finite values."""
+
+
+def one_line(text: str) -> str:
+    """``text`` with each unprintable character (a newline in a key, say) written as its escape, ``\\n``."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def did_you_mean(word: str, choices: Iterable[str]) -> str:

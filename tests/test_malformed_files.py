@@ -6,7 +6,7 @@ import math
 from pathlib import Path
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from mmbc_casadi import cli, validate
@@ -248,6 +248,7 @@ _AXES = st.dictionaries(st.sampled_from(["payload.mass_kg", "simulation.seed", "
 
 @settings(max_examples=60, deadline=None)
 @given(st.dictionaries(_SWEEP_KEYS, _VALUES, max_size=3), _AXES)
+@example({"base": {"\n": None}}, {})  # a key with a newline was echoed raw: a two-line message
 def test_any_sweep_mapping_loads_or_raises_one_line(raw, axes):
     from mmbc_casadi.config.sweep import MAX_CASES, load_sweep
 
