@@ -17,8 +17,10 @@ rendering (``rendered``).  The last two start in the background when the first t
 
 from __future__ import annotations
 
+import os
 import pickle
 import shutil
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -27,22 +29,54 @@ from helpers import shared
 from helpers.cold import KernelCC, kernel_object, library_folder_name, rendering
 
 import mmbc_casadi
-from mmbc_casadi.arm.params import load_params
+from mmbc_casadi.arm.params import BUILTIN_MODELS, load_params
+from mmbc_casadi.kernels.fingerprint import c_basename
 from mmbc_casadi.runtime import compiler, loader
 
 
 @pytest.fixture(scope="session", autouse=True)
-def session_cache() -> Iterator[Path]:
+def session_cache(run_folder) -> Iterator[Path]:
     """The session's kernel cache folder, exported as ``MMBC_CACHE_DIR`` to every subprocess.
 
     ``MMBC_PREBUILT=0``: the tests exercise the cache, also in an install that carries a library built at
-    install time (``tests/runtime/test_installed.py`` tests that one).
+    install time (``tests/runtime/test_installed.py`` tests that one).  Such an install's libraries of the
+    built-in arms are first copied into the cache where the default build would be (:func:`seed_from_install`),
+    so that a fresh cache, as in CI, does not compile the arms again; a cold build is the ``cold`` tests' point.
     """
     folder = compiler.cache_dir().absolute()
+    with shared.locked(run_folder / "seed-cache.lock"):
+        seed_from_install(folder / "lib")
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("MMBC_CACHE_DIR", str(folder))
         mp.setenv("MMBC_PREBUILT", "0")
         yield folder
+
+
+def seed_from_install(folder: Path) -> list[Path]:
+    """Copy each built-in arm's library built at install time (``compiler.installed_library``: of today's
+    generated C, intact) to where the cache's default build of that C would be, unless one is there.
+
+    The copy is built at ``INSTALLED_FLAGS`` rather than the default ``-O1``: the same numbers to the last bit
+    (no fast-math).  Returns the libraries copied; none in an editable install or with ``MMBC_PREBUILT=0``.
+    """
+    cc = compiler.find_compiler()
+    copied = []
+    for name in BUILTIN_MODELS if cc else ():
+        params = load_params(name)
+        source, _ = loader._generated_files(params)
+        stem = c_basename(params)
+        installed = compiler.installed_library(source, stem)
+        target = compiler.library_path(source, cc, compiler.compiler_flags(), stem, folder)
+        if installed is None or compiler.is_intact(target):
+            continue
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(dir=folder, prefix=".seed-"))
+        for suffix in (".so", ".sha256"):
+            shutil.copy(installed.with_suffix(suffix), tmp / target.with_suffix(suffix).name)
+        compiler.discard(target)
+        os.rename(tmp, target.parent)
+        copied.append(target)
+    return copied
 
 
 @pytest.fixture(scope="session")
