@@ -4,6 +4,10 @@
  * kernel_list.h of X(symbol) lines written from mmbc_casadi.kernels.KERNELS (each symbol
  * prefixed, mmbc_<arm>_<kernel>).  Prints one line per kernel: "<symbol> <ns per call>", in the
  * thread's CPU time (on a shared machine a wall-clock run is preempted).
+ *
+ * Usage: bench_kernels [MIN_SECONDS [INPUT_FOLDER]].  A kernel's inputs are 0.1 everywhere, or,
+ * where INPUT_FOLDER holds <symbol>.bin, the doubles in it: every input's entries in port order,
+ * column-major (a real sample's inputs, as the bench writes them for the fused MMBC step).
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -28,8 +32,26 @@ static casadi_real *filled(casadi_int nnz, casadi_real value) {
   return p;
 }
 
-static void bench(const char *name, kernel_fn f, work_fn work, sparsity_fn sp_in, sparsity_fn sp_out,
-                  count_fn n_in, count_fn n_out, double min_seconds) {
+/* Fill the inputs from <folder>/<name>.bin when there is one: 0 if read whole (or no file), 1 if malformed. */
+static int read_inputs(const char *folder, const char *name, const casadi_real **arg, sparsity_fn sp_in,
+                       count_fn n_in) {
+  char path[4096];
+  if (!folder || snprintf(path, sizeof path, "%s/%s.bin", folder, name) >= (int)sizeof path) return 0;
+  FILE *file = fopen(path, "rb");
+  if (!file) return 0;
+  int bad = 0;
+  for (casadi_int i = 0; i < n_in() && !bad; ++i) {
+    const casadi_int *s = sp_in(i);
+    size_t count = (size_t)(s[0] * s[1]);
+    bad = fread((casadi_real *)arg[i], sizeof(casadi_real), count, file) != count;
+  }
+  bad = bad || fgetc(file) != EOF;
+  fclose(file);
+  return bad;
+}
+
+static int bench(const char *name, kernel_fn f, work_fn work, sparsity_fn sp_in, sparsity_fn sp_out,
+                 count_fn n_in, count_fn n_out, double min_seconds, const char *folder) {
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
   work(&sz_arg, &sz_res, &sz_iw, &sz_w);
   const casadi_real **arg = calloc(sz_arg, sizeof(*arg));
@@ -44,6 +66,10 @@ static void bench(const char *name, kernel_fn f, work_fn work, sparsity_fn sp_in
     const casadi_int *s = sp_out(i);
     res[i] = filled(s[0] * s[1], 0.0);
   }
+  if (read_inputs(folder, name, arg, sp_in, n_in)) {
+    fprintf(stderr, "%s/%s.bin: not the kernel's inputs (wrong size)\n", folder, name);
+    return 1;
+  }
   long calls = 0, batch = 16;
   double t0 = now_s(), t;
   do {
@@ -53,11 +79,15 @@ static void bench(const char *name, kernel_fn f, work_fn work, sparsity_fn sp_in
     t = now_s() - t0;
   } while (t < min_seconds);
   printf("%s %.1f\n", name, 1e9 * t / calls);
+  return 0;
 }
 
 int main(int argc, char **argv) {
   double min_seconds = argc > 1 ? atof(argv[1]) : 0.2;
-#define X(name) bench(#name, name, name##_work, name##_sparsity_in, name##_sparsity_out, name##_n_in, name##_n_out, min_seconds);
+  const char *folder = argc > 2 ? argv[2] : NULL;
+#define X(name) \
+  if (bench(#name, name, name##_work, name##_sparsity_in, name##_sparsity_out, name##_n_in, name##_n_out, \
+            min_seconds, folder)) return 1;
 #include "kernel_list.h"
 #undef X
   return 0;

@@ -286,7 +286,7 @@ int mmbc_puma560_filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define filter_step_SZ_ARG 31
 #define filter_step_SZ_RES 13
 #define filter_step_SZ_IW 0
-#define filter_step_SZ_W 380
+#define filter_step_SZ_W 395
 int mmbc_puma560_augmented_filter_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_augmented_filter_step_checkout(void);
 void mmbc_puma560_augmented_filter_step_release(int mem);
@@ -304,7 +304,7 @@ int mmbc_puma560_augmented_filter_step_work_bytes(casadi_int *sz_arg, casadi_int
 #define augmented_filter_step_SZ_ARG 26
 #define augmented_filter_step_SZ_RES 5
 #define augmented_filter_step_SZ_IW 0
-#define augmented_filter_step_SZ_W 362
+#define augmented_filter_step_SZ_W 371
 int mmbc_puma560_control_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_control_law_checkout(void);
 void mmbc_puma560_control_law_release(int mem);
@@ -1114,7 +1114,7 @@ int mmbc_puma560_mmbc_step_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define mmbc_step_k1_SZ_ARG 52
 #define mmbc_step_k1_SZ_RES 22
 #define mmbc_step_k1_SZ_IW 0
-#define mmbc_step_k1_SZ_W 410
+#define mmbc_step_k1_SZ_W 425
 int mmbc_puma560_mmbc_step_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_mmbc_step_k3_checkout(void);
 void mmbc_puma560_mmbc_step_k3_release(int mem);
@@ -1132,7 +1132,7 @@ int mmbc_puma560_mmbc_step_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define mmbc_step_k3_SZ_ARG 52
 #define mmbc_step_k3_SZ_RES 22
 #define mmbc_step_k3_SZ_IW 0
-#define mmbc_step_k3_SZ_W 427
+#define mmbc_step_k3_SZ_W 442
 int mmbc_puma560_mmbc_step_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_mmbc_step_k5_checkout(void);
 void mmbc_puma560_mmbc_step_k5_release(int mem);
@@ -1150,7 +1150,7 @@ int mmbc_puma560_mmbc_step_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define mmbc_step_k5_SZ_ARG 52
 #define mmbc_step_k5_SZ_RES 22
 #define mmbc_step_k5_SZ_IW 0
-#define mmbc_step_k5_SZ_W 513
+#define mmbc_step_k5_SZ_W 528
 int mmbc_puma560_mmbc_step_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_mmbc_step_k9_checkout(void);
 void mmbc_puma560_mmbc_step_k9_release(int mem);
@@ -1168,7 +1168,7 @@ int mmbc_puma560_mmbc_step_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define mmbc_step_k9_SZ_ARG 52
 #define mmbc_step_k9_SZ_RES 22
 #define mmbc_step_k9_SZ_IW 0
-#define mmbc_step_k9_SZ_W 586
+#define mmbc_step_k9_SZ_W 601
 int mmbc_puma560_mmbc_step_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_mmbc_step_k17_checkout(void);
 void mmbc_puma560_mmbc_step_k17_release(int mem);
@@ -1222,7 +1222,7 @@ int mmbc_puma560_sample_mmbc_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 #define sample_mmbc_k1_SZ_ARG 134
 #define sample_mmbc_k1_SZ_RES 47
 #define sample_mmbc_k1_SZ_IW 0
-#define sample_mmbc_k1_SZ_W 594
+#define sample_mmbc_k1_SZ_W 609
 int mmbc_puma560_sample_mmbc_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_sample_mmbc_k3_checkout(void);
 void mmbc_puma560_sample_mmbc_k3_release(int mem);
@@ -1240,7 +1240,7 @@ int mmbc_puma560_sample_mmbc_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 #define sample_mmbc_k3_SZ_ARG 134
 #define sample_mmbc_k3_SZ_RES 47
 #define sample_mmbc_k3_SZ_IW 0
-#define sample_mmbc_k3_SZ_W 668
+#define sample_mmbc_k3_SZ_W 683
 int mmbc_puma560_sample_mmbc_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_sample_mmbc_k5_checkout(void);
 void mmbc_puma560_sample_mmbc_k5_release(int mem);
@@ -1258,7 +1258,7 @@ int mmbc_puma560_sample_mmbc_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 #define sample_mmbc_k5_SZ_ARG 134
 #define sample_mmbc_k5_SZ_RES 47
 #define sample_mmbc_k5_SZ_IW 0
-#define sample_mmbc_k5_SZ_W 795
+#define sample_mmbc_k5_SZ_W 810
 int mmbc_puma560_sample_mmbc_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_sample_mmbc_k9_checkout(void);
 void mmbc_puma560_sample_mmbc_k9_release(int mem);
@@ -1276,7 +1276,7 @@ int mmbc_puma560_sample_mmbc_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 #define sample_mmbc_k9_SZ_ARG 134
 #define sample_mmbc_k9_SZ_RES 47
 #define sample_mmbc_k9_SZ_IW 0
-#define sample_mmbc_k9_SZ_W 959
+#define sample_mmbc_k9_SZ_W 974
 int mmbc_puma560_sample_mmbc_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_sample_mmbc_k17_checkout(void);
 void mmbc_puma560_sample_mmbc_k17_release(int mem);

@@ -286,7 +286,7 @@ int mmbc_ur5_filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define filter_step_SZ_ARG 31
 #define filter_step_SZ_RES 13
 #define filter_step_SZ_IW 0
-#define filter_step_SZ_W 1454
+#define filter_step_SZ_W 1187
 int mmbc_ur5_augmented_filter_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_augmented_filter_step_checkout(void);
 void mmbc_ur5_augmented_filter_step_release(int mem);
@@ -304,7 +304,7 @@ int mmbc_ur5_augmented_filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz
 #define augmented_filter_step_SZ_ARG 26
 #define augmented_filter_step_SZ_RES 5
 #define augmented_filter_step_SZ_IW 0
-#define augmented_filter_step_SZ_W 1318
+#define augmented_filter_step_SZ_W 1081
 int mmbc_ur5_control_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_control_law_checkout(void);
 void mmbc_ur5_control_law_release(int mem);
@@ -1114,7 +1114,7 @@ int mmbc_ur5_mmbc_step_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define mmbc_step_k1_SZ_ARG 52
 #define mmbc_step_k1_SZ_RES 22
 #define mmbc_step_k1_SZ_IW 0
-#define mmbc_step_k1_SZ_W 1514
+#define mmbc_step_k1_SZ_W 1247
 int mmbc_ur5_mmbc_step_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_mmbc_step_k3_checkout(void);
 void mmbc_ur5_mmbc_step_k3_release(int mem);
@@ -1132,7 +1132,7 @@ int mmbc_ur5_mmbc_step_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define mmbc_step_k3_SZ_ARG 52
 #define mmbc_step_k3_SZ_RES 22
 #define mmbc_step_k3_SZ_IW 0
-#define mmbc_step_k3_SZ_W 1588
+#define mmbc_step_k3_SZ_W 1321
 int mmbc_ur5_mmbc_step_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_mmbc_step_k5_checkout(void);
 void mmbc_ur5_mmbc_step_k5_release(int mem);
@@ -1150,7 +1150,7 @@ int mmbc_ur5_mmbc_step_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define mmbc_step_k5_SZ_ARG 52
 #define mmbc_step_k5_SZ_RES 22
 #define mmbc_step_k5_SZ_IW 0
-#define mmbc_step_k5_SZ_W 1662
+#define mmbc_step_k5_SZ_W 1395
 int mmbc_ur5_mmbc_step_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_mmbc_step_k9_checkout(void);
 void mmbc_ur5_mmbc_step_k9_release(int mem);
@@ -1168,7 +1168,7 @@ int mmbc_ur5_mmbc_step_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define mmbc_step_k9_SZ_ARG 52
 #define mmbc_step_k9_SZ_RES 22
 #define mmbc_step_k9_SZ_IW 0
-#define mmbc_step_k9_SZ_W 1783
+#define mmbc_step_k9_SZ_W 1516
 int mmbc_ur5_mmbc_step_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_mmbc_step_k17_checkout(void);
 void mmbc_ur5_mmbc_step_k17_release(int mem);
@@ -1186,7 +1186,7 @@ int mmbc_ur5_mmbc_step_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define mmbc_step_k17_SZ_ARG 52
 #define mmbc_step_k17_SZ_RES 22
 #define mmbc_step_k17_SZ_IW 0
-#define mmbc_step_k17_SZ_W 2055
+#define mmbc_step_k17_SZ_W 1788
 int mmbc_ur5_sample_smbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_sample_smbc_checkout(void);
 void mmbc_ur5_sample_smbc_release(int mem);
@@ -1222,7 +1222,7 @@ int mmbc_ur5_sample_mmbc_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define sample_mmbc_k1_SZ_ARG 134
 #define sample_mmbc_k1_SZ_RES 47
 #define sample_mmbc_k1_SZ_IW 0
-#define sample_mmbc_k1_SZ_W 1965
+#define sample_mmbc_k1_SZ_W 1698
 int mmbc_ur5_sample_mmbc_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_sample_mmbc_k3_checkout(void);
 void mmbc_ur5_sample_mmbc_k3_release(int mem);
@@ -1240,7 +1240,7 @@ int mmbc_ur5_sample_mmbc_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define sample_mmbc_k3_SZ_ARG 134
 #define sample_mmbc_k3_SZ_RES 47
 #define sample_mmbc_k3_SZ_IW 0
-#define sample_mmbc_k3_SZ_W 2111
+#define sample_mmbc_k3_SZ_W 1844
 int mmbc_ur5_sample_mmbc_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_sample_mmbc_k5_checkout(void);
 void mmbc_ur5_sample_mmbc_k5_release(int mem);
@@ -1258,7 +1258,7 @@ int mmbc_ur5_sample_mmbc_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define sample_mmbc_k5_SZ_ARG 134
 #define sample_mmbc_k5_SZ_RES 47
 #define sample_mmbc_k5_SZ_IW 0
-#define sample_mmbc_k5_SZ_W 2247
+#define sample_mmbc_k5_SZ_W 1980
 int mmbc_ur5_sample_mmbc_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_sample_mmbc_k9_checkout(void);
 void mmbc_ur5_sample_mmbc_k9_release(int mem);
@@ -1276,7 +1276,7 @@ int mmbc_ur5_sample_mmbc_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define sample_mmbc_k9_SZ_ARG 134
 #define sample_mmbc_k9_SZ_RES 47
 #define sample_mmbc_k9_SZ_IW 0
-#define sample_mmbc_k9_SZ_W 2492
+#define sample_mmbc_k9_SZ_W 2225
 int mmbc_ur5_sample_mmbc_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_sample_mmbc_k17_checkout(void);
 void mmbc_ur5_sample_mmbc_k17_release(int mem);
@@ -1294,7 +1294,7 @@ int mmbc_ur5_sample_mmbc_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define sample_mmbc_k17_SZ_ARG 134
 #define sample_mmbc_k17_SZ_RES 47
 #define sample_mmbc_k17_SZ_IW 0
-#define sample_mmbc_k17_SZ_W 3012
+#define sample_mmbc_k17_SZ_W 2745
 void mmbc_ur5_casadi_version(int* major, int* minor, int* patch);
 int mmbc_ur5_casadi_int_size(void);
 int mmbc_ur5_casadi_real_size(void);

@@ -163,7 +163,7 @@ KERNELS: tuple[Kernel, ...] = (
         "filter_step",
         "one Kalman filter of the bank: predict (eqs. 8-9 with the payload forcing Gamma u,"
         " u = -mismatch yp, plus tau - (tau_des0 + payload_estimate yp) when closed_loop = 0) and update"
-        " (eqs. 10-12, Joseph form);"
+        " (eqs. 10-12, P formed symmetric);"
         " Gaussian log-likelihood of"
         " the residual and its whitened form A^-1 r; dz_da = -H Gamma yp, the measurement's sensitivity"
         " to the payload (rad/kg); r' A^-1 r; the score dz_da' A^-1 r",
@@ -176,7 +176,7 @@ KERNELS: tuple[Kernel, ...] = (
     Kernel(
         "augmented_filter_step",
         "the augmented-state Kalman filter (comparator): x = [tracking error; payload], the payload a random walk"
-        " of strength payload_noise entering through Gamma yp; predict and update as filter_step (Joseph form)",
+        " of strength payload_noise entering through Gamma yp; predict and update as filter_step",
         ("xa", "Pa", "z", "q", "qd", "tau", "payload", "friction_scale", "kp", "kv", "qw", "dt", "r_var", "yp",
          "payload_noise"),
         (("xa_new", "2n+1", "1"), ("Pa_new", "2n+1", "2n+1")),

@@ -28,7 +28,7 @@ from mmbc_casadi.kernels.fingerprint import c_basename, manifest_name
 from mmbc_casadi.loop.closed_loop import simulate
 from mmbc_casadi.model import load_model
 from mmbc_casadi.runtime import compiler
-from mmbc_casadi.studies.bench import c_kernel_times, step_figures, time_call
+from mmbc_casadi.studies.bench import c_kernel_times, fused_inputs, step_figures, time_call
 from mmbc_casadi.studies.reproduce import scenario_file
 
 ARMS = {"puma560": "fig2.toml", "ur5": "ur5-fig2.toml", "panda": "panda-fig2.toml"}
@@ -72,10 +72,10 @@ def arm_figures(arm: str, scenario: str, generate_code: bool = True) -> dict:
         generate.render(params)
         out["generate_s"] = time.perf_counter() - t0
     out["compile_wall_s"], out["compile_cpu_s"] = compile_seconds(arm)
-    c_ns = c_kernel_times(0.2, arm=arm)
-    out["kernel_c_ns"] = {k: c_ns[k] for k in TIME_KERNELS}
     model = load_model(arm, backend="compiled")
     steps = step_figures(model, (3,), scenario)
+    c_ns = c_kernel_times(0.2, arm=arm, inputs=fused_inputs(steps))
+    out["kernel_c_ns"] = {k: c_ns[k] for k in TIME_KERNELS}
     out["step_us"] = {"python": steps["python"][3], "fused_python": steps["fused_python"][3],
                       "fused_c": c_ns["mmbc_step_k3"] / 1e3, "sample_c": c_ns["sample_mmbc_k3"] / 1e3}
     sc = parse_scenario(scenario_file(scenario), overrides={"controller.controllers": ["mmbc"]})

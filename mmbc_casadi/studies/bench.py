@@ -37,7 +37,7 @@ from mmbc_casadi.estimators.delta_mmae import (
 )
 from mmbc_casadi.files import shipped, write_atomic
 from mmbc_casadi.kernels import generate
-from mmbc_casadi.kernels.declaration import FUSED_BANK_SIZES, KERNELS
+from mmbc_casadi.kernels.declaration import FUSED_BANK_SIZES, KERNELS, KERNELS_BY_NAME
 from mmbc_casadi.kernels.fingerprint import c_basename
 from mmbc_casadi.loop.closed_loop import simulate
 from mmbc_casadi.model import Model, load_model
@@ -104,15 +104,28 @@ def build_c_program(program: str, headers: dict[str, str], folder: Path, opt: st
     return exe
 
 
-def c_kernel_times(min_seconds: float = 0.2, opt: str | None = None, arm: str = "puma560") -> dict[str, float]:
-    """Nanoseconds per call of every kernel of a shipped arm, timed by ``codegen/bench_kernels.c``."""
+def c_kernel_times(min_seconds: float = 0.2, opt: str | None = None, arm: str = "puma560",
+                   inputs: dict[str, list[np.ndarray]] | None = None) -> dict[str, float]:
+    """Nanoseconds per call of every kernel of a shipped arm, timed by ``codegen/bench_kernels.c``.
+
+    Each kernel is called with 0.1 in every input, or with ``inputs[name]`` (each input port's value, in port
+    order) where given: the fused step at a real sample, say, whose branches a made-up state would not take.
+    """
     with tempfile.TemporaryDirectory() as tmp:
         prefix = generate.symbol_prefix(load_params(arm))
         exe = build_c_program("bench_kernels.c",
                               {"kernel_list.h": "".join(f"X({prefix}{k.name})\n" for k in KERNELS)}, Path(tmp), opt,
                               arm)
-        out = subprocess.run([str(exe), str(min_seconds)], check=True, capture_output=True, text=True).stdout
+        for name, values in (inputs or {}).items():
+            flat = [np.ravel(np.asarray(v, dtype=float), order="F") for v in values]
+            Path(tmp, f"{prefix}{name}.bin").write_bytes(np.concatenate(flat).astype("<f8").tobytes())
+        out = subprocess.run([str(exe), str(min_seconds), tmp], check=True, capture_output=True, text=True).stdout
     return {name.removeprefix(prefix): float(ns) for name, ns in (line.split() for line in out.splitlines())}
+
+
+def fused_inputs(steps: dict | None) -> dict[str, list[np.ndarray]]:
+    """``inputs`` for :func:`c_kernel_times` from :func:`step_figures`: each fused step at a replayed sample."""
+    return {f"mmbc_step_k{k}": v for k, v in steps["fused_inputs"].items()} if steps else {}
 
 
 def _c_array(values: np.ndarray) -> str:
@@ -212,7 +225,8 @@ def _replay(model: Model, scenario: str = "fig2.toml") -> dict:
 
 
 def step_figures(model: Model, bank_sizes: tuple[int, ...] = (3,), scenario: str = "fig2.toml") -> dict:
-    """Microseconds per MMBC control step (controller + bank), per engine and bank size K, replaying ``scenario``."""
+    """Microseconds per MMBC control step (controller + bank), per engine and bank size K, replaying ``scenario``;
+    and (``"fused_inputs"``) the fused kernel's inputs at the last sample timed, for :func:`c_kernel_times`."""
     rec = _replay(model, scenario)
     sc, run = rec["scenario"], rec["run"]
     dt = 1.0 / sc.simulation.sample_rate_hz
@@ -220,7 +234,7 @@ def step_figures(model: Model, bank_sizes: tuple[int, ...] = (3,), scenario: str
     n_samples = len(run.t)
     zeros = np.zeros_like(run.q_des)  # the replay's desired velocity and acceleration
     yp_des, tau_des0 = desired_terms(model, run.q_des, zeros, zeros, True)  # before the run, as the loop does
-    out: dict = {"python": {}, "fused_python": {}}
+    out: dict = {"python": {}, "fused_python": {}, "fused_inputs": {}}
     for k in bank_sizes:
         top = min(5.0, model.params.payload_max_kg)
         bank = list(np.linspace(0.0, top, k)) if k > 1 else [top / 2]
@@ -270,6 +284,7 @@ def step_figures(model: Model, bank_sizes: tuple[int, ...] = (3,), scenario: str
 
         out["python"][k] = time_call(python_step)[0] * 1e6
         out["fused_python"][k] = time_call(fused_step)[0] * 1e6
+        out["fused_inputs"][k] = [fused.inp[p].copy() for p in KERNELS_BY_NAME[f"mmbc_step_k{k}"].inputs]
     return out
 
 
@@ -500,7 +515,9 @@ def run(what: str, as_json: Path | None) -> int:
     need_vm = what in ("kernels", "runs", "all")  # the VM needs the symbolic model: about 2 s to build
     vm_model = load_model("puma560", backend="vm") if need_vm else None
     res: dict = {"machine": machine_info()}
-    c_ns = c_kernel_times() if what in ("kernels", "steps", "scaling", "all") else {}
+    steps = step_figures(model, BANK_SIZES if what in ("scaling", "all") else (3,)) if what in (
+        "steps", "scaling", "all") else None
+    c_ns = c_kernel_times(inputs=fused_inputs(steps)) if what in ("kernels", "steps", "scaling", "all") else {}
     if what in ("kernels", "all"):
         res["kernels"] = kernel_table(model, vm_model, c_ns)  # type: ignore[arg-type]
         print(format_kernel_table(res["kernels"]))
@@ -509,8 +526,7 @@ def run(what: str, as_json: Path | None) -> int:
         res["energy_drift_j"] = {"drift": drift, "energy": e0}
         print(f"\nenergy drift of an unforced, frictionless 1 s run (RK4 x 10 at 142 Hz, 2.3 kg, from "
               f"q = (10, -60, 120) deg): {drift:.2e} J of {e0:.3f} J\n")
-    if what in ("steps", "all"):
-        steps = step_figures(model)
+    if steps is not None and what in ("steps", "all"):
         example = run_c_example(model)
         res["step_us"] = {"python": steps["python"][3], "fused_python": steps["fused_python"][3],
                           "fused_c": c_ns["mmbc_step_k3"] / 1e3, "sample_c": c_ns["sample_mmbc_k3"] / 1e3,
@@ -555,8 +571,7 @@ def run(what: str, as_json: Path | None) -> int:
             print(f"| {opt} | {f['compile_s']:.1f} | {f['plant_step_ns']:.0f} | {f['mmbc_step_k3_ns']:.0f} "
                   f"| {f['sample_mmbc_k3_ns']:.0f} |")
         print()
-    if what in ("scaling", "all"):
-        steps = step_figures(model, BANK_SIZES)
+    if steps is not None and what in ("scaling", "all"):
         res["bank_size"] = {str(k): {"python_us": steps["python"][k], "fused_python_us": steps["fused_python"][k],
                                      "fused_c_us": c_ns[f"mmbc_step_k{k}"] / 1e3} for k in FUSED_BANK_SIZES}
         res["substeps_ms"] = {str(k): v for k, v in substep_figures(model).items()}

@@ -107,3 +107,23 @@ def test_torque_model_forcing_is_the_excess_over_the_desired_torque(model, about
     w = -((i["tau_des0_next"] - i["tau_des0"]) + a_j * (i["yp_des_next"] - i["yp"])) * about_desired
     ramp = np.concatenate([(gamma @ w)[:N] / 3, (gamma @ w)[N:] / 2])
     np.testing.assert_allclose(k.out["residual"], -(gamma @ u + ramp)[:N], rtol=1e-9)
+
+
+def test_covariance_stays_symmetric_positive_definite_over_a_long_run(model):
+    """10,000 filter steps from P = 0 at states along a swinging motion: P+ is exactly symmetric and its smallest
+    eigenvalue stays positive (the update subtracts K A K' from P-, so round-off must not make it indefinite)."""
+    rng = np.random.default_rng(3)
+    k = model.kernels.fresh("filter_step")
+    _common(k, rng)
+    P = np.zeros((2 * N, 2 * N))
+    smallest = np.inf
+    for step in range(10_000):
+        t = step / 142
+        _set(k, P=P, q=np.radians([10.0, -120.0, 100.0]) + 0.5 * np.sin([t, 1.3 * t, 0.7 * t]),
+             qd=0.5 * np.cos([t, 1.3 * t, 0.7 * t]), xhat=np.zeros(2 * N), z=rng.normal(size=N) * 1e-4)
+        k()
+        P = k.out["P_new"].copy()
+        assert np.array_equal(P, P.T)
+        if step > 0:
+            smallest = min(smallest, np.linalg.eigvalsh(P).min() / np.abs(P).max())
+    assert smallest > 0, smallest

@@ -1,0 +1,55 @@
+"""Dense linear algebra on small symmetric matrices, as SX expressions unrolled entry by entry.
+
+CasADi's ``solve`` on a symbolic matrix unrolls a QR factorisation (square roots of column norms,
+Householder-like updates), and ``det`` expands the matrix.  The innovation covariances of the
+filters are symmetric positive definite, so a Cholesky factor gives the solve and the
+log-determinant with fewer operations (n = 7: 1,736 instructions against 2,919 for a solve with
+14 right-hand sides), and :func:`symmetric` forms a symmetric product once per pair of entries.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import casadi as ca
+
+
+def symmetric(m: int, entry: Callable[[int, int], ca.SX]) -> ca.SX:
+    """The symmetric ``m`` x ``m`` matrix whose entry (i, j), i <= j, is ``entry(i, j)``, each computed once."""
+    rows: list[list] = [[None] * m for _ in range(m)]
+    for i in range(m):
+        for j in range(i, m):
+            rows[i][j] = rows[j][i] = entry(i, j)
+    return ca.vertcat(*[ca.horzcat(*row) for row in rows])
+
+
+def cholesky(a: ca.SX) -> list[list[ca.SX]]:
+    """The lower factor L of a symmetric positive definite ``a`` = L L', as rows (entries above the diagonal
+    are not used).  Only the lower triangle of ``a`` is read."""
+    n = a.shape[0]
+    low: list[list] = [[None] * n for _ in range(n)]
+    for j in range(n):
+        low[j][j] = ca.sqrt(a[j, j] - sum(low[j][k] ** 2 for k in range(j)))
+        for i in range(j + 1, n):
+            low[i][j] = (a[i, j] - sum(low[i][k] * low[j][k] for k in range(j))) / low[j][j]
+    return low
+
+
+def cholesky_solve(low: list[list[ca.SX]], b: ca.SX) -> ca.SX:
+    """x with L L' x = ``b`` (any number of columns), by forward and back substitution."""
+    n = len(low)
+    cols = []
+    for c in range(b.shape[1]):
+        y: list = [None] * n
+        for i in range(n):
+            y[i] = (b[i, c] - sum(low[i][k] * y[k] for k in range(i))) / low[i][i]
+        x: list = [None] * n
+        for i in reversed(range(n)):
+            x[i] = (y[i] - sum(low[k][i] * x[k] for k in range(i + 1, n))) / low[i][i]
+        cols.append(ca.vertcat(*x))
+    return ca.horzcat(*cols)
+
+
+def cholesky_log_det(low: list[list[ca.SX]]) -> ca.SX:
+    """log det(L L') = 2 sum log L_ii."""
+    return 2 * sum(ca.log(low[i][i]) for i in range(len(low)))
