@@ -3,7 +3,7 @@
  * Built by `mmbc bench kernels`: compiled together with the generated source and a
  * kernel_list.h of X(symbol) lines written from mmbc_casadi.kernels.KERNELS (each symbol
  * prefixed, mmbc_<arm>_<kernel>).  Prints one line per kernel: "<symbol> <ns per call>", in the
- * thread's CPU time (on a shared machine a wall-clock run is preempted).
+ * thread's CPU time (on a shared machine a wall-clock run is preempted), the fastest of ROUNDS rounds.
  *
  * Usage: bench_kernels [MIN_SECONDS [INPUT_FOLDER]].  A kernel's inputs are 0.1 everywhere, or,
  * where INPUT_FOLDER holds <symbol>.bin, the doubles in it: every input's entries in port order,
@@ -14,6 +14,8 @@
 #include <time.h>
 
 #include "arm_header.h" /* written by the bench: #include "mmbc_<arm>.h" */
+
+#define ROUNDS 5
 
 typedef int (*kernel_fn)(const casadi_real **, casadi_real **, casadi_int *, casadi_real *, int);
 typedef int (*work_fn)(casadi_int *, casadi_int *, casadi_int *, casadi_int *);
@@ -70,15 +72,21 @@ static int bench(const char *name, kernel_fn f, work_fn work, sparsity_fn sp_in,
     fprintf(stderr, "%s/%s.bin: not the kernel's inputs (wrong size)\n", folder, name);
     return 1;
   }
-  long calls = 0, batch = 16;
-  double t0 = now_s(), t;
-  do {
-    for (long k = 0; k < batch; ++k) f(arg, res, iw, w, 0);
-    calls += batch;
-    if (batch < (1L << 20)) batch *= 2;
-    t = now_s() - t0;
-  } while (t < min_seconds);
-  printf("%s %.1f\n", name, 1e9 * t / calls);
+  /* ROUNDS rounds of at least min_seconds / ROUNDS each; the fastest round's time per call is printed: on a
+     shared machine the others are slowed by what else runs, and the least disturbed is the kernel's own cost */
+  double best = -1.0;
+  for (int round = 0; round < ROUNDS; ++round) {
+    long calls = 0, batch = 16;
+    double t0 = now_s(), t;
+    do {
+      for (long k = 0; k < batch; ++k) f(arg, res, iw, w, 0);
+      calls += batch;
+      if (batch < (1L << 20)) batch *= 2;
+      t = now_s() - t0;
+    } while (t < min_seconds / ROUNDS);
+    if (best < 0 || t / calls < best) best = t / calls;
+  }
+  printf("%s %.1f\n", name, 1e9 * best);
   return 0;
 }
 

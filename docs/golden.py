@@ -3,9 +3,11 @@
 ``python docs/golden.py OUT [--rev REV]`` runs the cases below with this checkout's package (or
 REV's, checked out into a temporary git worktree) and writes each case's results into OUT and
 their digest to ``OUT/digest.json``.  ``python docs/golden.py --compare A B`` prints, per case,
-whether the two are bit-identical and otherwise the largest difference of any metric and of any
-time series.  Run it before and after a change that must not change the numbers (or that the note
-then names and measures).
+whether the two are bit-identical and otherwise the largest difference of any metric (relative to
+it) and of any time series (relative to its column's largest value); "inf" where a number is there
+in one and missing (null) in the other: a threshold crossed, a lock time reached or not.  Run it
+before and after a change that must not change the numbers (or that the note then names and
+measures).
 """
 
 from __future__ import annotations
@@ -53,12 +55,13 @@ def run(checkout: Path, out: Path) -> dict:
     return digest
 
 
-def _numbers(path: Path) -> list[float]:
-    """Every number in a JSON or CSV file, in order."""
+def _columns(path: Path) -> list[list[float]]:
+    """The numbers of a file as columns: a CSV's columns, or a JSON file's numbers, each its own column."""
     if path.suffix == ".csv":
         with path.open() as f:
-            return [float(v) for row in list(csv.reader(f))[1:] for v in row if _is_number(v)]
-    out: list[float] = []
+            rows = list(csv.reader(f))[1:]
+        return [[float(v) for v in col] for col in zip(*rows) if all(_is_number(v) for v in col)]
+    out: list[list[float]] = []
 
     def walk(obj):
         if isinstance(obj, dict):
@@ -68,7 +71,9 @@ def _numbers(path: Path) -> list[float]:
             for v in obj:
                 walk(v)
         elif isinstance(obj, (int, float)) and not isinstance(obj, bool):
-            out.append(float(obj))
+            out.append([float(obj)])
+        elif obj is None:
+            out.append([math.nan])
 
     walk(json.loads(path.read_text()))
     return out
@@ -80,6 +85,21 @@ def _is_number(text: str) -> bool:
         return True
     except ValueError:
         return False
+
+
+def _difference(x: list[list[float]], y: list[list[float]]) -> float:
+    """The largest difference of two files' numbers, each relative to its column's largest magnitude (inf when
+    the shapes differ, or a number is missing in one of them)."""
+    if len(x) != len(y) or any(len(u) != len(v) for u, v in zip(x, y)):
+        return math.inf
+    worst = 0.0
+    for u, v in zip(x, y):
+        if any(math.isnan(a) != math.isnan(b) for a, b in zip(u, v)):
+            return math.inf
+        scale = max((abs(a) for a in u + v if not math.isnan(a)), default=0.0)
+        if scale > 0:
+            worst = max(worst, max(abs(a - b) for a, b in zip(u, v) if not math.isnan(a)) / scale)
+    return worst
 
 
 def compare(a: Path, b: Path) -> bool:
@@ -95,12 +115,8 @@ def compare(a: Path, b: Path) -> bool:
         same_all = False
         worst = {"json": (0.0, ""), "csv": (0.0, "")}
         for f in differ:
-            x, y = _numbers(a / case / f), _numbers(b / case / f)
             kind = Path(f).suffix[1:]
-            if len(x) != len(y):
-                worst[kind] = (math.inf, f)
-                continue
-            d = max((abs(u - v) / max(abs(u), abs(v), 1e-300) for u, v in zip(x, y) if u != v), default=0.0)
+            d = _difference(_columns(a / case / f), _columns(b / case / f))
             if d > worst[kind][0]:
                 worst[kind] = (d, f)
         print(f"{case}: {len(differ)} of {len(files)} files differ; largest relative difference "

@@ -184,3 +184,23 @@ def render_once(monkeypatch, rendered):
         return rendered
 
     monkeypatch.setattr(generate, "render", render)
+
+
+LONGEST_FIRST = (
+    "tests/studies/test_reproduce.py::test_reproduce_quick_writes_every_study",
+    "tests/studies/test_linearization.py::test_without_pinocchio_the_bench_says_so",
+    "tests/studies/test_generalization.py::test_the_default_estimator_meets_loose_targets_on_a_small_draw",
+    "tests/runtime/test_loader.py::test_no_compiler_falls_back_to_vm_with_one_warning",
+    "tests/runtime/test_loader.py::test_failing_compiler_falls_back_to_vm",
+    "tests/kernels/test_generate.py::test_render_is_deterministic",
+    "tests/config/test_scenario.py::test_any_mapping_loads_or_raises_the_documented_error",
+    "tests/config/test_sweep.py::test_terminated_process_resumes",
+)
+"""Tests of several seconds each (``pytest --durations``), started first: pytest-xdist's workers then share out the
+short tests at the end, rather than one worker running a long test alone while the other waits."""
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Move :data:`LONGEST_FIRST` to the front, in that order; the rest keep theirs."""
+    rank = {nodeid: i for i, nodeid in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("[")[0], len(rank)))
