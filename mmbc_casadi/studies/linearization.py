@@ -937,20 +937,20 @@ def _zero_friction(kernels: dict[str, CompiledKernel]) -> None:
             k.inp["friction_scale"][:] = 0.0
 
 
-def _mx_libraries(params: ArmParams, prefix: str, folder: Path) -> dict[str, Built]:
+def _mx_libraries(params: ArmParams, prefix: str, folder: Path, opt: str | None = None) -> dict[str, Built]:
     """The two MX-AD methods of ``params``, generated and compiled: family -> library."""
     out = {}
     for family, route in (("mx-ad", "fd"), ("mx-ad-id", "id")):
         t0 = time.perf_counter()
         mx = mx_ad_function(params, prefix, route)
-        out[family] = generate_library([mx], mx.name(), folder, time.perf_counter() - t0)
+        out[family] = generate_library([mx], mx.name(), folder, time.perf_counter() - t0, opt)
         out[family].casadi_instructions = mx.n_instructions()
     return out
 
 
 def measure_arm(spec: ArmSpec, work: Path, driver: Path, pin_built: Built | None, rounds: int = ROUNDS,
                 run_s: float = RUN_S, count_instructions: bool = True,
-                log: Callable[[str], None] = print) -> dict[str, Any]:
+                log: Callable[[str], None] = print, opt: str | None = None) -> dict[str, Any]:
     """Every method on one shipped arm: accuracy, time per call from C and from Python, instructions, code size,
     generation and compile time, and a whole MMBC sample's time.
 
@@ -970,6 +970,9 @@ def measure_arm(spec: ArmSpec, work: Path, driver: Path, pin_built: Built | None
         Count instructions with valgrind (a few seconds per method).
     log : callable
         Progress lines.
+    opt : str, optional
+        An optimisation flag for the methods' libraries in place of the project's (``"-O0"`` compiles
+        fastest, for a check of their numbers rather than their speed).
 
     Returns
     -------
@@ -998,11 +1001,11 @@ def measure_arm(spec: ArmSpec, work: Path, driver: Path, pin_built: Built | None
     t0 = time.perf_counter()
     sym = symbolic_functions(params, prefix)
     builds = {"symbolic": generate_library([sym["perturbation_jacobian"]], f"{prefix}symbolic", folder,
-                                           time.perf_counter() - t0),
-              "fd": generate_library([sym["forward_dynamics"]], f"{prefix}fd", folder)}
+                                           time.perf_counter() - t0, opt),
+              "fd": generate_library([sym["forward_dynamics"]], f"{prefix}fd", folder, opt=opt)}
     builds["symbolic"].casadi_instructions = sym["perturbation_jacobian"].n_instructions()
     builds["fd"].casadi_instructions = sym["forward_dynamics"].n_instructions()
-    builds.update(_mx_libraries(params, prefix, folder))
+    builds.update(_mx_libraries(params, prefix, folder, opt))
     lib, sym_prefix = model.kernels.library, model.kernels.manifest.get("symbol_prefix", "")
     kern: dict[str, CompiledKernel] = {"symbolic": model.kernels.fresh("perturbation_jacobian"),
                                        "fd": model.kernels.fresh("forward_dynamics")}

@@ -368,8 +368,10 @@ def test_validation_reports_progress():
 
 @pytest.mark.usefixtures("kernel_library")
 def test_sigint_stops_a_sweep_at_once_without_worker_tracebacks_and_it_resumes(tmp_path):
+    # enough cases (about 15 ms each, two workers) not to be over before the signal, also if this process stalls
+    cases = 60
     spec = tmp_path / "sweep.toml"
-    spec.write_text(f'base = "{scenario_file("fig2.toml")}"\nseeds = 30\n')
+    spec.write_text(f'base = "{scenario_file("fig2.toml")}"\nseeds = {cases}\n')
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "mmbc_casadi", "sweep", str(spec), "--out", str(out), "--workers", "2",
            "--no-progress"]
@@ -389,9 +391,9 @@ def test_sigint_stops_a_sweep_at_once_without_worker_tracebacks_and_it_resumes(t
     assert proc.returncode == 130 and stopped < 5, (proc.returncode, stopped, err)
     assert "Traceback" not in err and err.strip().endswith("rerun the same command to resume"), err
     done = len(list(out.glob("cases/*/metrics.json")))
-    assert 1 <= done < 30
+    assert 1 <= done < cases
     res = subprocess.run(cmd, cwd=tempfile.gettempdir(), capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0 and f"{30 - done} run, {done} already done" in res.stdout, res.stderr
+    assert res.returncode == 0 and f"{cases - done} run, {done} already done" in res.stdout, res.stderr
 
 
 @pytest.mark.parametrize("reply", [None, b"HTTP/1.1 200 OK\r\nContent-Length: 2\r\n\r\nhi"])

@@ -209,7 +209,7 @@ def test_without_pinocchio_the_bench_says_so(monkeypatch, tmp_path, model):
     monkeypatch.setattr(lin, "pinocchio", lambda: None)
     driver = lin.build_driver(tmp_path)
     puma = lin.measure_arm(lin.ArmSpec("puma560"), tmp_path, driver, None, rounds=1, run_s=0.001,
-                           count_instructions=False, log=lambda s: None)
+                           count_instructions=False, log=lambda s: None, opt="-O0")
     assert puma["skipped"] == {"pinocchio": lin.PIN_MISSING} and "pip install 'mmbc-casadi[bench]'" in lin.PIN_MISSING
     assert set(puma["methods"]) == {"symbolic-c", "symbolic-py", "mx-ad-c", "mx-ad-py", "mx-ad-id-c", "mx-ad-id-py",
                                     "fd-c", "fd-py"}
