@@ -42,7 +42,7 @@ def _kalman_covariance(phi: ca.SX, q_d: ca.SX, cov: ca.SX, r_var: ca.SX, n: int)
     The state's first ``n`` entries are measured (H = [I 0]); it may carry more (the augmented filter).
     P- = Phi P Phi' + Qd and P+ = P- - K A K' = P- - (H P-)' A^-1 H P- (eq. 11 with the optimal gain K =
     P- H' A^-1) are formed symmetric, each entry of the upper triangle once, and A^-1 H P- through A's
-    Cholesky factor: A is positive definite (R > 0), and P+ is as symmetric as P-.
+    Cholesky factor (A is positive definite, R > 0); P- and P+ are exactly symmetric.
     """
     m = phi.shape[0]
     phi_cov = ca.mtimes(phi, cov)
