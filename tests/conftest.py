@@ -17,7 +17,6 @@ rendering (``rendered``).  The last two start in the background when the first t
 
 from __future__ import annotations
 
-import os
 import pickle
 import shutil
 import tempfile
@@ -71,10 +70,12 @@ def seed_from_install(folder: Path) -> list[Path]:
             continue
         folder.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(dir=folder, prefix=".seed-"))
-        for suffix in (".so", ".sha256"):
-            shutil.copy(installed.with_suffix(suffix), tmp / target.with_suffix(suffix).name)
-        compiler.discard(target)
-        os.rename(tmp, target.parent)
+        try:
+            for suffix in (".so", ".sha256"):
+                shutil.copy(installed.with_suffix(suffix), tmp / target.with_suffix(suffix).name)
+            compiler.move_into_place(tmp, target)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
         copied.append(target)
     return copied
 

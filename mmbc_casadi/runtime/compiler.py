@@ -267,16 +267,27 @@ def compile_library(source: bytes, stem: str, cc: str, folder: Path,
         if problem:
             raise CompileError(f"{' '.join(cmd[:3])} ... wrote a library that does not work ({problem})")
         out.with_suffix(".sha256").write_text(_digest(out) + "\n")
-        for _ in range(2):
-            try:
-                os.rename(tmp, target.parent)
-                break
-            except OSError:  # another process got there first, or a broken folder is in the way
-                if is_intact(target):
-                    break
-                discard(target)
-        else:
-            raise CompileError(f"could not move the compiled library into {target.parent}")
+        move_into_place(tmp, target)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return target
+
+
+def move_into_place(built: Path, target: Path) -> None:
+    """Rename the folder ``built`` (holding ``target``'s name and its ``.sha256``) to ``target``'s folder in one
+    step; a process that got there first with an intact library wins, a broken folder in the way is replaced.
+
+    Raises
+    ------
+    CompileError
+        The folder could not be moved into place.
+    """
+    for _ in range(2):
+        try:
+            os.rename(built, target.parent)
+            return
+        except OSError:  # another process got there first, or a broken folder is in the way
+            if is_intact(target):
+                return
+            discard(target)
+    raise CompileError(f"could not move the compiled library into {target.parent}")
