@@ -53,16 +53,14 @@ C_KERNELS = ("mmbc_step_k3", "filter_step")
 
 def same_driver_program(checkout: Path, folder: Path, arm: str = "puma560", opt: str = "-O1") -> Path:
     """This checkout's bench_kernels.c built with ``checkout``'s generated C of ``arm``, for :data:`C_KERNELS`."""
-    header = (checkout / "generated" / f"mmbc_{arm}.h").read_text()
+    from mmbc_casadi.studies.bench import build_c_program
+
+    generated = checkout / "generated"
+    header = (generated / f"mmbc_{arm}.h").read_text()
     prefix = f"mmbc_{arm}_" if f"mmbc_{arm}_mmbc_step_k3(" in header else ""  # older commits: no prefix
     folder.mkdir(parents=True)
-    (folder / f"mmbc_{arm}.h").write_text(header)
-    (folder / "arm_header.h").write_text(f'#include "mmbc_{arm}.h"\n')
-    (folder / "kernel_list.h").write_text("".join(f"X({prefix}{k})\n" for k in C_KERNELS))
-    exe = folder / "bench_kernels"
-    subprocess.run(["cc", opt, "-I", str(folder), str(ROOT / "codegen" / "bench_kernels.c"),
-                    str(checkout / "generated" / f"mmbc_{arm}.c"), "-o", str(exe), "-lm"], check=True)
-    return exe
+    return build_c_program("bench_kernels.c", {"kernel_list.h": "".join(f"X({prefix}{k})\n" for k in C_KERNELS)},
+                           folder, opt, arm, generated)
 
 
 def same_driver_times(exe: Path) -> dict[str, float]:

@@ -74,17 +74,18 @@ def time_call(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.05
 
 
 def build_c_program(program: str, headers: dict[str, str], folder: Path, opt: str | None = None,
-                    arm: str = "puma560") -> Path:
+                    arm: str = "puma560", generated: Path | None = None) -> Path:
     """Compile ``codegen/<program>`` with the shipped arm's generated kernels and ``headers`` into ``folder``.
 
     ``opt`` (e.g. ``"-O3"``) replaces the configured optimisation flags.  The program includes
-    ``arm_header.h``, which includes the arm's ``mmbc_<arm>.h``.
+    ``arm_header.h``, which includes the arm's ``mmbc_<arm>.h``.  ``generated``: the folder of generated C
+    to take the kernels from instead of the installed package's (another commit's ``generated/``).
     """
     cc = compiler.find_compiler()
     if cc is None:
         raise compiler.CompileError("no C compiler found")
     params = load_params(arm)
-    gen = shipped("_generated", "generated")
+    gen = generated or shipped("_generated", "generated")
     base = c_basename(params)
     (folder / "kernel.c").write_bytes(gen.joinpath(f"{base}.c").read_bytes())
     (folder / "arm_header.h").write_text(f'#include "{base}.h"\n')
