@@ -34,11 +34,13 @@ static casadi_real *filled(casadi_int nnz, casadi_real value) {
   return p;
 }
 
-/* Fill the inputs from <folder>/<name>.bin when there is one: 0 if read whole (or no file), 1 if malformed. */
+/* Fill the inputs from <folder>/<name>.bin when there is one: 0 if read whole (or no file), 1 if malformed
+   or if the path does not fit. */
 static int read_inputs(const char *folder, const char *name, const casadi_real **arg, sparsity_fn sp_in,
                        count_fn n_in) {
   char path[4096];
-  if (!folder || snprintf(path, sizeof path, "%s/%s.bin", folder, name) >= (int)sizeof path) return 0;
+  if (!folder) return 0;
+  if (snprintf(path, sizeof path, "%s/%s.bin", folder, name) >= (int)sizeof path) return 1;
   FILE *file = fopen(path, "rb");
   if (!file) return 0;
   int bad = 0;
@@ -69,7 +71,7 @@ static int bench(const char *name, kernel_fn f, work_fn work, sparsity_fn sp_in,
     res[i] = filled(s[0] * s[1], 0.0);
   }
   if (read_inputs(folder, name, arg, sp_in, n_in)) {
-    fprintf(stderr, "%s/%s.bin: not the kernel's inputs (wrong size)\n", folder, name);
+    fprintf(stderr, "%s/%s.bin: not the kernel's inputs (wrong size, or the path is too long)\n", folder, name);
     return 1;
   }
   /* ROUNDS rounds of at least min_seconds / ROUNDS each; the fastest round's time per call is printed: on a

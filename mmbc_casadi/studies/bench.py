@@ -124,9 +124,10 @@ def c_kernel_times(min_seconds: float = 0.2, opt: str | None = None, arm: str = 
     return {name.removeprefix(prefix): float(ns) for name, ns in (line.split() for line in out.splitlines())}
 
 
-def fused_inputs(steps: dict | None) -> dict[str, list[np.ndarray]]:
-    """``inputs`` for :func:`c_kernel_times` from :func:`step_figures`: each fused step at a replayed sample."""
-    return {f"mmbc_step_k{k}": v for k, v in steps["fused_inputs"].items()} if steps else {}
+def fused_inputs(steps: dict) -> dict[str, list[np.ndarray]]:
+    """``inputs`` for :func:`c_kernel_times` from :func:`step_figures` (none from ``{}``): each fused step at a
+    replayed sample."""
+    return {f"mmbc_step_k{k}": v for k, v in steps.get("fused_inputs", {}).items()}
 
 
 def _c_array(values: np.ndarray) -> str:
@@ -381,8 +382,10 @@ def startup_figures() -> dict:
     return out
 
 
-def flag_figures(levels: tuple[str, ...] = ("-O1", "-O2", "-O3")) -> dict[str, dict[str, float]]:
-    """Per optimisation level: seconds to compile the kernel library, and two kernels' C times (ns)."""
+def flag_figures(levels: tuple[str, ...] = ("-O1", "-O2", "-O3"),
+                 inputs: dict[str, list[np.ndarray]] | None = None) -> dict[str, dict[str, float]]:
+    """Per optimisation level: seconds to compile the kernel library, and three kernels' C times (ns), with
+    :func:`c_kernel_times`'s ``inputs``."""
     cc = compiler.find_compiler()
     if cc is None:
         return {}
@@ -394,7 +397,7 @@ def flag_figures(levels: tuple[str, ...] = ("-O1", "-O2", "-O3")) -> dict[str, d
             subprocess.run([*shlex.split(cc), opt, "-fPIC", "-shared", str(source), "-o", str(Path(tmp) / "k.so"),
                             "-lm"], check=True, capture_output=True)
             compile_s = time.perf_counter() - t0
-        ns = c_kernel_times(0.2, opt)
+        ns = c_kernel_times(0.2, opt, inputs=inputs)
         out[opt] = {"compile_s": compile_s, "plant_step_ns": ns["plant_step"], "mmbc_step_k3_ns": ns["mmbc_step_k3"],
                     "sample_mmbc_k3_ns": ns["sample_mmbc_k3"]}
     return out
@@ -516,9 +519,11 @@ def run(what: str, as_json: Path | None) -> int:
     need_vm = what in ("kernels", "runs", "all")  # the VM needs the symbolic model: about 2 s to build
     vm_model = load_model("puma560", backend="vm") if need_vm else None
     res: dict = {"machine": machine_info()}
+    # the fused steps at a replayed sample, for every C timing of them (the kernel, step and flag tables)
     steps = step_figures(model, BANK_SIZES if what in ("scaling", "all") else (3,)) if what in (
-        "steps", "scaling", "all") else None
-    c_ns = c_kernel_times(inputs=fused_inputs(steps)) if what in ("kernels", "steps", "scaling", "all") else {}
+        "kernels", "steps", "startup", "scaling", "all") else {}
+    inputs = fused_inputs(steps)
+    c_ns = c_kernel_times(inputs=inputs) if what in ("kernels", "steps", "scaling", "all") else {}
     if what in ("kernels", "all"):
         res["kernels"] = kernel_table(model, vm_model, c_ns)  # type: ignore[arg-type]
         print(format_kernel_table(res["kernels"]))
@@ -527,7 +532,7 @@ def run(what: str, as_json: Path | None) -> int:
         res["energy_drift_j"] = {"drift": drift, "energy": e0}
         print(f"\nenergy drift of an unforced, frictionless 1 s run (RK4 x 10 at 142 Hz, 2.3 kg, from "
               f"q = (10, -60, 120) deg): {drift:.2e} J of {e0:.3f} J\n")
-    if steps is not None and what in ("steps", "all"):
+    if what in ("steps", "all"):
         example = run_c_example(model)
         res["step_us"] = {"python": steps["python"][3], "fused_python": steps["fused_python"][3],
                           "fused_c": c_ns["mmbc_step_k3"] / 1e3, "sample_c": c_ns["sample_mmbc_k3"] / 1e3,
@@ -556,7 +561,7 @@ def run(what: str, as_json: Path | None) -> int:
         print()
     if what in ("startup", "all"):
         res["startup"] = startup_figures()
-        res["flags"] = flag_figures()
+        res["flags"] = flag_figures(inputs=inputs)
         st = res["startup"]
         print(f"| start | s |\n|---|---:|\n| generate the C from the model | {st['generate_s']:.2f} |\n"
               "| cold: import, compile into an empty cache, first call | "
@@ -572,7 +577,7 @@ def run(what: str, as_json: Path | None) -> int:
             print(f"| {opt} | {f['compile_s']:.1f} | {f['plant_step_ns']:.0f} | {f['mmbc_step_k3_ns']:.0f} "
                   f"| {f['sample_mmbc_k3_ns']:.0f} |")
         print()
-    if steps is not None and what in ("scaling", "all"):
+    if what in ("scaling", "all"):
         res["bank_size"] = {str(k): {"python_us": steps["python"][k], "fused_python_us": steps["fused_python"][k],
                                      "fused_c_us": c_ns[f"mmbc_step_k{k}"] / 1e3} for k in FUSED_BANK_SIZES}
         res["substeps_ms"] = {str(k): v for k, v in substep_figures(model).items()}
