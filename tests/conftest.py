@@ -103,8 +103,32 @@ def model(kernel_library):
 
 
 @pytest.fixture(scope="session")
-def vm_model():
+def vm_functions_file(session_cache, run_folder) -> Path:
+    """The built-in arm's kernels serialized in the session cache (``loader.vm_functions``): built once per run
+    (seconds) if not there yet, by the first worker that asks."""
+    params = load_params("puma560")
+    with shared.locked(run_folder / "vm-functions.lock"):
+        loader.vm_functions(params)
+    return loader.vm_functions_path(params)
+
+
+@pytest.fixture(scope="session")
+def vm_model(vm_functions_file):
     return mmbc_casadi.load_model("puma560", backend="vm")
+
+
+@pytest.fixture
+def seed_vm(vm_functions_file, session_cache):
+    """``seed(folder)``: a copy of the session's serialized kernels where the VM fallback looks in cache ``folder``."""
+
+    def seed(folder: Path) -> Path:
+        target = folder / vm_functions_file.relative_to(session_cache)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        for suffix in (".casadi", ".sha256"):
+            shutil.copy(vm_functions_file.with_suffix(suffix), target.with_suffix(suffix))
+        return target
+
+    return seed
 
 
 @pytest.fixture
@@ -190,10 +214,8 @@ def render_once(monkeypatch, rendered):
 LONGEST_FIRST = (
     "tests/studies/test_reproduce.py::test_reproduce_quick_writes_every_study",
     "tests/studies/test_linearization.py::test_without_pinocchio_the_bench_says_so",
-    "tests/studies/test_generalization.py::test_the_default_estimator_meets_loose_targets_on_a_small_draw",
     "tests/runtime/test_loader.py::test_no_compiler_falls_back_to_vm_with_one_warning",
     "tests/runtime/test_loader.py::test_failing_compiler_falls_back_to_vm",
-    "tests/kernels/test_generate.py::test_render_is_deterministic",
     "tests/config/test_scenario.py::test_any_mapping_loads_or_raises_the_documented_error",
     "tests/config/test_sweep.py::test_terminated_process_resumes",
 )

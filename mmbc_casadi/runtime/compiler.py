@@ -88,7 +88,7 @@ def build_installed_library(source: Path, folder: Path) -> Path:
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0 or not library.is_file():
         raise CompileError(f"{' '.join(cmd[:3])} ... failed: {(proc.stderr or proc.stdout).strip()[-300:]}")
-    library.with_suffix(".sha256").write_text(_digest(library) + "\n")
+    write_checksum(library, library.with_suffix(".sha256"))
     stamp = {"source_sha256": hashlib.sha256(source.read_bytes()).hexdigest(), "compiler": cc,
              "flags": list(INSTALLED_FLAGS)}
     library.with_suffix(".json").write_text(json.dumps(stamp, indent=2) + "\n")
@@ -141,10 +141,17 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def write_checksum(built: Path, checksum: Path) -> None:
+    """Write ``built``'s checksum to ``checksum``, the file :func:`is_intact` compares a file with once it stands
+    at ``checksum``'s name with its own suffix."""
+    checksum.write_text(_digest(built) + "\n")
+
+
 def is_intact(library: Path) -> bool:
     """True when ``library`` exists and matches the checksum written beside it at build time.
 
-    Checked before ``dlopen``: a truncated shared object can crash the process when mapped.
+    Checked before ``dlopen``: a truncated shared object can crash the process when mapped (and before the VM's
+    cached Functions are read: ``loader.vm_functions``).
     """
     stamp = library.with_suffix(".sha256")
     try:
@@ -266,7 +273,7 @@ def compile_library(source: bytes, stem: str, cc: str, folder: Path,
         problem = verify(out) if verify is not None else None
         if problem:
             raise CompileError(f"{' '.join(cmd[:3])} ... wrote a library that does not work ({problem})")
-        out.with_suffix(".sha256").write_text(_digest(out) + "\n")
+        write_checksum(out, out.with_suffix(".sha256"))
         move_into_place(tmp, target)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -413,12 +413,58 @@ def _load_compiled(params: ArmParams, source: bytes, manifest: dict, cc: str) ->
     return KernelSet(params, "compiled", manifest, path, kernels)
 
 
-def load_vm(params: ArmParams, manifest: dict | None = None) -> KernelSet:
-    """Kernels evaluated by CasADi's VM from the symbolic model (no compiler involved)."""
+def vm_functions_path(params: ArmParams) -> Path:
+    """Where the kernel cache keeps ``params``' kernels as serialized CasADi Functions (the VM's cache).
+
+    Named by :func:`inputs_hash`, which covers the CasADi version, the parameters and the model's source."""
+    return compiler.cache_dir() / "vm" / f"{c_basename(params)}-{inputs_hash(params)[:16]}.casadi"
+
+
+def vm_functions(params: ArmParams) -> dict:
+    """Every declared kernel of ``params`` as a CasADi Function, by name.
+
+    Read from the kernel cache (:func:`vm_functions_path`, a tenth of a second) when an intact copy is there;
+    else built from the symbolic model (seconds: 2.5 s for the PUMA, 5 s for the Panda) and stored there, unless
+    the cache cannot be written.  A copy that does not match its checksum, or does not hold every kernel, is built
+    anew.
+    """
+    import casadi as ca
+
+    path = vm_functions_path(params)
+    names = [k.name for k in KERNELS]
+    if compiler.is_intact(path):
+        try:
+            reader = ca.FileDeserializer(str(path))
+            funcs = {f.name(): f for f in (reader.unpack() for _ in names)}
+            if list(funcs) == names:
+                return funcs
+        except RuntimeError:  # written by a CasADi that reads it differently: build anew
+            pass
     from mmbc_casadi.arm.symbolic import build
     from mmbc_casadi.kernels.expressions import build_functions
 
-    funcs = build_functions(build(params))
+    built = build_functions(build(params))
+    funcs = {name: built[name] for name in names}
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        try:
+            writer = ca.FileSerializer(str(tmp))
+            for f in funcs.values():
+                writer.pack(f)
+            del writer  # closes the file
+            compiler.write_checksum(tmp, path.with_suffix(".sha256"))
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+    except OSError:  # a read-only cache: the next process builds them again
+        pass
+    return funcs
+
+
+def load_vm(params: ArmParams, manifest: dict | None = None) -> KernelSet:
+    """Kernels evaluated by CasADi's VM (no compiler involved), from :func:`vm_functions`."""
+    funcs = vm_functions(params)
     kernels = {k.name: VMKernel(funcs[k.name], k, params.dof) for k in KERNELS}
     return KernelSet(params, "vm", manifest or {}, None, kernels)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -26,15 +28,17 @@ def make_bank(model, **kw):
 def test_probabilities_survive_extreme_residuals(model, estimate):
     bank = make_bank(model, estimate=estimate)
     rng = np.random.default_rng(0)
-    tau = model.gravity(Q0, 2.3)
-    for i in range(10_000):
+    at_rest = sample(model, 0.0, np.zeros(3), model.gravity(Q0, 2.3))
+    steps = 10_000
+    probabilities, estimates = np.empty((steps, 3)), np.empty(steps)
+    for i in range(steps):
         z = rng.choice([-1.0, 1.0]) * 10.0 ** rng.uniform(-6, 1, 3)  # up to 10 rad of "error"
-        a = bank.update(sample(model, i / 142, z, tau))
-        p = bank.probabilities
-        assert np.all(np.isfinite(p)) and np.isfinite(a)
-        assert abs(p.sum() - 1.0) < 1e-12
-        assert p.min() >= 1e-3 / (1 + 3 * 1e-3)  # the floor holds: no hypothesis is locked out
-        assert 0.0 <= a <= 5.0
+        estimates[i] = bank.update(dataclasses.replace(at_rest, t=i / 142, z=z))
+        probabilities[i] = bank.probabilities
+    assert np.all(np.isfinite(probabilities)) and np.all(np.isfinite(estimates))
+    assert np.abs(probabilities.sum(axis=1) - 1.0).max() < 1e-12
+    assert probabilities.min() >= 1e-3 / (1 + 3 * 1e-3)  # the floor holds: no hypothesis is locked out
+    assert estimates.min() >= 0.0 and estimates.max() <= 5.0
     assert np.all(np.isfinite(bank.P)) and np.allclose(bank.P, np.transpose(bank.P, (0, 2, 1)), atol=0)
 
 

@@ -13,15 +13,11 @@ from mmbc_casadi.kernels.declaration import KERNELS
 REPO_GENERATED = Path(__file__).resolve().parents[2] / "generated"
 
 
-def test_render_is_deterministic(rendered):
-    """A new rendering equals the run's (``rendered``: made once per run, maybe by another worker process)."""
-    again = codegen.render(load_params("puma560"))
-    assert again.keys() == rendered.keys()
-    for name in rendered:
-        assert again[name] == rendered[name], name
-
-
-def test_committed_generated_folder_is_current(rendered):
+def test_committed_generated_folder_is_current_and_rendering_is_deterministic(rendered):
+    """The run's rendering (``rendered``: in a subprocess, in another folder, with its own hash seed) equals the
+    committed files, which ``python -m mmbc_casadi.codegen`` rendered in another process at another time: a
+    rendering that depended on the process, the folder, the hash seed or the clock would differ here (and in CI's
+    ``codegen --check``, a third rendering)."""
     assert codegen.differences(rendered, REPO_GENERATED) == []
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.stats import multivariate_normal
 
 N = 3
 
@@ -45,6 +44,8 @@ def test_filter_step_equals_textbook_equations(model):
     np.testing.assert_allclose(k.out["P_new"], p_pri - K @ H @ p_pri, rtol=1e-7, atol=1e-18)  # eq. 11
     np.testing.assert_allclose(k.out["residual"], r, rtol=1e-10, atol=1e-16)
     np.testing.assert_allclose(k.out["whitened"], np.linalg.solve(A, r), rtol=1e-8)
+    from scipy.stats import multivariate_normal  # here: its import costs half a second of every worker's collection
+
     np.testing.assert_allclose(k.out["loglik"][0], multivariate_normal(np.zeros(N), A).logpdf(r), rtol=1e-10)
     np.testing.assert_allclose(k.out["dz_da"], -H @ gamma @ i["yp"], rtol=1e-10)
     np.testing.assert_allclose(k.out["P_new"], k.out["P_new"].T, rtol=0, atol=0)

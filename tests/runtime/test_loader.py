@@ -66,16 +66,18 @@ def reference(model):
     return model.inverse_dynamics(q, [0.1, 0.2, 0.3], [1.0, -1.0, 0.5], 2.3), model.kernels.library
 
 
-def test_no_compiler_falls_back_to_vm_with_one_warning(reference, tmp_path):
+def test_no_compiler_falls_back_to_vm_with_one_warning(reference, tmp_path, seed_vm):
     tau, _ = reference
+    seed_vm(tmp_path)
     res = run_probe({"MMBC_CC": "", "MMBC_CACHE_DIR": str(tmp_path)})
     assert res["backend"] == "vm"
     assert len(res["warnings"]) == 1 and "no C compiler found" in res["warnings"][0]
     np.testing.assert_allclose(res["tau"], tau, rtol=1e-12, atol=1e-12)
 
 
-def test_failing_compiler_falls_back_to_vm(reference, tmp_path, rendered_file):
+def test_failing_compiler_falls_back_to_vm(reference, tmp_path, rendered_file, seed_vm):
     tau, _ = reference
+    seed_vm(tmp_path)
     res = run_probe({"MMBC_CC": "false", "MMBC_CACHE_DIR": str(tmp_path), "PROBE_RENDERED": str(rendered_file)})
     assert res["backend"] == "vm" and len(res["warnings"]) == 1
     np.testing.assert_allclose(res["tau"], tau, rtol=1e-12, atol=1e-12)
@@ -335,3 +337,47 @@ def test_a_broken_model_folder_in_the_cache_is_generated_again(tmp_path, monkeyp
     with pytest.warns(runtime.KernelBackendWarning, match="expected a JSON object, got list; generating it again"):
         again, manifest = runtime._generated_files(params)
     assert again == source and isinstance(manifest["files"], dict) and len(renders) == 2
+
+
+def test_the_vm_reads_its_functions_from_the_cache_and_builds_a_broken_copy_anew(tmp_path, monkeypatch, seed_vm,
+                                                                                vm_model):
+    """A cached copy is read without a symbolic build and gives the session's VM numbers to the last bit; a
+    truncated copy (checksum) or one without every kernel is built anew and replaced; a cache that cannot be
+    written still gives the functions."""
+    import casadi as ca
+
+    from mmbc_casadi.kernels import expressions
+    from mmbc_casadi.kernels.declaration import KERNELS
+
+    params = load_params("puma560")
+    monkeypatch.setenv("MMBC_CACHE_DIR", str(tmp_path / "cache"))
+    path = seed_vm(tmp_path / "cache")
+    assert path == runtime.vm_functions_path(params)
+    session = {name: k._f for name, k in vm_model.kernels.kernels.items()}
+    builds = []
+
+    def build(arm):
+        builds.append(arm)
+        return session
+
+    monkeypatch.setattr(expressions, "build_functions", build)
+    read = runtime.vm_functions(params)
+    assert builds == [] and list(read) == [k.name for k in KERNELS]
+    rng = np.random.default_rng(4)
+    for name in ("mass_matrix", "transition", "mmbc_step_k3"):
+        f, g = read[name], session[name]
+        args = [rng.uniform(0.1, 1.0, f.size_in(i)) for i in range(f.n_in())]
+        for a, b in zip(f.call(args), g.call(args)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+    path.write_bytes(path.read_bytes()[:1000])  # truncated
+    assert runtime.vm_functions(params).keys() == read.keys() and len(builds) == 1
+    assert compiler.is_intact(path)  # written anew
+    writer = ca.FileSerializer(str(path))
+    writer.pack(read["mass_matrix"])
+    del writer
+    compiler.write_checksum(path, path.with_suffix(".sha256"))  # intact, but one kernel only
+    assert runtime.vm_functions(params).keys() == read.keys() and len(builds) == 2
+
+    monkeypatch.setenv("MMBC_CACHE_DIR", "/dev/null/cache")  # cannot be created
+    assert runtime.vm_functions(params).keys() == read.keys() and len(builds) == 3

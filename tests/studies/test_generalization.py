@@ -2,19 +2,13 @@
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 
 import mmbc_casadi
 from mmbc_casadi.studies import generalization as g
-
-N = 12
-
-
-@pytest.fixture(scope="module")
-def small(model, tmp_path_factory):
-    out = tmp_path_factory.mktemp("generalization")
-    return g.run(out, model, seed=g.TEST_SEED, n=N, workers=1, progress=False), out
 
 
 def test_draws_are_seeded_feasible_and_a_third_of_each_kind(model):
@@ -40,11 +34,11 @@ def test_the_default_estimator_meets_loose_targets_on_a_small_draw(small):
     assert (out / "generalization.png").is_file() and (out / "summary.json").is_file()
 
 
-def test_the_study_writes_claims_and_a_summary(model, small):
-    """The study at --quick draws the small draw (seed TEST_SEED, N scenarios): in the small run's folder its
-    cases resume (mmbc reproduce --quick runs them afresh), and it writes its claims and summary from them."""
-    _, out = small
-    assert g.QUICK_CASES == N
+def test_the_study_writes_claims_and_a_summary(model, small, tmp_path):
+    """The study at --quick draws the small draw: in a copy of the small run's folder
+    its cases resume (mmbc reproduce --quick runs them afresh), and it writes its claims and summary from them."""
+    out = tmp_path / "generalization"
+    shutil.copytree(small[1], out)
     result = g.study(out, model, seeds=1, quick=True, progress=False)
     assert [c.study for c in result.claims] == ["generalization"] * 4
     text = (out / "summary.md").read_text()

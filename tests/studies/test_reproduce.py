@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 import subprocess
 import sys
 
@@ -23,8 +24,10 @@ def _finite(obj) -> bool:
 
 
 @pytest.mark.usefixtures("kernel_library")  # the subprocess finds the session's build
-def test_reproduce_quick_writes_every_study(tmp_path):
+def test_reproduce_quick_writes_every_study(tmp_path, small):
+    """Every study, the generalization one resuming the small draw's cases (the ``small`` fixture runs them)."""
     out = tmp_path / "results"
+    shutil.copytree(small[1] / "cases", out / "generalization" / "cases")
     res = subprocess.run([sys.executable, "-m", "mmbc_casadi", "reproduce", "--quick",
                           "--out", str(out)], capture_output=True, text=True, timeout=900, cwd=tmp_path)
     assert res.returncode == 0, res.stderr
