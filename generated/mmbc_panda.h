@@ -286,7 +286,7 @@ int mmbc_panda_filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define filter_step_SZ_ARG 31
 #define filter_step_SZ_RES 13
 #define filter_step_SZ_IW 0
-#define filter_step_SZ_W 1671
+#define filter_step_SZ_W 1601
 int mmbc_panda_augmented_filter_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_augmented_filter_step_checkout(void);
 void mmbc_panda_augmented_filter_step_release(int mem);
@@ -304,7 +304,7 @@ int mmbc_panda_augmented_filter_step_work_bytes(casadi_int *sz_arg, casadi_int* 
 #define augmented_filter_step_SZ_ARG 26
 #define augmented_filter_step_SZ_RES 5
 #define augmented_filter_step_SZ_IW 0
-#define augmented_filter_step_SZ_W 1526
+#define augmented_filter_step_SZ_W 1456
 int mmbc_panda_control_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_control_law_checkout(void);
 void mmbc_panda_control_law_release(int mem);
@@ -358,7 +358,7 @@ int mmbc_panda_plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define plant_step_SZ_ARG 10
 #define plant_step_SZ_RES 2
 #define plant_step_SZ_IW 0
-#define plant_step_SZ_W 333
+#define plant_step_SZ_W 307
 int mmbc_panda_payload_position(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_payload_position_checkout(void);
 void mmbc_panda_payload_position_release(int mem);
@@ -448,7 +448,7 @@ int mmbc_panda_plant_step_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz_r
 #define plant_step_offset_SZ_ARG 12
 #define plant_step_offset_SZ_RES 2
 #define plant_step_offset_SZ_IW 0
-#define plant_step_offset_SZ_W 333
+#define plant_step_offset_SZ_W 307
 int mmbc_panda_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_energy_checkout(void);
 void mmbc_panda_energy_release(int mem);
@@ -1114,7 +1114,7 @@ int mmbc_panda_mmbc_step_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define mmbc_step_k1_SZ_ARG 52
 #define mmbc_step_k1_SZ_RES 22
 #define mmbc_step_k1_SZ_IW 0
-#define mmbc_step_k1_SZ_W 1738
+#define mmbc_step_k1_SZ_W 1668
 int mmbc_panda_mmbc_step_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_mmbc_step_k3_checkout(void);
 void mmbc_panda_mmbc_step_k3_release(int mem);
@@ -1132,7 +1132,7 @@ int mmbc_panda_mmbc_step_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define mmbc_step_k3_SZ_ARG 52
 #define mmbc_step_k3_SZ_RES 22
 #define mmbc_step_k3_SZ_IW 0
-#define mmbc_step_k3_SZ_W 1820
+#define mmbc_step_k3_SZ_W 1750
 int mmbc_panda_mmbc_step_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_mmbc_step_k5_checkout(void);
 void mmbc_panda_mmbc_step_k5_release(int mem);
@@ -1150,7 +1150,7 @@ int mmbc_panda_mmbc_step_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define mmbc_step_k5_SZ_ARG 52
 #define mmbc_step_k5_SZ_RES 22
 #define mmbc_step_k5_SZ_IW 0
-#define mmbc_step_k5_SZ_W 1902
+#define mmbc_step_k5_SZ_W 1832
 int mmbc_panda_mmbc_step_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_mmbc_step_k9_checkout(void);
 void mmbc_panda_mmbc_step_k9_release(int mem);
@@ -1168,7 +1168,7 @@ int mmbc_panda_mmbc_step_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define mmbc_step_k9_SZ_ARG 52
 #define mmbc_step_k9_SZ_RES 22
 #define mmbc_step_k9_SZ_IW 0
-#define mmbc_step_k9_SZ_W 2039
+#define mmbc_step_k9_SZ_W 1969
 int mmbc_panda_mmbc_step_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_mmbc_step_k17_checkout(void);
 void mmbc_panda_mmbc_step_k17_release(int mem);
@@ -1186,7 +1186,7 @@ int mmbc_panda_mmbc_step_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define mmbc_step_k17_SZ_ARG 52
 #define mmbc_step_k17_SZ_RES 22
 #define mmbc_step_k17_SZ_IW 0
-#define mmbc_step_k17_SZ_W 2343
+#define mmbc_step_k17_SZ_W 2273
 int mmbc_panda_sample_smbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_sample_smbc_checkout(void);
 void mmbc_panda_sample_smbc_release(int mem);
@@ -1204,7 +1204,7 @@ int mmbc_panda_sample_smbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define sample_smbc_SZ_ARG 26
 #define sample_smbc_SZ_RES 8
 #define sample_smbc_SZ_IW 0
-#define sample_smbc_SZ_W 407
+#define sample_smbc_SZ_W 381
 int mmbc_panda_sample_mmbc_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_sample_mmbc_k1_checkout(void);
 void mmbc_panda_sample_mmbc_k1_release(int mem);
@@ -1222,7 +1222,7 @@ int mmbc_panda_sample_mmbc_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define sample_mmbc_k1_SZ_ARG 134
 #define sample_mmbc_k1_SZ_RES 47
 #define sample_mmbc_k1_SZ_IW 0
-#define sample_mmbc_k1_SZ_W 2314
+#define sample_mmbc_k1_SZ_W 2244
 int mmbc_panda_sample_mmbc_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_sample_mmbc_k3_checkout(void);
 void mmbc_panda_sample_mmbc_k3_release(int mem);
@@ -1240,7 +1240,7 @@ int mmbc_panda_sample_mmbc_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define sample_mmbc_k3_SZ_ARG 134
 #define sample_mmbc_k3_SZ_RES 47
 #define sample_mmbc_k3_SZ_IW 0
-#define sample_mmbc_k3_SZ_W 2474
+#define sample_mmbc_k3_SZ_W 2404
 int mmbc_panda_sample_mmbc_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_sample_mmbc_k5_checkout(void);
 void mmbc_panda_sample_mmbc_k5_release(int mem);
@@ -1258,7 +1258,7 @@ int mmbc_panda_sample_mmbc_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define sample_mmbc_k5_SZ_ARG 134
 #define sample_mmbc_k5_SZ_RES 47
 #define sample_mmbc_k5_SZ_IW 0
-#define sample_mmbc_k5_SZ_W 2622
+#define sample_mmbc_k5_SZ_W 2552
 int mmbc_panda_sample_mmbc_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_sample_mmbc_k9_checkout(void);
 void mmbc_panda_sample_mmbc_k9_release(int mem);
@@ -1276,7 +1276,7 @@ int mmbc_panda_sample_mmbc_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define sample_mmbc_k9_SZ_ARG 134
 #define sample_mmbc_k9_SZ_RES 47
 #define sample_mmbc_k9_SZ_IW 0
-#define sample_mmbc_k9_SZ_W 2891
+#define sample_mmbc_k9_SZ_W 2821
 int mmbc_panda_sample_mmbc_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_sample_mmbc_k17_checkout(void);
 void mmbc_panda_sample_mmbc_k17_release(int mem);
@@ -1294,7 +1294,7 @@ int mmbc_panda_sample_mmbc_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res
 #define sample_mmbc_k17_SZ_ARG 134
 #define sample_mmbc_k17_SZ_RES 47
 #define sample_mmbc_k17_SZ_IW 0
-#define sample_mmbc_k17_SZ_W 3459
+#define sample_mmbc_k17_SZ_W 3389
 void mmbc_panda_casadi_version(int* major, int* minor, int* patch);
 int mmbc_panda_casadi_int_size(void);
 int mmbc_panda_casadi_real_size(void);

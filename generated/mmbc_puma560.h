@@ -286,7 +286,7 @@ int mmbc_puma560_filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define filter_step_SZ_ARG 31
 #define filter_step_SZ_RES 13
 #define filter_step_SZ_IW 0
-#define filter_step_SZ_W 395
+#define filter_step_SZ_W 396
 int mmbc_puma560_augmented_filter_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_augmented_filter_step_checkout(void);
 void mmbc_puma560_augmented_filter_step_release(int mem);
@@ -304,7 +304,7 @@ int mmbc_puma560_augmented_filter_step_work_bytes(casadi_int *sz_arg, casadi_int
 #define augmented_filter_step_SZ_ARG 26
 #define augmented_filter_step_SZ_RES 5
 #define augmented_filter_step_SZ_IW 0
-#define augmented_filter_step_SZ_W 371
+#define augmented_filter_step_SZ_W 372
 int mmbc_puma560_control_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_control_law_checkout(void);
 void mmbc_puma560_control_law_release(int mem);
@@ -358,7 +358,7 @@ int mmbc_puma560_plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define plant_step_SZ_ARG 10
 #define plant_step_SZ_RES 2
 #define plant_step_SZ_IW 0
-#define plant_step_SZ_W 135
+#define plant_step_SZ_W 121
 int mmbc_puma560_payload_position(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_payload_position_checkout(void);
 void mmbc_puma560_payload_position_release(int mem);
@@ -448,7 +448,7 @@ int mmbc_puma560_plant_step_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz
 #define plant_step_offset_SZ_ARG 12
 #define plant_step_offset_SZ_RES 2
 #define plant_step_offset_SZ_IW 0
-#define plant_step_offset_SZ_W 136
+#define plant_step_offset_SZ_W 122
 int mmbc_puma560_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_energy_checkout(void);
 void mmbc_puma560_energy_release(int mem);
@@ -1114,7 +1114,7 @@ int mmbc_puma560_mmbc_step_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define mmbc_step_k1_SZ_ARG 52
 #define mmbc_step_k1_SZ_RES 22
 #define mmbc_step_k1_SZ_IW 0
-#define mmbc_step_k1_SZ_W 425
+#define mmbc_step_k1_SZ_W 426
 int mmbc_puma560_mmbc_step_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_mmbc_step_k3_checkout(void);
 void mmbc_puma560_mmbc_step_k3_release(int mem);
@@ -1132,7 +1132,7 @@ int mmbc_puma560_mmbc_step_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define mmbc_step_k3_SZ_ARG 52
 #define mmbc_step_k3_SZ_RES 22
 #define mmbc_step_k3_SZ_IW 0
-#define mmbc_step_k3_SZ_W 442
+#define mmbc_step_k3_SZ_W 443
 int mmbc_puma560_mmbc_step_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_mmbc_step_k5_checkout(void);
 void mmbc_puma560_mmbc_step_k5_release(int mem);
@@ -1150,7 +1150,7 @@ int mmbc_puma560_mmbc_step_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define mmbc_step_k5_SZ_ARG 52
 #define mmbc_step_k5_SZ_RES 22
 #define mmbc_step_k5_SZ_IW 0
-#define mmbc_step_k5_SZ_W 528
+#define mmbc_step_k5_SZ_W 529
 int mmbc_puma560_mmbc_step_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_mmbc_step_k9_checkout(void);
 void mmbc_puma560_mmbc_step_k9_release(int mem);
@@ -1168,7 +1168,7 @@ int mmbc_puma560_mmbc_step_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define mmbc_step_k9_SZ_ARG 52
 #define mmbc_step_k9_SZ_RES 22
 #define mmbc_step_k9_SZ_IW 0
-#define mmbc_step_k9_SZ_W 601
+#define mmbc_step_k9_SZ_W 602
 int mmbc_puma560_mmbc_step_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_mmbc_step_k17_checkout(void);
 void mmbc_puma560_mmbc_step_k17_release(int mem);
@@ -1204,7 +1204,7 @@ int mmbc_puma560_sample_smbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define sample_smbc_SZ_ARG 26
 #define sample_smbc_SZ_RES 8
 #define sample_smbc_SZ_IW 0
-#define sample_smbc_SZ_W 175
+#define sample_smbc_SZ_W 161
 int mmbc_puma560_sample_mmbc_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_sample_mmbc_k1_checkout(void);
 void mmbc_puma560_sample_mmbc_k1_release(int mem);
@@ -1222,7 +1222,7 @@ int mmbc_puma560_sample_mmbc_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 #define sample_mmbc_k1_SZ_ARG 134
 #define sample_mmbc_k1_SZ_RES 47
 #define sample_mmbc_k1_SZ_IW 0
-#define sample_mmbc_k1_SZ_W 609
+#define sample_mmbc_k1_SZ_W 610
 int mmbc_puma560_sample_mmbc_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_sample_mmbc_k3_checkout(void);
 void mmbc_puma560_sample_mmbc_k3_release(int mem);
@@ -1240,7 +1240,7 @@ int mmbc_puma560_sample_mmbc_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 #define sample_mmbc_k3_SZ_ARG 134
 #define sample_mmbc_k3_SZ_RES 47
 #define sample_mmbc_k3_SZ_IW 0
-#define sample_mmbc_k3_SZ_W 683
+#define sample_mmbc_k3_SZ_W 684
 int mmbc_puma560_sample_mmbc_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_sample_mmbc_k5_checkout(void);
 void mmbc_puma560_sample_mmbc_k5_release(int mem);
@@ -1258,7 +1258,7 @@ int mmbc_puma560_sample_mmbc_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 #define sample_mmbc_k5_SZ_ARG 134
 #define sample_mmbc_k5_SZ_RES 47
 #define sample_mmbc_k5_SZ_IW 0
-#define sample_mmbc_k5_SZ_W 810
+#define sample_mmbc_k5_SZ_W 811
 int mmbc_puma560_sample_mmbc_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_sample_mmbc_k9_checkout(void);
 void mmbc_puma560_sample_mmbc_k9_release(int mem);
@@ -1276,7 +1276,7 @@ int mmbc_puma560_sample_mmbc_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 #define sample_mmbc_k9_SZ_ARG 134
 #define sample_mmbc_k9_SZ_RES 47
 #define sample_mmbc_k9_SZ_IW 0
-#define sample_mmbc_k9_SZ_W 974
+#define sample_mmbc_k9_SZ_W 975
 int mmbc_puma560_sample_mmbc_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_puma560_sample_mmbc_k17_checkout(void);
 void mmbc_puma560_sample_mmbc_k17_release(int mem);

@@ -286,7 +286,7 @@ int mmbc_ur5_filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define filter_step_SZ_ARG 31
 #define filter_step_SZ_RES 13
 #define filter_step_SZ_IW 0
-#define filter_step_SZ_W 1187
+#define filter_step_SZ_W 1136
 int mmbc_ur5_augmented_filter_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_augmented_filter_step_checkout(void);
 void mmbc_ur5_augmented_filter_step_release(int mem);
@@ -304,7 +304,7 @@ int mmbc_ur5_augmented_filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz
 #define augmented_filter_step_SZ_ARG 26
 #define augmented_filter_step_SZ_RES 5
 #define augmented_filter_step_SZ_IW 0
-#define augmented_filter_step_SZ_W 1081
+#define augmented_filter_step_SZ_W 1057
 int mmbc_ur5_control_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_control_law_checkout(void);
 void mmbc_ur5_control_law_release(int mem);
@@ -358,7 +358,7 @@ int mmbc_ur5_plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define plant_step_SZ_ARG 10
 #define plant_step_SZ_RES 2
 #define plant_step_SZ_IW 0
-#define plant_step_SZ_W 195
+#define plant_step_SZ_W 188
 int mmbc_ur5_payload_position(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_payload_position_checkout(void);
 void mmbc_ur5_payload_position_release(int mem);
@@ -448,7 +448,7 @@ int mmbc_ur5_plant_step_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz_res
 #define plant_step_offset_SZ_ARG 12
 #define plant_step_offset_SZ_RES 2
 #define plant_step_offset_SZ_IW 0
-#define plant_step_offset_SZ_W 195
+#define plant_step_offset_SZ_W 188
 int mmbc_ur5_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_energy_checkout(void);
 void mmbc_ur5_energy_release(int mem);
@@ -1114,7 +1114,7 @@ int mmbc_ur5_mmbc_step_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define mmbc_step_k1_SZ_ARG 52
 #define mmbc_step_k1_SZ_RES 22
 #define mmbc_step_k1_SZ_IW 0
-#define mmbc_step_k1_SZ_W 1247
+#define mmbc_step_k1_SZ_W 1196
 int mmbc_ur5_mmbc_step_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_mmbc_step_k3_checkout(void);
 void mmbc_ur5_mmbc_step_k3_release(int mem);
@@ -1132,7 +1132,7 @@ int mmbc_ur5_mmbc_step_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define mmbc_step_k3_SZ_ARG 52
 #define mmbc_step_k3_SZ_RES 22
 #define mmbc_step_k3_SZ_IW 0
-#define mmbc_step_k3_SZ_W 1321
+#define mmbc_step_k3_SZ_W 1270
 int mmbc_ur5_mmbc_step_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_mmbc_step_k5_checkout(void);
 void mmbc_ur5_mmbc_step_k5_release(int mem);
@@ -1150,7 +1150,7 @@ int mmbc_ur5_mmbc_step_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define mmbc_step_k5_SZ_ARG 52
 #define mmbc_step_k5_SZ_RES 22
 #define mmbc_step_k5_SZ_IW 0
-#define mmbc_step_k5_SZ_W 1395
+#define mmbc_step_k5_SZ_W 1344
 int mmbc_ur5_mmbc_step_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_mmbc_step_k9_checkout(void);
 void mmbc_ur5_mmbc_step_k9_release(int mem);
@@ -1168,7 +1168,7 @@ int mmbc_ur5_mmbc_step_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define mmbc_step_k9_SZ_ARG 52
 #define mmbc_step_k9_SZ_RES 22
 #define mmbc_step_k9_SZ_IW 0
-#define mmbc_step_k9_SZ_W 1516
+#define mmbc_step_k9_SZ_W 1465
 int mmbc_ur5_mmbc_step_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_mmbc_step_k17_checkout(void);
 void mmbc_ur5_mmbc_step_k17_release(int mem);
@@ -1186,7 +1186,7 @@ int mmbc_ur5_mmbc_step_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define mmbc_step_k17_SZ_ARG 52
 #define mmbc_step_k17_SZ_RES 22
 #define mmbc_step_k17_SZ_IW 0
-#define mmbc_step_k17_SZ_W 1788
+#define mmbc_step_k17_SZ_W 1740
 int mmbc_ur5_sample_smbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_sample_smbc_checkout(void);
 void mmbc_ur5_sample_smbc_release(int mem);
@@ -1204,7 +1204,7 @@ int mmbc_ur5_sample_smbc_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define sample_smbc_SZ_ARG 26
 #define sample_smbc_SZ_RES 8
 #define sample_smbc_SZ_IW 0
-#define sample_smbc_SZ_W 259
+#define sample_smbc_SZ_W 252
 int mmbc_ur5_sample_mmbc_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_sample_mmbc_k1_checkout(void);
 void mmbc_ur5_sample_mmbc_k1_release(int mem);
@@ -1222,7 +1222,7 @@ int mmbc_ur5_sample_mmbc_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define sample_mmbc_k1_SZ_ARG 134
 #define sample_mmbc_k1_SZ_RES 47
 #define sample_mmbc_k1_SZ_IW 0
-#define sample_mmbc_k1_SZ_W 1698
+#define sample_mmbc_k1_SZ_W 1647
 int mmbc_ur5_sample_mmbc_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_sample_mmbc_k3_checkout(void);
 void mmbc_ur5_sample_mmbc_k3_release(int mem);
@@ -1240,7 +1240,7 @@ int mmbc_ur5_sample_mmbc_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define sample_mmbc_k3_SZ_ARG 134
 #define sample_mmbc_k3_SZ_RES 47
 #define sample_mmbc_k3_SZ_IW 0
-#define sample_mmbc_k3_SZ_W 1844
+#define sample_mmbc_k3_SZ_W 1793
 int mmbc_ur5_sample_mmbc_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_sample_mmbc_k5_checkout(void);
 void mmbc_ur5_sample_mmbc_k5_release(int mem);
@@ -1258,7 +1258,7 @@ int mmbc_ur5_sample_mmbc_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define sample_mmbc_k5_SZ_ARG 134
 #define sample_mmbc_k5_SZ_RES 47
 #define sample_mmbc_k5_SZ_IW 0
-#define sample_mmbc_k5_SZ_W 1980
+#define sample_mmbc_k5_SZ_W 1929
 int mmbc_ur5_sample_mmbc_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_sample_mmbc_k9_checkout(void);
 void mmbc_ur5_sample_mmbc_k9_release(int mem);
@@ -1276,7 +1276,7 @@ int mmbc_ur5_sample_mmbc_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define sample_mmbc_k9_SZ_ARG 134
 #define sample_mmbc_k9_SZ_RES 47
 #define sample_mmbc_k9_SZ_IW 0
-#define sample_mmbc_k9_SZ_W 2225
+#define sample_mmbc_k9_SZ_W 2174
 int mmbc_ur5_sample_mmbc_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_sample_mmbc_k17_checkout(void);
 void mmbc_ur5_sample_mmbc_k17_release(int mem);
@@ -1294,7 +1294,7 @@ int mmbc_ur5_sample_mmbc_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define sample_mmbc_k17_SZ_ARG 134
 #define sample_mmbc_k17_SZ_RES 47
 #define sample_mmbc_k17_SZ_IW 0
-#define sample_mmbc_k17_SZ_W 2745
+#define sample_mmbc_k17_SZ_W 2697
 void mmbc_ur5_casadi_version(int* major, int* minor, int* patch);
 int mmbc_ur5_casadi_int_size(void);
 int mmbc_ur5_casadi_real_size(void);

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from mmbc_casadi.arm.linalg import cholesky, cholesky_solve
 from mmbc_casadi.arm.params import ArmParams, DHPlacement, OriginPlacement
 
 
@@ -170,7 +171,7 @@ class SymbolicArm:
 
     def forward_dynamics(self) -> ca.SX:
         bias = self.rne(self.qd, ca.DM.zeros(self.n), gravity=True) + self.friction
-        return ca.solve(self.mass_matrix, self.tau - bias)
+        return cholesky_solve(cholesky(self.mass_matrix), self.tau - bias)  # M is positive definite
 
     def payload_regressor(self) -> ca.SX:
         """Y_p(q, qdot, qdd) = d tau / d a: torque per kg of payload (N m / kg)."""

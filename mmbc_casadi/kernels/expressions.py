@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from mmbc_casadi.arm.linalg import cholesky, cholesky_inverse, cholesky_log_det, cholesky_solve, symmetric
 from mmbc_casadi.arm.symbolic import SymbolicArm
 from mmbc_casadi.kernels.declaration import (
     BANK_SIZES,
@@ -19,7 +20,6 @@ from mmbc_casadi.kernels.declaration import (
     dim,
     input_shape,
 )
-from mmbc_casadi.kernels.linalg import cholesky, cholesky_log_det, cholesky_solve, symmetric
 
 
 def _rk4(arm: SymbolicArm, fd: ca.Function, x: ca.SX, tau: ca.SX, h: ca.SX, offset: bool = False) -> ca.SX:
@@ -112,7 +112,7 @@ def linearization(arm: SymbolicArm, kp: ca.SX, kv: ca.SX, qw: ca.SX, dt: ca.SX, 
     """
     n = arm.n
     fd_expr = arm.forward_dynamics()
-    minv = ca.solve(arm.mass_matrix, ca.SX.eye(n))
+    minv = cholesky_inverse(cholesky(arm.mass_matrix))
     g_noise = ca.vertcat(ca.SX.zeros(n, n), minv)
     # reverse mode, one sweep per joint's torque: 20 % fewer operations than ca.jacobian's choice at n = 7
     d_id = ca.jtimes(arm.inverse_dynamics(), ca.vertcat(arm.q, arm.qd), ca.SX.eye(n), True).T
@@ -122,7 +122,8 @@ def linearization(arm: SymbolicArm, kp: ca.SX, kv: ca.SX, qw: ca.SX, dt: ca.SX, 
     f_closed = f_prime - closed_loop * ca.mtimes(g_noise, gain)
     eye2 = ca.SX.eye(2 * n)
     phi = eye2 + f_closed * dt + 0.5 * ca.mtimes(f_closed, f_closed) * dt**2
-    q_d = ca.mtimes([g_noise, ca.diag(qw), g_noise.T]) * dt
+    # G diag(qw) G' dt = [0 0; 0 M^-1 diag(qw) M^-1] dt, formed symmetric (M^-1 is symmetric)
+    q_d = ca.diagcat(ca.SX.zeros(n, n), symmetric(n, lambda i, j: ca.dot(minv[:, i] * qw, minv[:, j]) * dt))
     gamma = ca.mtimes(eye2 * dt + 0.5 * f_closed * dt**2, g_noise)
     return {"G": g_noise, "Fp": f_prime, "F": f_closed, "Phi": phi, "Qd": q_d, "Gamma": gamma}
 
@@ -293,9 +294,10 @@ def _first_argmax(values: list) -> tuple:
     return best, top
 
 
-def _quadratic(fit: ca.SX, support: list, k: int) -> tuple:
-    """(c2, c1) of the least-squares quadratic c2 a^2 + c1 a + c0 through (a_j, support_j)."""
-    return sum(fit[0, j] * support[j] for j in range(k)), sum(fit[1, j] * support[j] for j in range(k))
+def _quadratic(fit: list[list], support: list) -> tuple:
+    """(c2, c1) of the least-squares quadratic c2 a^2 + c1 a + c0 through (a_j, support_j); ``fit``: the fit
+    matrix's first two rows as lists of entries."""
+    return (sum(f * v for f, v in zip(fit[0], support)), sum(f * v for f, v in zip(fit[1], support)))
 
 
 def _vertex(c2: ca.SX, c1: ca.SX, lo: ca.SX, hi: ca.SX) -> ca.SX:
@@ -319,7 +321,9 @@ def _bank_update(s: dict, k: int) -> list:
       intersection of confidence intervals rule): after a payload change the long windows
       disagree with the short ones and are skipped, and restarted from the chosen window's sums.
     """
-    bank, log_p, loglik, maha = s["bank_kg"], s["log_p"], s["loglik"], s["mahalanobis"]
+    bank, log_p, loglik = s["bank_kg"], s["log_p"], s["loglik"]
+    maha = ca.vertsplit(s["mahalanobis"])  # scalars: indexing an SX in these loops costs more than the algebra
+    fit = [ca.horzsplit(s["fit"][r, :]) for r in range(2)]
     lp = [log_p[j] + loglik[j] for j in range(k)]
     top = lp[0]
     for v in lp[1:]:
@@ -337,9 +341,9 @@ def _bank_update(s: dict, k: int) -> list:
             lo, hi = ca.fmin(lo, bank[j]), ca.fmax(hi, bank[j])
         changed = best != s["best"]
         slow = [s["memory"] * ca.if_else(changed, 0, s["support"][j]) - 0.5 * maha[j] for j in range(k)]
-        c2, c1 = _quadratic(s["fit"], slow, k)
+        c2, c1 = _quadratic(fit, slow)
         interpolated = ca.if_else(c2 < 0, _vertex(c2, c1, lo, hi), mean)
-        windowed, windows_new, chosen = _windowed(s, k, maha, mean, lo, hi)
+        windowed, windows_new, chosen = _windowed(s, k, maha, fit, mean, lo, hi)
         mode = s["interpolate"]
         estimate = ca.if_else(mode > 1.5, windowed, ca.if_else(mode > 0.5, interpolated, mean))
         use = ca.logic_and(mode > 0.5, mode < 1.5)
@@ -361,18 +365,19 @@ def _bank_update(s: dict, k: int) -> list:
             estimate, mean, valid, xs_new, restarted]
 
 
-def _windowed(s: dict, k: int, maha: ca.SX, mean: ca.SX, lo: ca.SX, hi: ca.SX) -> tuple:
+def _windowed(s: dict, k: int, maha: list, fit: list[list], mean: ca.SX, lo: ca.SX, hi: ca.SX) -> tuple:
     """(estimate, updated window sums (K, W), the chosen window's index) of the windowed estimate."""
-    sums = s["windows"]
-    w_count = sums.shape[1]
-    cols = [[s["window_memories"][w] * sums[j, w] - 0.5 * maha[j] for j in range(k)] for w in range(w_count)]
+    sums = [ca.vertsplit(col) for col in ca.horzsplit(s["windows"])]  # sums[w][j]
+    memories = ca.vertsplit(s["window_memories"])
+    cols = [[memory * sums_w[j] - 0.5 * maha[j] for j in range(k)] for memory, sums_w in zip(memories, sums)]
+    w_count = len(cols)
     gamma = s["window_gamma"]
     low, high = -_DBL_MAX, _DBL_MAX
     consistent = ca.SX(1)
     chosen = ca.SX(0)
     estimate = mean
     for w, col in enumerate(cols):
-        c2, c1 = _quadratic(s["fit"], col, k)
+        c2, c1 = _quadratic(fit, col)
         concave = c2 < 0
         a_w = ca.if_else(concave, _vertex(c2, c1, lo, hi), mean)
         half = gamma / ca.sqrt(ca.if_else(concave, -2 * c2, 1e-12))
@@ -384,7 +389,8 @@ def _windowed(s: dict, k: int, maha: ca.SX, mean: ca.SX, lo: ca.SX, hi: ca.SX) -
             estimate = ca.if_else(consistent, a_w, estimate)
             chosen = ca.if_else(consistent, w, chosen)
     # windows longer than the chosen one restart from its sums: their old evidence is of another payload
-    new = [[ca.if_else(w > chosen, _select(cols, chosen, j), cols[w][j]) for w in range(w_count)] for j in range(k)]
+    at_chosen = [_select(cols, chosen, j) for j in range(k)]
+    new = [[ca.if_else(w > chosen, at_chosen[j], cols[w][j]) for w in range(w_count)] for j in range(k)]
     return estimate, ca.vertcat(*[ca.horzcat(*row) for row in new]), chosen
 
 

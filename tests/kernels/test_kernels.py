@@ -48,7 +48,7 @@ def random_input(port: str, n: int, params, rng: np.random.Generator, k: int | N
         return rng.uniform(-80, 80, n)
     if port == "x":
         return np.concatenate([rng.uniform(lim[:, 0], lim[:, 1]), rng.uniform(-2.5, 2.5, n)])
-    if port in ("payload",):
+    if port in ("payload", "payload_true"):  # a mass: the mass matrix is positive definite (its Cholesky factor)
         return np.array([rng.uniform(0.0, 10.0)])
     if port == "mismatch":
         return np.array([rng.uniform(-10.0, 10.0)])

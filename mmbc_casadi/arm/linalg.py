@@ -1,10 +1,11 @@
 """Dense linear algebra on small symmetric matrices, as SX expressions unrolled entry by entry.
 
 CasADi's ``solve`` on a symbolic matrix unrolls a QR factorisation (square roots of column norms,
-Householder-like updates), and ``det`` expands the matrix.  The innovation covariances of the
-filters are symmetric positive definite, so a Cholesky factor gives the solve and the
-log-determinant with fewer operations (n = 7: 1,736 instructions against 2,919 for a solve with
-14 right-hand sides), and :func:`symmetric` forms a symmetric product once per pair of entries.
+Householder-like updates), and ``det`` expands the matrix.  The mass matrix and the innovation
+covariances of the filters are symmetric positive definite, so a Cholesky factor gives the solve,
+the inverse and the log-determinant with fewer operations (n = 7: 1,736 instructions against 2,919
+for a solve with 14 right-hand sides), and :func:`symmetric` forms a symmetric product once per
+pair of entries.
 """
 
 from __future__ import annotations
@@ -48,6 +49,17 @@ def cholesky_solve(low: list[list[ca.SX]], b: ca.SX) -> ca.SX:
             x[i] = (y[i] - sum(low[k][i] * x[k] for k in range(i + 1, n))) / low[i][i]
         cols.append(ca.vertcat(*x))
     return ca.horzcat(*cols)
+
+
+def cholesky_inverse(low: list[list[ca.SX]]) -> ca.SX:
+    """(L L')^-1 = L^-T L^-1, symmetric: L^-1 by forward substitution, then each upper-triangle entry once."""
+    n = len(low)
+    inv: list[list] = [[None] * n for _ in range(n)]  # L^-1, lower triangular
+    for j in range(n):
+        inv[j][j] = 1 / low[j][j]
+        for i in range(j + 1, n):
+            inv[i][j] = -sum(low[i][k] * inv[k][j] for k in range(j, i)) / low[i][i]
+    return symmetric(n, lambda i, j: sum(inv[k][i] * inv[k][j] for k in range(max(i, j), n)))
 
 
 def cholesky_log_det(low: list[list[ca.SX]]) -> ca.SX:
