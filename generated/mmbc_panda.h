@@ -304,7 +304,7 @@ int mmbc_panda_augmented_filter_step_work_bytes(casadi_int *sz_arg, casadi_int* 
 #define augmented_filter_step_SZ_ARG 26
 #define augmented_filter_step_SZ_RES 5
 #define augmented_filter_step_SZ_IW 0
-#define augmented_filter_step_SZ_W 1456
+#define augmented_filter_step_SZ_W 1465
 int mmbc_panda_control_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_control_law_checkout(void);
 void mmbc_panda_control_law_release(int mem);

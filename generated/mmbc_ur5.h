@@ -304,7 +304,7 @@ int mmbc_ur5_augmented_filter_step_work_bytes(casadi_int *sz_arg, casadi_int* sz
 #define augmented_filter_step_SZ_ARG 26
 #define augmented_filter_step_SZ_RES 5
 #define augmented_filter_step_SZ_IW 0
-#define augmented_filter_step_SZ_W 1057
+#define augmented_filter_step_SZ_W 1092
 int mmbc_ur5_control_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_control_law_checkout(void);
 void mmbc_ur5_control_law_release(int mem);
@@ -1186,7 +1186,7 @@ int mmbc_ur5_mmbc_step_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define mmbc_step_k17_SZ_ARG 52
 #define mmbc_step_k17_SZ_RES 22
 #define mmbc_step_k17_SZ_IW 0
-#define mmbc_step_k17_SZ_W 1740
+#define mmbc_step_k17_SZ_W 1737
 int mmbc_ur5_sample_smbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_ur5_sample_smbc_checkout(void);
 void mmbc_ur5_sample_smbc_release(int mem);
@@ -1294,7 +1294,7 @@ int mmbc_ur5_sample_mmbc_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define sample_mmbc_k17_SZ_ARG 134
 #define sample_mmbc_k17_SZ_RES 47
 #define sample_mmbc_k17_SZ_IW 0
-#define sample_mmbc_k17_SZ_W 2697
+#define sample_mmbc_k17_SZ_W 2694
 void mmbc_ur5_casadi_version(int* major, int* minor, int* patch);
 int mmbc_ur5_casadi_int_size(void);
 int mmbc_ur5_casadi_real_size(void);

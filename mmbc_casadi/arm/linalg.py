@@ -36,19 +36,45 @@ def cholesky(a: ca.SX) -> list[list[ca.SX]]:
     return low
 
 
-def cholesky_solve(low: list[list[ca.SX]], b: ca.SX) -> ca.SX:
-    """x with L L' x = ``b`` (any number of columns), by forward and back substitution."""
+def forward_solve(low: list[list[ca.SX]], b: ca.SX) -> ca.SX:
+    """y with L y = ``b`` (any number of columns), by forward substitution."""
     n = len(low)
     cols = []
     for c in range(b.shape[1]):
         y: list = [None] * n
         for i in range(n):
             y[i] = (b[i, c] - sum(low[i][k] * y[k] for k in range(i))) / low[i][i]
+        cols.append(ca.vertcat(*y))
+    return ca.horzcat(*cols)
+
+
+def backward_solve(low: list[list[ca.SX]], y: ca.SX) -> ca.SX:
+    """x with L' x = ``y`` (any number of columns), by back substitution."""
+    n = len(low)
+    cols = []
+    for c in range(y.shape[1]):
         x: list = [None] * n
         for i in reversed(range(n)):
-            x[i] = (y[i] - sum(low[k][i] * x[k] for k in range(i + 1, n))) / low[i][i]
+            x[i] = (y[i, c] - sum(low[k][i] * x[k] for k in range(i + 1, n))) / low[i][i]
         cols.append(ca.vertcat(*x))
     return ca.horzcat(*cols)
+
+
+def cholesky_solve(low: list[list[ca.SX]], b: ca.SX) -> ca.SX:
+    """x with L L' x = ``b`` (any number of columns), by forward and back substitution."""
+    return backward_solve(low, forward_solve(low, b))
+
+
+def factor_matrix(low: list[list[ca.SX]]) -> ca.SX:
+    """The factor as a matrix (zeros above the diagonal), to pass between Functions."""
+    n = len(low)
+    return ca.vertcat(*[ca.horzcat(*[low[i][j] if j <= i else ca.SX(0.0) for j in range(n)]) for i in range(n)])
+
+
+def factor_rows(matrix: ca.SX) -> list[list[ca.SX]]:
+    """The rows of a factor passed as a matrix (:func:`factor_matrix`), as :func:`cholesky` gives them."""
+    n = matrix.shape[0]
+    return [[matrix[i, j] for j in range(i + 1)] + [None] * (n - i - 1) for i in range(n)]
 
 
 def cholesky_inverse(low: list[list[ca.SX]]) -> ca.SX:

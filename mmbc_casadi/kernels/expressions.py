@@ -8,7 +8,16 @@ from __future__ import annotations
 
 import casadi as ca
 
-from mmbc_casadi.arm.linalg import cholesky, cholesky_inverse, cholesky_log_det, cholesky_solve, symmetric
+from mmbc_casadi.arm.linalg import (
+    backward_solve,
+    cholesky,
+    cholesky_inverse,
+    cholesky_log_det,
+    factor_matrix,
+    factor_rows,
+    forward_solve,
+    symmetric,
+)
 from mmbc_casadi.arm.symbolic import SymbolicArm
 from mmbc_casadi.kernels.declaration import (
     BANK_SIZES,
@@ -37,20 +46,21 @@ def _rk4(arm: SymbolicArm, fd: ca.Function, x: ca.SX, tau: ca.SX, h: ca.SX, offs
 
 
 def _kalman_covariance(phi: ca.SX, q_d: ca.SX, cov: ca.SX, r_var: ca.SX, n: int) -> tuple[ca.SX, ...]:
-    """Eqs. 9, 11, 12: (P+, Kalman gain, innovation covariance A = H P- H' + R).
+    """Eqs. 9, 11, 12: (P+, W = L^-1 H P-, L), L the Cholesky factor of the innovation covariance
+    A = H P- H' + R = L L' (a matrix, zeros above the diagonal).
 
     The state's first ``n`` entries are measured (H = [I 0]); it may carry more (the augmented filter).
-    P- = Phi P Phi' + Qd and P+ = P- - K A K' = P- - (H P-)' A^-1 H P- (eq. 11 with the optimal gain K =
-    P- H' A^-1) are formed symmetric, each entry of the upper triangle once, and A^-1 H P- through A's
-    Cholesky factor (A is positive definite, R > 0); P- and P+ are exactly symmetric.
+    P- = Phi P Phi' + Qd and P+ = P- - K A K' = P- - W' W (eq. 11 with the optimal gain K = P- H' A^-1 =
+    W' L^-1) are formed symmetric, each entry of the upper triangle once; P- and P+ are exactly symmetric.
+    A is positive definite (R > 0).  The gain is applied as K r = W' (L^-1 r) (:func:`_kalman_mean`).
     """
     m = phi.shape[0]
     phi_cov = ca.mtimes(phi, cov)
     p_pri = symmetric(m, lambda i, j: ca.dot(phi_cov[i, :].T, phi[j, :].T) + q_d[i, j])
-    a_cov = p_pri[:n, :n] + ca.diag(r_var)
-    k_gain_t = cholesky_solve(cholesky(a_cov), p_pri[:n, :])  # K' = A^-1 H P-
-    p_post = symmetric(m, lambda i, j: p_pri[i, j] - ca.dot(p_pri[:n, i], k_gain_t[:, j]))
-    return p_post, k_gain_t.T, a_cov
+    low = cholesky(p_pri[:n, :n] + ca.diag(r_var))
+    gain_factor = forward_solve(low, p_pri[:n, :])  # W = L^-1 H P-
+    p_post = symmetric(m, lambda i, j: p_pri[i, j] - ca.dot(gain_factor[:, i], gain_factor[:, j]))
+    return p_post, gain_factor, factor_matrix(low)
 
 
 def _forcing(closed_loop: ca.SX, tau: ca.SX, tau_des0: ca.SX, a_hat: ca.SX, yp: ca.SX, mismatch: ca.SX) -> ca.SX:
@@ -77,17 +87,18 @@ def _ramp(gamma: ca.SX, w: ca.SX, n: int) -> ca.SX:
     return ca.vertcat(gw[:n] / 3, gw[n:] / 2)
 
 
-def _kalman_mean(phi: ca.SX, gamma: ca.SX, xhat: ca.SX, u: ca.SX, z: ca.SX, k_gain: ca.SX, a_cov: ca.SX,
-                 n: int, extra: ca.SX | float = 0.0) -> tuple[ca.SX, ...]:
-    """Eqs. 8, 10 with the forcing Gamma u (plus ``extra``, a ramp's): (x+, residual, A^-1 r, r' A^-1 r,
-    log-likelihood)."""
-    x_pri = ca.mtimes(phi, xhat) + ca.mtimes(gamma, u) + extra
+def _kalman_mean(phi: ca.SX, xhat: ca.SX, forced: ca.SX, z: ca.SX, gain_factor: ca.SX, a_factor: ca.SX,
+                 n: int) -> tuple[ca.SX, ...]:
+    """Eqs. 8, 10 with the forcing's effect ``forced`` (Gamma u, plus a ramp's), given :func:`_kalman_covariance`'s
+    W and L: (x+, residual, A^-1 r, r' A^-1 r, log-likelihood).  With s = L^-1 r: K r = W' s, r' A^-1 r =
+    s' s, A^-1 r = L'^-1 s (computed only where it is an output)."""
+    x_pri = ca.mtimes(phi, xhat) + forced
     resid = z - x_pri[:n]
-    low = cholesky(a_cov)
-    whitened = cholesky_solve(low, resid)
-    maha = ca.dot(resid, whitened)
+    low = factor_rows(a_factor)
+    scaled = forward_solve(low, resid)
+    maha = ca.dot(scaled, scaled)
     loglik = -0.5 * (maha + cholesky_log_det(low) + n * ca.log(2 * ca.pi))
-    return x_pri + ca.mtimes(k_gain, resid), resid, whitened, maha, loglik
+    return x_pri + ca.mtimes(gain_factor.T, scaled), resid, backward_solve(low, scaled), maha, loglik
 
 
 def _function(name: str, ins: list, outs: list, n: int) -> ca.Function:
@@ -407,17 +418,17 @@ def _covariance_function(n: int) -> ca.Function:
     phi, q_d, cov = (ca.SX.sym(p, 2 * n, 2 * n) for p in ("phi", "q_d", "P"))
     r_var = ca.SX.sym("r_var", n)
     return ca.Function("kalman_covariance", [phi, q_d, cov, r_var], list(_kalman_covariance(phi, q_d, cov, r_var, n)),
-                       ["phi", "q_d", "P", "r_var"], ["P_new", "k_gain", "a_cov"], {"cse": True})
+                       ["phi", "q_d", "P", "r_var"], ["P_new", "gain_factor", "a_factor"], {"cse": True})
 
 
 def _mean_function(n: int) -> ca.Function:
     """:func:`_kalman_mean` of one 2n-state filter as a Function (SX), called by filter_step."""
-    phi, gamma, xhat, u, z, k_gain, a_cov, extra = (ca.SX.sym(p, r, c) for p, r, c in (
+    phi, gamma, xhat, u, z, gain_factor, a_factor, extra = (ca.SX.sym(p, r, c) for p, r, c in (
         ("phi", 2 * n, 2 * n), ("gamma", 2 * n, n), ("xhat", 2 * n, 1), ("u", n, 1), ("z", n, 1),
-        ("k_gain", 2 * n, n), ("a_cov", n, n), ("extra", 2 * n, 1)))
-    return ca.Function("kalman_mean", [phi, gamma, xhat, u, z, k_gain, a_cov, extra],
-                       list(_kalman_mean(phi, gamma, xhat, u, z, k_gain, a_cov, n, extra)),
-                       ["phi", "gamma", "xhat", "u", "z", "k_gain", "a_cov", "extra"],
+        ("gain_factor", n, 2 * n), ("a_factor", n, n), ("extra", 2 * n, 1)))
+    return ca.Function("kalman_mean", [phi, gamma, xhat, u, z, gain_factor, a_factor, extra],
+                       list(_kalman_mean(phi, xhat, ca.mtimes(gamma, u) + extra, z, gain_factor, a_factor, n)),
+                       ["phi", "gamma", "xhat", "u", "z", "gain_factor", "a_factor", "extra"],
                        ["xhat_new", "residual", "whitened", "mahalanobis", "loglik"], {"cse": True})
 
 
@@ -431,8 +442,8 @@ def _augmented_update(n: int) -> ca.Function:
     b = ca.mtimes(gamma, yp)
     f_aug = ca.vertcat(ca.horzcat(phi, -b), ca.horzcat(ca.SX.zeros(1, 2 * n), ca.SX(1.0)))
     q_aug = ca.diagcat(q_d, noise * dt)
-    pa_post, ka_gain, aa_cov = _kalman_covariance(f_aug, q_aug, pa, r_var, n)
-    xa_post = _kalman_mean(f_aug, ca.vertcat(b, ca.SX(0.0)), xa, payload, z, ka_gain, aa_cov, n)[0]
+    pa_post, gain_factor, a_factor = _kalman_covariance(f_aug, q_aug, pa, r_var, n)
+    xa_post = _kalman_mean(f_aug, xa, ca.vertcat(b * payload, ca.SX(0.0)), z, gain_factor, a_factor, n)[0]
     ports = ["phi", "q_d", "gamma", "Pa", "xa", "z", "r_var", "yp", "payload", "payload_noise", "dt"]
     return ca.Function("augmented_update", [phi, q_d, gamma, pa, xa, z, r_var, yp, payload, noise, dt],
                        [xa_post, pa_post], ports, ["xa_new", "Pa_new"], {"cse": True})
@@ -443,12 +454,12 @@ def _filter_step(s: dict, n: int, f: dict[str, ca.Function]) -> list:
     predict with the payload forcing Gamma u and update; dz_da = -H Gamma yp."""
     phi, q_d, gamma = f["transition"](s["q"], s["qd"], s["tau"], s["payload"], s["friction_scale"], s["kp"],
                                       s["kv"], s["qw"], s["dt"], s["closed_loop"])
-    p_post, k_gain, a_cov = f["kalman_covariance"](phi, q_d, s["P"], s["r_var"])
+    p_post, gain_factor, a_factor = f["kalman_covariance"](phi, q_d, s["P"], s["r_var"])
     u = _forcing(s["closed_loop"], s["tau"], s["tau_des0"], s["payload_estimate"], s["yp"], s["mismatch"])
     on = (1 - s["closed_loop"]) * s["about_desired"]  # the torque model about the desired motion: its ramp
     d_yp = on * (s["yp_des_next"] - s["yp"])
     w = -on * (s["tau_des0_next"] - s["tau_des0"]) - (s["payload_estimate"] + s["mismatch"]) * d_yp
-    x_post, resid, whitened, maha, loglik = f["kalman_mean"](phi, gamma, s["xhat"], u, s["z"], k_gain, a_cov,
+    x_post, resid, whitened, maha, loglik = f["kalman_mean"](phi, gamma, s["xhat"], u, s["z"], gain_factor, a_factor,
                                                              _ramp(gamma, w, n))
     dz_da = -(ca.mtimes(gamma, s["yp"]) + _ramp(gamma, d_yp, n))[:n]
     return [x_post, p_post, resid, loglik, whitened, dz_da, maha, ca.dot(dz_da, whitened)]
@@ -463,22 +474,26 @@ def _augmented_filter_step(s: dict, f: dict[str, ca.Function]) -> list:
 
 
 _BANK_MEAN_PORTS = (("phi", "2n", "2n"), ("gamma", "2n", "n"), ("bank_xhat", "2n", "K"), ("z", "n", "1"),
-                    ("k_gain", "2n", "n"), ("a_cov", "n", "n"), ("closed_loop", "1", "1"), ("tau_prev", "n", "1"),
-                    ("tau_des0_prev", "n", "1"), ("payload", "1", "1"), ("yp", "n", "1"), ("forcing", "1", "1"),
+                    ("gain_factor", "n", "2n"), ("a_factor", "n", "n"), ("closed_loop", "1", "1"),
+                    ("tau_prev", "n", "1"), ("tau_des0_prev", "n", "1"), ("payload", "1", "1"), ("yp", "n", "1"),
+                    ("forcing", "1", "1"),
                     ("bank_kg", "K", "1"), ("ramp_0", "2n", "1"), ("ramp_p", "2n", "1"))
 
 
 def _bank_means(k: int, n: int) -> ca.Function:
     """The K state updates of the fused bank, which shares one covariance and gain (F and G at a_hat): eqs. 8
     and 10 with each hypothesis' forcing (and its ramp, ramp_0 + a_j ramp_p), and each residual's likelihood.
-    SX, one per K (the K solves share A's factorisation); called by mmbc_step_k<K>."""
+    SX, one per K (the K solves share A's factorisation); called by mmbc_step_k<K>.  The forcing is affine in the
+    mismatch, u_j = u(0) - mismatch_j yp, so Gamma u(0) and Gamma yp are formed once."""
     s = {p: ca.SX.sym(p, dim(r, n, k), dim(c, n, k)) for p, r, c in _BANK_MEAN_PORTS}
+    u_0 = _forcing(s["closed_loop"], s["tau_prev"], s["tau_des0_prev"], s["payload"], s["yp"], 0.0)
+    forced_0, forced_per_kg = ca.mtimes(s["gamma"], u_0) + s["ramp_0"], ca.mtimes(s["gamma"], s["yp"])
     xs, mahas, lls = [], [], []
     for j in range(k):
         mismatch = s["forcing"] * (s["bank_kg"][j] - s["payload"])
-        u = _forcing(s["closed_loop"], s["tau_prev"], s["tau_des0_prev"], s["payload"], s["yp"], mismatch)
-        x_post, _, _, maha, ll = _kalman_mean(s["phi"], s["gamma"], s["bank_xhat"][:, j], u, s["z"], s["k_gain"],
-                                              s["a_cov"], n, s["ramp_0"] + (s["payload"] + mismatch) * s["ramp_p"])
+        forced = forced_0 - mismatch * forced_per_kg + (s["payload"] + mismatch) * s["ramp_p"]
+        x_post, _, _, maha, ll = _kalman_mean(s["phi"], s["bank_xhat"][:, j], forced, s["z"], s["gain_factor"],
+                                              s["a_factor"], n)
         xs.append(x_post)
         mahas.append(maha)
         lls.append(ll)
@@ -500,12 +515,12 @@ def _mmbc_step(s: dict, k: int, f: dict[str, ca.Function]) -> list:
     q_lin, qd_lin = ca.if_else(about, s["q_des_prev"], s["q_prev"]), ca.if_else(about, s["qd_des_prev"], s["qd_prev"])
     phi, q_d, gamma = f["transition"](q_lin, qd_lin, s["tau_prev"], a_hat, s["friction_scale"], s["kp"],
                                       s["kv"], s["qw"], dt, s["closed_loop"])
-    p_post, k_gain, a_cov = f["kalman_covariance"](phi, q_d, s["P"], s["r_var"])
+    p_post, gain_factor, a_factor = f["kalman_covariance"](phi, q_d, s["P"], s["r_var"])
     n = s["q_meas"].shape[0]
     on = (1 - s["closed_loop"]) * s["about_desired"]
     ramp_0 = _ramp(gamma, -on * (s["tau_des0"] - s["tau_des0_prev"]), n)  # the payload-free torque's ramp
     ramp_p = _ramp(gamma, -on * (s["yp_des"] - yp), n)  # per kg of the hypothesis
-    xs, mahas, lls = f[f"bank_means_k{k}"](phi, gamma, s["bank_xhat"], z, k_gain, a_cov, s["closed_loop"],
+    xs, mahas, lls = f[f"bank_means_k{k}"](phi, gamma, s["bank_xhat"], z, gain_factor, a_factor, s["closed_loop"],
                                            s["tau_prev"], s["tau_des0_prev"], a_hat, yp, s["forcing"], s["bank_kg"],
                                            ramp_0, ramp_p)
     log_p, prob, support, best, windows, _, estimate, _, valid, xs_new, _ = f[f"bank_update_k{k}"](
