@@ -6,13 +6,14 @@ or the default ``~/.cache/mmbc_casadi``.  The variable is set for the whole sess
 subprocess (the CLI, sweep workers, a Dask cluster) finds that one build.  A test that needs
 a cache folder of its own gets a copy of the finished library (``seed_cache``).  A test that
 builds the generated C itself is marked ``cold``: a cold cache or a rebuild is its point, or
-(the C closed-loop example) its program cannot link the library.
+(the C closed-loop example) its own program; its compiler stands the session's library in for
+that C (``kernel_cc``, ``helpers/cold.py``).
 
 Work that several tests share is done once per run, also when pytest-xdist runs the tests on
 several workers (``helpers/shared.py``: the run's folder and a file lock): the session's kernel
-library, the cold tests' one compile of the generated C (``kernel_cc``) and the built-in arm's
-rendering (``rendered``).  The last two start in the background when the first test starts
-(``prefetch``), if a selected test needs them.
+library, the VM's serialized functions (``vm_functions_file``), the generalization study's small
+draw (``tests/studies/conftest.py``) and the built-in arm's rendering (``rendered``), which starts
+in a background process when the first test starts (``prefetch``), if a selected test needs it.
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ from pathlib import Path
 
 import pytest
 from helpers import shared
-from helpers.cold import KernelCC, kernel_object, library_folder_name, rendering
+from helpers.cold import KernelCC, library_folder_name, rendering
+from helpers.cold import kernel_cc as cold_kernel_cc
 
 import mmbc_casadi
 from mmbc_casadi.arm.params import BUILTIN_MODELS, load_params
@@ -86,7 +88,7 @@ def kernel_library(session_cache, run_folder) -> Path:
 
     Tests that run the package in a subprocess ask for it, so that the subprocess finds a warm cache.  Under
     pytest-xdist one worker builds it and the others wait (a cold cache is then compiled once, not once per
-    worker; the core left free runs the background builds of ``prefetch``).
+    worker; the core left free runs the background rendering of ``prefetch``).
     """
     with shared.locked(run_folder / "kernel-library.lock"):
         return loader.load_kernels(load_params("puma560"), "compiled").library
@@ -156,17 +158,10 @@ def run_folder(tmp_path_factory) -> Path:
     return shared.run_folder(tmp_path_factory.getbasetemp())
 
 
-def object_folder(config: pytest.Config, run_folder: Path) -> Path:
-    """Where the cold tests' object is kept: pytest's cache (it is reused while the generated C is the same:
-    a fresh checkout, as in CI, compiles it), or without the cache plugin the run's folder."""
-    cache = getattr(config, "cache", None)
-    return cache.mkdir("mmbc-kernel-object") if cache is not None else run_folder / "kernel-object"
-
-
 @pytest.fixture(scope="session")
-def kernel_cc(request, run_folder) -> KernelCC:
-    """The cold tests' one build of the generated C (``-O0 -fPIC``) and the compiler that links it in its place."""
-    return kernel_object(object_folder(request.config, run_folder))()
+def kernel_cc(kernel_library) -> KernelCC:
+    """The cold tests' stand-in compiler: the session's library in place of the generated C (``helpers/cold.py``)."""
+    return cold_kernel_cc(kernel_library)
 
 
 @pytest.fixture(scope="session")
@@ -184,15 +179,11 @@ def rendered(rendered_file) -> dict[str, bytes]:
 
 @pytest.fixture(scope="session", autouse=True)
 def prefetch(request, run_folder) -> None:
-    """Start the shared builds that the selected tests need in the background (each is seconds of CPU): they
-    run beside the first tests, on another core, instead of holding up the first test that needs them."""
+    """Start the rendering in the background if the selected tests need it (seconds of CPU): it runs beside the
+    first tests, on another core, instead of holding up the first test that needs it."""
     needed = set().union(*(item.fixturenames for item in request.session.items))
-    builds = []
-    if "kernel_cc" in needed:
-        builds.append(kernel_object(object_folder(request.config, run_folder)))
     if needed & {"rendered", "rendered_file", "render_once"}:
-        builds.append(rendering(run_folder / "rendered.pickle"))
-    shared.prefetch(*builds)
+        shared.prefetch(rendering(run_folder / "rendered.pickle"))
 
 
 @pytest.fixture

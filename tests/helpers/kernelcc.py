@@ -1,17 +1,19 @@
-"""A C compiler for the cold tests: the real one, with the generated kernels already compiled.
+"""A C compiler for the cold tests: the real one, with the generated kernels already built.
 
-    python kernelcc.py --object O --sha S --cc CC [--log DIR] [--barrier N] -- ARGS...
+    python kernelcc.py --library L --sha S --cc CC [--log DIR] [--barrier N] -- ARGS...
 
 runs ``CC ARGS...`` with each ``.c`` file among ARGS whose bytes hash (SHA-256) to S replaced by
-the object O: that C (about 200,000 lines, seconds to compile) compiled once, at ``-O0 -fPIC``,
-by ``tests/conftest.py``'s ``kernel_cc`` (see ``helpers/cold.py``).  Everything else is done for real on each
-call: the other C files (the closed-loop example), the link, and around it the loader's cache (its
-temporary folder, check, checksum and rename).  The object is used only where it is what the call
+the shared library L: the session's kernel library, built from that C (about 200,000 lines,
+seconds to compile; ``tests/conftest.py``'s ``kernel_cc``, see ``helpers/cold.py``).  A program
+(the closed-loop example) is compiled and linked for real against L (with L's folder as its
+run path); a shared library made of that C alone (the loader's build) is L, copied to the
+output.  Around it everything is done for real: the other C files, the link, the loader's cache
+(its temporary folder, check, checksum and rename).  L is used only where it is what the call
 would have built: ARGS ask for ``-O0`` and a linked output (no ``-c``, ``-S``, ``-E``); otherwise
 ARGS go to CC unchanged.
 
-``--log DIR``: each call that used the object is recorded there as one file, so a test can count
-the builds.  ``--barrier N``: after recording, wait until N calls are recorded (at most 120 s, then
+``--log DIR``: each call that used L is recorded there as one file, so a test can count the
+builds.  ``--barrier N``: after recording, wait until N calls are recorded (at most 120 s, then
 exit 3): the concurrency test's two processes are then certainly building at once.
 
 Run by a bare interpreter (no import of the package): it stands in for ``cc``.
@@ -22,37 +24,47 @@ from __future__ import annotations
 import hashlib
 import os
 import shlex
+import shutil
 import subprocess
 import sys
 import time
 from pathlib import Path
 
 BARRIER_TIMEOUT_S = 120.0
+SOURCES = (".c", ".o", ".so", ".a")
 
 
-def _rewrite(args: list[str], obj: str, sha: str) -> tuple[list[str], bool]:
+def _rewrite(args: list[str], library: str, sha: str) -> tuple[list[str] | None, bool]:
+    """(the compiler's arguments, whether L stands in for the C); ``None`` arguments: copy L to the output."""
     opt = [a for a in args if a.startswith("-O")]
     if opt[-1:] != ["-O0"] or {"-c", "-S", "-E"} & set(args):
         return args, False
     out, used = [], False
     for a in args:
         if a.endswith(".c") and Path(a).is_file() and hashlib.sha256(Path(a).read_bytes()).hexdigest() == sha:
-            out.append(obj)
+            out.append(library)
             used = True
         else:
             out.append(a)
-    return out, used
+    if not used:
+        return args, False
+    inputs = [a for i, a in enumerate(out) if a.endswith(SOURCES) and (i == 0 or out[i - 1] != "-o")]
+    if "-shared" in out and inputs == [library]:
+        return None, True
+    return [*out, f"-Wl,-rpath,{Path(library).parent}"], True
 
 
 def main(argv: list[str]) -> int:
     stop = argv.index("--")
     opts, args = argv[:stop], argv[stop + 1:]
     conf = dict(zip(opts[::2], opts[1::2]))
-    args, used = _rewrite(args, conf["--object"], conf["--sha"])
+    output = args[args.index("-o") + 1] if "-o" in args else None
+    args, used = _rewrite(args, conf["--library"], conf["--sha"])
     if used and "--log" in conf:
         log = Path(conf["--log"])
         log.mkdir(parents=True, exist_ok=True)
-        (log / f"{os.getpid()}-{time.time_ns()}").write_text(shlex.join(args) + "\n")
+        done = args if args is not None else ["cp", conf["--library"], str(output)]
+        (log / f"{os.getpid()}-{time.time_ns()}").write_text(shlex.join(done) + "\n")
         need = int(conf.get("--barrier", "0"))
         deadline = time.monotonic() + BARRIER_TIMEOUT_S
         while len(list(log.iterdir())) < need:
@@ -61,6 +73,9 @@ def main(argv: list[str]) -> int:
                       file=sys.stderr)
                 return 3
             time.sleep(0.02)
+    if args is None:  # the library of that C alone: the session's
+        shutil.copyfile(conf["--library"], output)
+        return 0
     return subprocess.run([*shlex.split(conf["--cc"]), *args]).returncode
 
 

@@ -1,7 +1,7 @@
 """Loading kernels: cache, VM fallback, broken environments, concurrent cold starts.
 
 A probe process loads the model; its cache is a copy of the session's library unless a cold
-build is the point of the test (then it builds with the cold tests' shared build, ``kernel_cc``).
+build is the point of the test (then it builds with the cold tests' compiler, ``kernel_cc``).
 """
 
 from __future__ import annotations
@@ -96,8 +96,8 @@ def test_cached_library_is_reused(reference, tmp_path, seed_cache):
 def test_corrupt_cached_library_is_rebuilt(reference, tmp_path, seed_cache, kernel_cc, rendered_file):
     """A truncated copy of the session's library, where the loader looks, is detected and built anew.
 
-    The rebuild is the cold tests' shared build (``kernel_cc``, at FAST_CFLAGS), linked for real by the
-    loader's compile step; the copy is seeded where that build goes.
+    The rebuild runs the loader's compile step at FAST_CFLAGS with the cold tests' compiler (``kernel_cc``: the
+    session's library stands in for the compiled C); the copy is seeded where that build goes.
     """
     tau, _ = reference
     cache, builds = tmp_path / "cache", tmp_path / "builds"
@@ -146,8 +146,8 @@ def test_cache_path_that_cannot_be_created_is_bypassed(reference, tmp_path, seed
 def test_two_cold_processes_share_one_library(reference, tmp_path, kernel_cc, rendered_file):
     """Both build into an empty cache at once; one library is renamed into place.
 
-    Each builds with the cold tests' shared build (``kernel_cc``, at FAST_CFLAGS), which holds each build
-    until both are building: the two renames certainly race.
+    Each builds at FAST_CFLAGS with the cold tests' compiler (``kernel_cc``), which holds each build until both
+    are building: the two renames certainly race.
     """
     builds = tmp_path / "builds"
     env = {**os.environ, "MMBC_CACHE_DIR": str(tmp_path / "cache"), "MMBC_CFLAGS": FAST_CFLAGS,

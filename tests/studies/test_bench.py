@@ -22,9 +22,8 @@ def test_c_closed_loop_example_equals_python(model, tmp_path, kernel_cc):
     committed example_params.h); its loop must agree with the Python loop.  (``make -C codegen warnings``, the
     -Wall -Wextra -Werror compile of generated/*.c, runs in .ci/run: it doubles the compile time.)
 
-    It links the generated C into one program, not the kernel library, so it cannot share the session's
-    build; it is built at -O0 (the same numbers: no fast-math), the generated C as the cold tests' shared
-    build (``kernel_cc``), the example and the link by make's own command.
+    Make's own command compiles the example at -O0 and links it; the cold tests' compiler (``kernel_cc``) puts
+    the session's library (the same numbers: no fast-math) in place of the generated C.
     """
     from mmbc_casadi.studies import bench
 
@@ -45,7 +44,7 @@ def test_c_closed_loop_example_equals_python(model, tmp_path, kernel_cc):
 def test_the_c_example_stops_on_a_non_finite_likelihood(model, tmp_path, kernel_cc, monkeypatch):
     """A NaN payload in the C example's plant makes the readings NaN: the example exits 1 naming the time.
 
-    Built by ``bench.build_c_program`` at -O0, the generated C as the cold tests' shared build."""
+    Built by ``bench.build_c_program`` at -O0, the session's library in place of the generated C (``kernel_cc``)."""
     import subprocess
 
     from mmbc_casadi.studies import bench
@@ -55,7 +54,7 @@ def test_the_c_example_stops_on_a_non_finite_likelihood(model, tmp_path, kernel_
     builds = tmp_path / "builds"
     monkeypatch.setenv("MMBC_CC", kernel_cc.command(builds))
     exe = bench.build_c_program("closed_loop_example.c", {"example_params.h": header.replace(
-        "#define PAYLOAD 2.3\n", "#define PAYLOAD NAN\n")}, tmp_path, opt="-O0")  # -O0: the shared build's
+        "#define PAYLOAD 2.3\n", "#define PAYLOAD NAN\n")}, tmp_path, opt="-O0")  # -O0: what kernel_cc answers
     assert kernel_cc.builds(builds) == 1
     res = subprocess.run([str(exe)], capture_output=True, text=True)
     assert res.returncode == 1 and res.stdout == ""
