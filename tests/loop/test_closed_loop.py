@@ -115,8 +115,10 @@ def test_gains_unstable_at_the_sample_rate_are_refused_before_running(model):
 
 @pytest.mark.parametrize("engine", ["python", "fused"])
 def test_vm_backend_runs_the_same_loop(model, vm_model, engine):
-    """Without a compiler the same scenario gives the same numbers (kernels in CasADi's VM)."""
+    """Without a compiler the same scenario gives the same numbers (kernels in CasADi's VM), over a shorter move
+    (the VM costs tens of microseconds a kernel call)."""
     sc = mmbc_casadi.load_scenario()
+    sc["trajectory"]["duration_s"], sc["simulation"]["duration_s"] = 0.8, 0.9
     a = mmbc_casadi.simulate(sc, model=model, engine=engine)
     b = mmbc_casadi.simulate(sc, model=vm_model, engine=engine)
     for name in a.runs:

@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 import math
 import shutil
-import subprocess
-import sys
 
 import pytest
 
@@ -23,18 +21,24 @@ def _finite(obj) -> bool:
     return True
 
 
-@pytest.mark.usefixtures("kernel_library")  # the subprocess finds the session's build
-def test_reproduce_quick_writes_every_study(tmp_path, small):
-    """Every study, the generalization one resuming the small draw's cases (the ``small`` fixture runs them)."""
+@pytest.mark.usefixtures("kernel_library")  # the sweeps' worker processes find the session's build
+def test_reproduce_quick_writes_every_study(tmp_path, small, capsys, monkeypatch):
+    """Every study, the generalization one resuming the small draw's cases (the ``small`` fixture runs them).
+
+    The CLI in this process (its subprocess runs are tested in ``tests/test_cli.py``): standard error is not a
+    terminal here either."""
+    from mmbc_casadi.cli import main
+
     out = tmp_path / "results"
     shutil.copytree(small[1] / "cases", out / "generalization" / "cases")
-    res = subprocess.run([sys.executable, "-m", "mmbc_casadi", "reproduce", "--quick",
-                          "--out", str(out)], capture_output=True, text=True, timeout=900, cwd=tmp_path)
-    assert res.returncode == 0, res.stderr
-    assert "| study | paper's claim | measured | holds |" in res.stdout
+    monkeypatch.chdir(tmp_path)
+    code = main(["reproduce", "--quick", "--out", str(out)])
+    res = capsys.readouterr()
+    assert code == 0, res.err
+    assert "| study | paper's claim | measured | holds |" in res.out
     # stderr is not a terminal here: progress comes as plain lines, no carriage-return redraws
-    assert "\r" not in res.stderr and f"studies: {len(STUDIES)}/{len(STUDIES)} (" in res.stderr
-    assert "cases: 2/2 (" in res.stderr
+    assert "\r" not in res.err and f"studies: {len(STUDIES)}/{len(STUDIES)} (" in res.err
+    assert "cases: 2/2 (" in res.err
     for study in STUDIES:  # every study writes its figure and the data behind it, as the README says
         folder = out / study
         summary = (folder / "summary.md").read_text()
