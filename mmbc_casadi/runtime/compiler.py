@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shlex
 import shutil
 import struct
@@ -84,15 +85,70 @@ def build_installed_library(source: Path, folder: Path) -> Path:
         raise CompileError("no C compiler found")
     folder.mkdir(parents=True, exist_ok=True)
     library = folder / f"{source.stem}.so"
-    cmd = [*shlex.split(cc), *INSTALLED_FLAGS, str(source), "-o", str(library), "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0 or not library.is_file():
-        raise CompileError(f"{' '.join(cmd[:3])} ... failed: {(proc.stderr or proc.stdout).strip()[-300:]}")
+    build_library(cc, INSTALLED_FLAGS, source, library)
     write_checksum(library, library.with_suffix(".sha256"))
     stamp = {"source_sha256": hashlib.sha256(source.read_bytes()).hexdigest(), "compiler": cc,
              "flags": list(INSTALLED_FLAGS)}
     library.with_suffix(".json").write_text(json.dumps(stamp, indent=2) + "\n")
     return library
+
+
+def parts_of(source: bytes) -> int:
+    """Into how many parts ``source`` is partitioned (``kernels.partition``: its ``#define MMBC_PARTS`` line), or 1."""
+    m = re.search(rb"^#define MMBC_PARTS (\d+)$", source, re.M)
+    return int(m.group(1)) if m else 1
+
+
+def parallel_parts(source: bytes) -> int:
+    """The parts :func:`build_library` compiles ``source`` in, at once: its parts where the machine has more than
+    one core, else 1 (the whole file: on one core the parts' shared functions would only be compiled twice)."""
+    return parts_of(source) if (os.cpu_count() or 1) > 1 else 1
+
+
+def _run(cmd: list[str]) -> subprocess.Popen:
+    try:
+        return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    except OSError as exc:
+        raise CompileError(f"{cmd[0]} could not run: {exc}") from None
+
+
+def _check(cmd: list[str], proc: subprocess.Popen, out: Path) -> None:
+    stdout, stderr = proc.communicate()
+    if proc.returncode != 0 or not out.is_file():
+        tail = (stderr or stdout).strip().splitlines()[-3:]
+        raise CompileError(f"{' '.join(cmd[:3])} ... failed: {' | '.join(tail)}")
+
+
+def build_library(cc: str, flags: tuple[str, ...], source: Path, out: Path) -> None:
+    """Compile the C file ``source`` into the shared library ``out`` with ``cc`` and ``flags``.
+
+    A partitioned file (:func:`parallel_parts` > 1) is compiled as that many objects at once (``-c
+    -DMMBC_PART=p``), then linked with the same flags: the first use's compile takes about half the wall time
+    on two cores.  The objects are written beside ``out`` and removed.
+
+    Raises
+    ------
+    CompileError
+        The compiler could not run, or failed (the last lines of its message).
+    """
+    words = shlex.split(cc)
+    parts = parallel_parts(source.read_bytes())
+    if parts == 1:
+        cmd = [*words, *flags, str(source), "-o", str(out), "-lm"]
+        _check(cmd, _run(cmd), out)
+        return
+    objects = [out.with_name(f"{out.stem}.part{p}.o") for p in range(1, parts + 1)]
+    cmds = [[*words, *flags, "-c", f"-DMMBC_PART={p}", str(source), "-o", str(obj)]
+            for p, obj in enumerate(objects, start=1)]
+    try:
+        running = [_run(cmd) for cmd in cmds]
+        for cmd, proc, obj in zip(cmds, running, objects):
+            _check(cmd, proc, obj)
+        link = [*words, *flags, *map(str, objects), "-o", str(out), "-lm"]
+        _check(link, _run(link), out)
+    finally:
+        for obj in objects:
+            obj.unlink(missing_ok=True)
 
 
 def _split(variable: str, text: str) -> list[str]:
@@ -259,20 +315,14 @@ def compile_library(source: bytes, stem: str, cc: str, folder: Path,
         src = tmp / f"{stem}.c"
         src.write_bytes(source)
         out = tmp / target.name
-        cmd = [*shlex.split(cc), *flags, str(src), "-o", str(out), "-lm"]
-        print(f"compiling kernels (first use)… {stem} with {cc} {' '.join(flags)}, into {folder}",
-              file=sys.stderr, flush=True)
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-        except OSError as exc:
-            raise CompileError(f"{cc} could not run: {exc}") from None
-        if proc.returncode != 0 or not out.is_file():
-            tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
-            raise CompileError(f"{' '.join(cmd[:3])} ... failed: {' | '.join(tail)}")
+        parts = parallel_parts(source)
+        print(f"compiling kernels (first use)… {stem} with {cc} {' '.join(flags)}"
+              f"{f', {parts} parts at once' if parts > 1 else ''}, into {folder}", file=sys.stderr, flush=True)
+        build_library(cc, flags, src, out)
         src.unlink()
         problem = verify(out) if verify is not None else None
         if problem:
-            raise CompileError(f"{' '.join(cmd[:3])} ... wrote a library that does not work ({problem})")
+            raise CompileError(f"{cc} {' '.join(flags[:1])} ... wrote a library that does not work ({problem})")
         write_checksum(out, out.with_suffix(".sha256"))
         move_into_place(tmp, target)
     finally:

@@ -423,10 +423,19 @@ def vm_functions_path(params: ArmParams) -> Path:
 def vm_functions(params: ArmParams) -> dict:
     """Every declared kernel of ``params`` as a CasADi Function, by name.
 
-    Read from the kernel cache (:func:`vm_functions_path`, a tenth of a second) when an intact copy is there;
-    else built from the symbolic model (seconds: 2.5 s for the PUMA, 5 s for the Panda) and stored there, unless
-    the cache cannot be written.  A copy that does not match its checksum, or does not hold every kernel, is built
-    anew.
+    Read from the kernel cache (:func:`vm_functions_path`; tenths of a second) when an intact copy is there;
+    else built from the symbolic model (seconds) and stored there, unless the cache cannot be written.  A copy
+    that does not match its checksum, or does not hold every kernel, is built anew.
+
+    Parameters
+    ----------
+    params : ArmParams
+        The arm.
+
+    Returns
+    -------
+    dict of str to casadi.Function
+        In the order of :data:`KERNELS`.
     """
     import casadi as ca
 

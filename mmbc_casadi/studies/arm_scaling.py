@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import json
 import resource
-import shlex
-import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -48,15 +46,15 @@ def _children_cpu() -> float:
 
 
 def compile_seconds(arm: str) -> tuple[float, float]:
-    """(wall, CPU) seconds to compile the arm's shipped C into a library at the runtime's flags, cold."""
+    """(wall, CPU) seconds to compile the arm's shipped C into a library at the runtime's flags, cold, as the
+    loader does (``compiler.build_library``: its parts at once on a machine of several cores)."""
     cc = compiler.find_compiler()
     if cc is None:
         raise compiler.CompileError("no C compiler found")
     source = shipped("_generated", "generated") / f"{c_basename(load_params(arm))}.c"
     with tempfile.TemporaryDirectory() as tmp:
         cpu0, t0 = _children_cpu(), time.perf_counter()
-        subprocess.run([*shlex.split(cc), *compiler.compiler_flags(), str(source), "-o", str(Path(tmp) / "k.so"),
-                        "-lm"], check=True, capture_output=True)
+        compiler.build_library(cc, compiler.compiler_flags(), source, Path(tmp) / "k.so")
         return time.perf_counter() - t0, _children_cpu() - cpu0
 
 

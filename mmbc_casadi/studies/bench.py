@@ -394,8 +394,7 @@ def flag_figures(levels: tuple[str, ...] = ("-O1", "-O2", "-O3"),
     for opt in levels:
         with tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
-            subprocess.run([*shlex.split(cc), opt, "-fPIC", "-shared", str(source), "-o", str(Path(tmp) / "k.so"),
-                            "-lm"], check=True, capture_output=True)
+            compiler.build_library(cc, (opt, "-fPIC", "-shared"), source, Path(tmp) / "k.so")
             compile_s = time.perf_counter() - t0
         ns = c_kernel_times(0.2, opt, inputs=inputs)
         out[opt] = {"compile_s": compile_s, "plant_step_ns": ns["plant_step"], "mmbc_step_k3_ns": ns["mmbc_step_k3"],

@@ -4,12 +4,14 @@
 
 runs ``CC ARGS...`` with each ``.c`` file among ARGS whose bytes hash (SHA-256) to S replaced by
 the shared library L: the session's kernel library, built from that C (about 200,000 lines,
-seconds to compile; ``tests/conftest.py``'s ``kernel_cc``, see ``helpers/cold.py``).  A program
+seconds to compile; ``tests/conftest.py``'s ``kernel_cc``, see ``helpers/cold.py``).  A ``-c`` of
+that C (one part of it, ``-DMMBC_PART=p``, as the loader compiles it) writes a stand-in object that
+the link replaces by L in turn.  A program
 (the closed-loop example) is compiled and linked for real against L (with L's folder as its
 run path); a shared library made of that C alone (the loader's build) is L, copied to the
 output.  Around it everything is done for real: the other C files, the link, the loader's cache
 (its temporary folder, check, checksum and rename).  L is used only where it is what the call
-would have built: ARGS ask for ``-O0`` and a linked output (no ``-c``, ``-S``, ``-E``); otherwise
+would have built: ARGS ask for ``-O0`` and an object or a linked output (no ``-S``, ``-E``); otherwise
 ARGS go to CC unchanged.
 
 ``--log DIR``: each call that used L is recorded there as one file, so a test can count the
@@ -34,15 +36,28 @@ BARRIER_TIMEOUT_S = 120.0
 SOURCES = (".c", ".o", ".so", ".a")
 
 
+MARK = b"kernelcc object of "
+
+
+def _kernels(path: str, sha: str) -> bool:
+    """``path`` is the kernels' C, or a stand-in object made from it (:func:`main`'s ``-c``)."""
+    p = Path(path)
+    if not p.is_file():
+        return False
+    data = p.read_bytes()
+    return data.startswith(MARK) if path.endswith(".o") else hashlib.sha256(data).hexdigest() == sha
+
+
 def _rewrite(args: list[str], library: str, sha: str) -> tuple[list[str] | None, bool]:
     """(the compiler's arguments, whether L stands in for the C); ``None`` arguments: copy L to the output."""
     opt = [a for a in args if a.startswith("-O")]
-    if opt[-1:] != ["-O0"] or {"-c", "-S", "-E"} & set(args):
+    if opt[-1:] != ["-O0"] or {"-S", "-E"} & set(args):
         return args, False
     out, used = [], False
     for a in args:
-        if a.endswith(".c") and Path(a).is_file() and hashlib.sha256(Path(a).read_bytes()).hexdigest() == sha:
-            out.append(library)
+        if a.endswith((".c", ".o")) and _kernels(a, sha):
+            if not used:
+                out.append(library)
             used = True
         else:
             out.append(a)
@@ -59,6 +74,9 @@ def main(argv: list[str]) -> int:
     opts, args = argv[:stop], argv[stop + 1:]
     conf = dict(zip(opts[::2], opts[1::2]))
     output = args[args.index("-o") + 1] if "-o" in args else None
+    if "-c" in args and "-O0" in args and output and any(a.endswith(".c") and _kernels(a, conf["--sha"]) for a in args):
+        Path(output).write_bytes(MARK + conf["--library"].encode() + b"\n")  # a part of that C: linked as L below
+        return 0
     args, used = _rewrite(args, conf["--library"], conf["--sha"])
     if used and "--log" in conf:
         log = Path(conf["--log"])
