@@ -569,11 +569,8 @@ def generate_library(functions: list[ca.Function], stem: str, folder: Path,
     source = folder / f"{stem}.c"
     library = folder / f"lib{stem}.so"
     flags = [f for f in compiler.compiler_flags() if f not in ("-shared", "-fPIC")] if opt is None else [opt]
-    cmd = [*shlex.split(_cc()), *flags, "-fPIC", "-shared", str(source), "-o", str(library), "-lm"]
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise compiler.CompileError(f"{stem}: {proc.stderr.strip()[-400:]}")
+    compiler.build_library(_cc(), (*flags, "-fPIC", "-shared"), source, library)
     return Built(library, functions[0].name(), generate_s, time.perf_counter() - t0, source.stat().st_size,
                  text_bytes(library))
 
