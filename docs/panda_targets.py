@@ -1,0 +1,59 @@
+"""The two 7-joint targets of issue 15, measured in one run: ``python docs/panda_targets.py [--arm panda]``.
+
+Prints the cold compile of the arm's shipped C at the runtime's flags, in two parts at once as the loader
+compiles it (``arm_scaling.compile_seconds``) and as one whole file, back to back (wall and CPU seconds, and
+their ratio); and the fused MMBC step ``mmbc_step_k3`` from C at a replayed sample of the arm's figure-2 run
+(``bench.c_kernel_times`` with ``step_figures``' inputs), with the unchanged ``mass_matrix`` kernel beside it as
+a gauge of the shared host's speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import shlex
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+from mmbc_casadi import load_model
+from mmbc_casadi.arm.params import load_params
+from mmbc_casadi.files import shipped
+from mmbc_casadi.kernels.fingerprint import c_basename
+from mmbc_casadi.runtime import compiler
+from mmbc_casadi.studies import arm_scaling, bench
+
+
+def whole_compile_seconds(arm: str) -> tuple[float, float]:
+    """(wall, CPU) seconds of one ``cc`` of the arm's whole C file at the runtime's flags."""
+    cc = compiler.find_compiler()
+    if cc is None:
+        raise compiler.CompileError("no C compiler found")
+    source = shipped("_generated", "generated") / f"{c_basename(load_params(arm))}.c"
+    use = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu0, t0 = use.ru_utime + use.ru_stime, time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        subprocess.run([*shlex.split(cc), *compiler.compiler_flags(), str(source), "-o", str(Path(tmp) / "k.so"),
+                        "-lm"], check=True, capture_output=True)
+    use = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.perf_counter() - t0, use.ru_utime + use.ru_stime - cpu0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--arm", default="panda", help="a shipped arm (default panda)")
+    args = parser.parse_args()
+    parts, whole = arm_scaling.compile_seconds(args.arm), whole_compile_seconds(args.arm)
+    print(f"cold compile, {' '.join(compiler.compiler_flags())}: two parts at once {parts[0]:.1f} s wall "
+          f"({parts[1]:.1f} s CPU), whole file {whole[0]:.1f} s wall ({whole[1]:.1f} s CPU): "
+          f"{parts[0] / whole[0]:.2f}x")
+    model = load_model(args.arm, backend="compiled")
+    scenario = arm_scaling.ARMS[args.arm]
+    ns = bench.c_kernel_times(arm=args.arm, inputs=bench.fused_inputs(bench.step_figures(model, (3,), scenario)))
+    print(f"fused MMBC step from C (mmbc_step_k3, a replayed sample of {scenario}): {ns['mmbc_step_k3'] / 1e3:.2f} us;"
+          f" mass_matrix {ns['mass_matrix']:.0f} ns")
+
+
+if __name__ == "__main__":
+    main()
