@@ -6,8 +6,10 @@
  * thread's CPU time (on a shared machine a wall-clock run is preempted), the fastest of ROUNDS rounds.
  *
  * Usage: bench_kernels [MIN_SECONDS [INPUT_FOLDER]].  A kernel's inputs are 0.1 everywhere, or,
- * where INPUT_FOLDER holds <symbol>.bin, the doubles in it: every input's entries in port order,
- * column-major (a real sample's inputs, as the bench writes them for the fused MMBC step).
+ * where INPUT_FOLDER holds <symbol>.bin, the doubles in it: one or more sets of inputs, each every
+ * input's entries in port order, column-major (the samples of a real run, as the bench writes them for
+ * the fused MMBC step, whose time depends on the state).  A round calls each set BATCH times in turn, in
+ * order, so the time printed is the mean over the sets.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -34,55 +36,73 @@ static casadi_real *filled(casadi_int nnz, casadi_real value) {
   return p;
 }
 
-/* Fill the inputs from <folder>/<name>.bin when there is one: 0 if read whole (or no file), 1 if malformed
-   or if the path does not fit. */
-static int read_inputs(const char *folder, const char *name, const casadi_real **arg, sparsity_fn sp_in,
-                       count_fn n_in) {
+/* The input sets from <folder>/<name>.bin, *sets of them, each set's inputs contiguous in port order; NULL with
+   *sets = 1 when there is no such file (the caller fills 0.1), NULL with *sets = 0 when the file is not a whole
+   number of sets (or is empty, or the path does not fit). */
+static casadi_real *read_inputs(const char *folder, const char *name, size_t per_set, size_t *sets) {
   char path[4096];
-  if (!folder) return 0;
-  if (snprintf(path, sizeof path, "%s/%s.bin", folder, name) >= (int)sizeof path) return 1;
-  FILE *file = fopen(path, "rb");
-  if (!file) return 0;
-  int bad = 0;
-  for (casadi_int i = 0; i < n_in() && !bad; ++i) {
-    const casadi_int *s = sp_in(i);
-    size_t count = (size_t)(s[0] * s[1]);
-    bad = fread((casadi_real *)arg[i], sizeof(casadi_real), count, file) != count;
+  *sets = 1;
+  if (!folder) return NULL;
+  if (snprintf(path, sizeof path, "%s/%s.bin", folder, name) >= (int)sizeof path) {
+    *sets = 0;
+    return NULL;
   }
-  bad = bad || fgetc(file) != EOF;
+  FILE *file = fopen(path, "rb");
+  if (!file) return NULL;
+  size_t cap = per_set, count = 0;
+  casadi_real *data = malloc(sizeof(casadi_real) * cap);
+  for (size_t got; (got = fread(data + count, sizeof(casadi_real), cap - count, file)) > 0;) {
+    count += got;
+    if (count == cap) data = realloc(data, sizeof(casadi_real) * (cap *= 2));
+  }
   fclose(file);
-  return bad;
+  *sets = count > 0 && count % per_set == 0 ? count / per_set : 0;
+  return data;
 }
 
 static int bench(const char *name, kernel_fn f, work_fn work, sparsity_fn sp_in, sparsity_fn sp_out,
                  count_fn n_in, count_fn n_out, double min_seconds, const char *folder) {
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
   work(&sz_arg, &sz_res, &sz_iw, &sz_w);
-  const casadi_real **arg = calloc(sz_arg, sizeof(*arg));
+  size_t per_set = 0, sets;
+  for (casadi_int i = 0; i < n_in(); ++i) {
+    const casadi_int *s = sp_in(i); /* dense: s[0] rows, s[1] cols */
+    per_set += (size_t)(s[0] * s[1]);
+  }
+  casadi_real *data = read_inputs(folder, name, per_set > 0 ? per_set : 1, &sets);
+  if (sets == 0) {
+    fprintf(stderr, "%s/%s.bin: not whole sets of the kernel's inputs (or the path is too long)\n", folder, name);
+    return 1;
+  }
+  if (!data) data = filled((casadi_int)per_set, 0.1);
+  /* one argument vector per set, pointing into data */
+  const casadi_real **arg = calloc(sets * (size_t)sz_arg, sizeof(*arg));
+  for (size_t k = 0; k < sets; ++k) {
+    size_t offset = k * per_set;
+    for (casadi_int i = 0; i < n_in(); ++i) {
+      const casadi_int *s = sp_in(i);
+      arg[k * (size_t)sz_arg + (size_t)i] = data + offset;
+      offset += (size_t)(s[0] * s[1]);
+    }
+  }
   casadi_real **res = calloc(sz_res, sizeof(*res));
   casadi_int *iw = calloc(sz_iw > 0 ? sz_iw : 1, sizeof(*iw));
   casadi_real *w = calloc(sz_w > 0 ? sz_w : 1, sizeof(*w));
-  for (casadi_int i = 0; i < n_in(); ++i) {
-    const casadi_int *s = sp_in(i); /* dense: s[0] rows, s[1] cols */
-    arg[i] = filled(s[0] * s[1], 0.1);
-  }
   for (casadi_int i = 0; i < n_out(); ++i) {
     const casadi_int *s = sp_out(i);
     res[i] = filled(s[0] * s[1], 0.0);
   }
-  if (read_inputs(folder, name, arg, sp_in, n_in)) {
-    fprintf(stderr, "%s/%s.bin: not the kernel's inputs (wrong size, or the path is too long)\n", folder, name);
-    return 1;
-  }
-  /* ROUNDS rounds of at least min_seconds / ROUNDS each; the fastest round's time per call is printed: on a
-     shared machine the others are slowed by what else runs, and the least disturbed is the kernel's own cost */
+  /* ROUNDS rounds of at least min_seconds / ROUNDS each, every set called batch times in turn; the fastest
+     round's time per call is printed: on a shared machine the others are slowed by what else runs, and the
+     least disturbed is the kernel's own cost */
   double best = -1.0;
   for (int round = 0; round < ROUNDS; ++round) {
     long calls = 0, batch = 16;
     double t0 = now_s(), t;
     do {
-      for (long k = 0; k < batch; ++k) f(arg, res, iw, w, 0);
-      calls += batch;
+      for (size_t k = 0; k < sets; ++k)
+        for (long c = 0; c < batch; ++c) f(arg + k * (size_t)sz_arg, res, iw, w, 0);
+      calls += batch * (long)sets;
       if (batch < (1L << 20)) batch *= 2;
       t = now_s() - t0;
     } while (t < min_seconds / ROUNDS);

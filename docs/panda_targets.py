@@ -2,9 +2,9 @@
 
 Prints the cold compile of the arm's shipped C at the runtime's flags, in two parts at once as the loader
 compiles it (``arm_scaling.compile_seconds``) and as one whole file, back to back (wall and CPU seconds, and
-their ratio); and the fused MMBC step ``mmbc_step_k3`` from C at a replayed sample of the arm's figure-2 run
-(``bench.c_kernel_times`` with ``step_figures``' inputs), with the unchanged ``mass_matrix`` kernel beside it as
-a gauge of the shared host's speed.
+their ratio); and the fused MMBC step ``mmbc_step_k3`` from C, its mean over the samples of the arm's replayed
+figure-2 run (``bench.c_kernel_times`` with ``step_figures``' inputs), with the unchanged ``mass_matrix`` kernel
+beside it as a gauge of the shared host's speed.
 """
 
 from __future__ import annotations
@@ -51,8 +51,8 @@ def main() -> None:
     model = load_model(args.arm, backend="compiled")
     scenario = arm_scaling.ARMS[args.arm]
     ns = bench.c_kernel_times(arm=args.arm, inputs=bench.fused_inputs(bench.step_figures(model, (3,), scenario)))
-    print(f"fused MMBC step from C (mmbc_step_k3, a replayed sample of {scenario}): {ns['mmbc_step_k3'] / 1e3:.2f} us;"
-          f" mass_matrix {ns['mass_matrix']:.0f} ns")
+    print(f"fused MMBC step from C (mmbc_step_k3, mean over the samples of {scenario}): "
+          f"{ns['mmbc_step_k3'] / 1e3:.2f} us; mass_matrix {ns['mass_matrix']:.0f} ns")
 
 
 if __name__ == "__main__":

@@ -655,6 +655,13 @@ def shipped_files() -> dict[str, Path]:
     return {p.stem: p for p in sorted(folder.glob("*.toml"))}
 
 
+def scenario_file(name: str) -> Path:
+    """The path of a shipped scenario or sweep file, e.g. ``scenario_file("fig2.toml")``."""
+    from importlib import resources
+
+    return Path(str(resources.files(SHIPPED_PACKAGE).joinpath(name)))
+
+
 def resolve_source(source: str | Path) -> Path:
     """A file path as given, or a shipped file's path for a bare name such as ``"fig4"`` (or ``"fig4.toml"``).
 

@@ -46,6 +46,9 @@ NAMES: dict[str, str] = {
 TRUE_PAYLOAD_STYLE: dict[str, Any] = {"color": "0.55", "linewidth": 5.0, "alpha": 0.45, "solid_capstyle": "butt"}
 """The true payload: a wide grey band under the estimates, so an estimate on it stays visible."""
 
+DPI = 130
+"""Dots per inch of every PNG the package writes."""
+
 _OTHERS = ("tab:brown", "tab:pink", "tab:olive", "tab:gray")
 
 
@@ -84,12 +87,26 @@ def mark_events(ax: Any, scenario: Any, text: bool = False) -> None:
                         ha="left", va="top", fontsize=8, color="0.25")
 
 
-def save_figure(fig: Figure, path: Path) -> Path:
-    """Write ``fig`` to ``path`` (format from the suffix) atomically; return ``path``."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format=path.suffix.lstrip(".") or "png", dpi=130, bbox_inches="tight")
-    write_atomic(path, buf.getvalue())
-    return path
+def save_figure(fig: Figure, *paths: Path) -> list[Path]:
+    """Write ``fig`` to each of ``paths`` (format from the suffix, PNG without one) atomically, at :data:`DPI`,
+    cropped to what is drawn, as ``bbox_inches="tight"`` crops; return ``paths``.
+
+    The crop is measured once, at :data:`DPI`, for every file ("tight" would lay the figure out again for each).
+    """
+    import matplotlib
+
+    bbox: Any = "tight"
+    if hasattr(fig.canvas, "get_renderer"):  # an Agg canvas; any other is measured per file
+        dpi, fig.dpi = fig.dpi, DPI
+        try:
+            bbox = fig.get_tightbbox(fig.canvas.get_renderer()).padded(matplotlib.rcParams["savefig.pad_inches"])
+        finally:
+            fig.dpi = dpi
+    for path in paths:
+        buf = io.BytesIO()
+        fig.savefig(buf, format=path.suffix.lstrip(".") or "png", dpi=DPI, bbox_inches=bbox)
+        write_atomic(path, buf.getvalue())
+    return list(paths)
 
 
 def run_figure(result: Result) -> Figure:

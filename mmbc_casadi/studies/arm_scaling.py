@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from mmbc_casadi.arm.params import load_params
-from mmbc_casadi.config.scenario import parse_scenario
+from mmbc_casadi.config.scenario import parse_scenario, scenario_file
 from mmbc_casadi.files import shipped
 from mmbc_casadi.kernels import generate
 from mmbc_casadi.kernels.fingerprint import c_basename, manifest_name
@@ -27,7 +27,6 @@ from mmbc_casadi.loop.closed_loop import simulate
 from mmbc_casadi.model import load_model
 from mmbc_casadi.runtime import compiler
 from mmbc_casadi.studies.bench import c_kernel_times, fused_inputs, step_figures, time_call
-from mmbc_casadi.studies.reproduce import scenario_file
 
 ARMS = {"puma560": "fig2.toml", "ur5": "ur5-fig2.toml", "panda": "panda-fig2.toml"}
 """Each shipped arm and the scenario of its figure-2 run."""

@@ -25,7 +25,8 @@ import casadi as ca
 import numpy as np
 
 from mmbc_casadi.arm.params import ArmParams, load_params
-from mmbc_casadi.config.scenario import Scenario, parse_scenario
+from mmbc_casadi.config.scenario import Scenario, parse_scenario, scenario_file
+from mmbc_casadi.errors import KernelError, ValidationError
 from mmbc_casadi.estimators.base import Sample
 from mmbc_casadi.estimators.delta_mmae import (
     DeltaMMAE,
@@ -43,7 +44,6 @@ from mmbc_casadi.loop.closed_loop import simulate
 from mmbc_casadi.model import Model, load_model
 from mmbc_casadi.runtime import compiler
 from mmbc_casadi.sim.controller import ControlLaw, design_gains, desired_terms
-from mmbc_casadi.studies.reproduce import scenario_file
 
 WHAT = ("kernels", "steps", "runs", "startup", "scaling", "sweep", "estimators", "all")
 BANK_SIZES = (1, 3, 5, 9, 17)
@@ -106,27 +106,30 @@ def build_c_program(program: str, headers: dict[str, str], folder: Path, opt: st
 
 
 def c_kernel_times(min_seconds: float = 0.2, opt: str | None = None, arm: str = "puma560",
-                   inputs: dict[str, list[np.ndarray]] | None = None) -> dict[str, float]:
+                   inputs: dict[str, list[list[np.ndarray]]] | None = None) -> dict[str, float]:
     """Nanoseconds per call of every kernel of a shipped arm, timed by ``codegen/bench_kernels.c``.
 
-    Each kernel is called with 0.1 in every input, or with ``inputs[name]`` (each input port's value, in port
-    order) where given: the fused step at a real sample, say, whose branches a made-up state would not take.
+    Each kernel is called with 0.1 in every input, or where given with each of the input sets
+    ``inputs[name]`` in turn (a set: each input port's value, in port order), and its mean over them is
+    returned: the fused step over the samples of a real run, say, whose time depends on the state.
     """
     with tempfile.TemporaryDirectory() as tmp:
         prefix = generate.symbol_prefix(load_params(arm))
         exe = build_c_program("bench_kernels.c",
                               {"kernel_list.h": "".join(f"X({prefix}{k.name})\n" for k in KERNELS)}, Path(tmp), opt,
                               arm)
-        for name, values in (inputs or {}).items():
-            flat = [np.ravel(np.asarray(v, dtype=float), order="F") for v in values]
+        for name, sets in (inputs or {}).items():
+            flat = [np.ravel(np.asarray(v, dtype=float), order="F") for values in sets for v in values]
             Path(tmp, f"{prefix}{name}.bin").write_bytes(np.concatenate(flat).astype("<f8").tobytes())
-        out = subprocess.run([str(exe), str(min_seconds), tmp], check=True, capture_output=True, text=True).stdout
-    return {name.removeprefix(prefix): float(ns) for name, ns in (line.split() for line in out.splitlines())}
+        proc = subprocess.run([str(exe), str(min_seconds), tmp], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise KernelError(f"bench_kernels: {proc.stderr.strip().replace(tmp + '/', '') or f'exit {proc.returncode}'}")
+    return {name.removeprefix(prefix): float(ns) for name, ns in (line.split() for line in proc.stdout.splitlines())}
 
 
-def fused_inputs(steps: dict) -> dict[str, list[np.ndarray]]:
-    """``inputs`` for :func:`c_kernel_times` from :func:`step_figures` (none from ``{}``): each fused step at a
-    replayed sample."""
+def fused_inputs(steps: dict) -> dict[str, list[list[np.ndarray]]]:
+    """``inputs`` for :func:`c_kernel_times` from :func:`step_figures` (none from ``{}``): each fused step at
+    every sample of one replay of the run."""
     return {f"mmbc_step_k{k}": v for k, v in steps.get("fused_inputs", {}).items()}
 
 
@@ -228,7 +231,8 @@ def _replay(model: Model, scenario: str = "fig2.toml") -> dict:
 
 def step_figures(model: Model, bank_sizes: tuple[int, ...] = (3,), scenario: str = "fig2.toml") -> dict:
     """Microseconds per MMBC control step (controller + bank), per engine and bank size K, replaying ``scenario``;
-    and (``"fused_inputs"``) the fused kernel's inputs at the last sample timed, for :func:`c_kernel_times`."""
+    and (``"fused_inputs"``) the fused kernel's inputs at every sample of one replay from the bank's start, for
+    :func:`c_kernel_times`."""
     rec = _replay(model, scenario)
     sc, run = rec["scenario"], rec["run"]
     dt = 1.0 / sc.simulation.sample_rate_hz
@@ -248,13 +252,18 @@ def step_figures(model: Model, bank_sizes: tuple[int, ...] = (3,), scenario: str
                          estimate=est["estimate"], likelihood_memory_s=est["likelihood_memory_s"],
                          filter_model=sc.estimator.filter_model, start_covariance=sc.estimator.start_covariance)
         law = ControlLaw(model, gains, True)
-        fused = model.kernels.fresh(f"mmbc_step_k{k}", **bank_constants(
-            np.array(bank), est["probability_floor"], est["likelihood_memory_s"], dt, est["estimate"]),
-            **filter_constants(model, gains, est["process_noise"], dt, True, None, sc.estimator.filter_model),
-            **initial_bank_state(k),
-            forcing=np.ones(1))
-        for port, value in (("kp", gains.kp), ("kv", gains.kv)):
-            fused.inp[port][...] = value
+
+        def started(k=k, bank=bank, est=est):  # the fused kernel at the bank's start
+            fused = model.kernels.fresh(f"mmbc_step_k{k}", **bank_constants(
+                np.array(bank), est["probability_floor"], est["likelihood_memory_s"], dt, est["estimate"]),
+                **filter_constants(model, gains, est["process_noise"], dt, True, None, sc.estimator.filter_model),
+                **initial_bank_state(k),
+                forcing=np.ones(1))
+            for port, value in (("kp", gains.kp), ("kv", gains.kv)):
+                fused.inp[port][...] = value
+            return fused
+
+        fused = started()
         zero = np.zeros(model.n)
         sample = Sample(t=0.0, z=np.zeros(model.n), q=zero, qd=zero, tau=np.zeros(model.n), qdd_des=zero,
                         q_des=zero, qd_des=zero, yp_des=zero, tau_des0=zero)
@@ -269,7 +278,7 @@ def step_figures(model: Model, bank_sizes: tuple[int, ...] = (3,), scenario: str
             a = filt.update(sample)
             law(run.q[j], zero, run.q_des[j], zero, zero, a)
 
-        def fused_step(fused=fused, i=i) -> None:  # the sample's inputs copied in, one call, as a loop would
+        def next_sample(fused, i=i) -> None:  # the next sample's inputs copied in, as a loop would
             j = i[0] = i[0] % (n_samples - 1) + 1
             f = fused.inp
             f["q_meas"][:] = run.q[j]
@@ -282,11 +291,19 @@ def step_figures(model: Model, bank_sizes: tuple[int, ...] = (3,), scenario: str
             f["tau_prev"][:] = run.tau[j - 1]
             f["q_des"][:] = run.q_des[j]
             f["payload"][0] = fused.out["payload_new"][0]
+
+        def fused_step(fused=fused) -> None:
+            next_sample(fused)
             fused()
 
         out["python"][k] = time_call(python_step)[0] * 1e6
         out["fused_python"][k] = time_call(fused_step)[0] * 1e6
-        out["fused_inputs"][k] = [fused.inp[p].copy() for p in KERNELS_BY_NAME[f"mmbc_step_k{k}"].inputs]
+        replay, ports, i[0] = started(), KERNELS_BY_NAME[f"mmbc_step_k{k}"].inputs, 0  # the same pass every run
+        out["fused_inputs"][k] = []
+        for _ in range(n_samples - 1):
+            next_sample(replay)
+            out["fused_inputs"][k].append([replay.inp[p].copy() for p in ports])
+            replay()
     return out
 
 
@@ -383,7 +400,7 @@ def startup_figures() -> dict:
 
 
 def flag_figures(levels: tuple[str, ...] = ("-O1", "-O2", "-O3"),
-                 inputs: dict[str, list[np.ndarray]] | None = None) -> dict[str, dict[str, float]]:
+                 inputs: dict[str, list[list[np.ndarray]]] | None = None) -> dict[str, dict[str, float]]:
     """Per optimisation level: seconds to compile the kernel library, and three kernels' C times (ns), with
     :func:`c_kernel_times`'s ``inputs``."""
     cc = compiler.find_compiler()
@@ -511,14 +528,12 @@ def format_kernel_table(rows: list[dict]) -> str:
 
 def run(what: str, as_json: Path | None) -> int:
     if what not in WHAT:
-        from mmbc_casadi.errors import ValidationError
-
         raise ValidationError("what", f"got {what!r}; allowed: {', '.join(WHAT)}")
     model = load_model("puma560", backend="compiled")
     need_vm = what in ("kernels", "runs", "all")  # the VM needs the symbolic model: about 2 s to build
     vm_model = load_model("puma560", backend="vm") if need_vm else None
     res: dict = {"machine": machine_info()}
-    # the fused steps at a replayed sample, for every C timing of them (the kernel, step and flag tables)
+    # the fused steps over a replayed run's samples, for every C timing of them (the kernel, step and flag tables)
     steps = step_figures(model, BANK_SIZES if what in ("scaling", "all") else (3,)) if what in (
         "kernels", "steps", "startup", "scaling", "all") else {}
     inputs = fused_inputs(steps)

@@ -7,7 +7,6 @@ payload information dotted, MMBC dashed), in every figure.  Errors in degrees, t
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 from typing import Any
 
@@ -17,8 +16,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from mmbc_casadi.files import write_atomic
-from mmbc_casadi.loop.plotting import STYLE, TRUE_PAYLOAD_STYLE, hypothesis_labels, label, mark_events, style
+from mmbc_casadi.loop.plotting import (
+    STYLE,
+    TRUE_PAYLOAD_STYLE,
+    hypothesis_labels,
+    label,
+    mark_events,
+    save_figure,
+    style,
+)
 from mmbc_casadi.loop.results import Result
 
 __all__ = ["STYLE", "axis_figure", "axis_name", "bar_figure", "compare_figure", "ensemble_figure", "label",
@@ -27,13 +33,7 @@ __all__ = ["STYLE", "axis_figure", "axis_name", "bar_figure", "compare_figure", 
 
 def save(fig: plt.Figure, stem: Path) -> list[Path]:
     """Write ``stem.png`` and ``stem.svg`` atomically; close the figure."""
-    out = []
-    for ext in ("png", "svg"):
-        buf = io.BytesIO()
-        fig.savefig(buf, format=ext, dpi=130, bbox_inches="tight")
-        path = stem.with_suffix(f".{ext}")
-        write_atomic(path, buf.getvalue())
-        out.append(path)
+    out = save_figure(fig, stem.with_suffix(".png"), stem.with_suffix(".svg"))
     plt.close(fig)
     return out
 

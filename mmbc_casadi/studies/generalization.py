@@ -42,7 +42,6 @@ from mmbc_casadi.files import write_atomic
 from mmbc_casadi.loop.closed_loop import check_torque_feasible, desired_motion
 from mmbc_casadi.loop.plotting import style as style_of
 from mmbc_casadi.model import Model
-from mmbc_casadi.studies import figures
 from mmbc_casadi.studies.sweeps import load_results, run_sweep
 
 TRAIN_SEED = 1
@@ -297,6 +296,8 @@ def cdf_figure(per: dict[str, dict[str, list]], stem: Path, title: str) -> list[
     """Empirical CDFs of the four measures, one line per estimator; never-locked runs at the right edge."""
     import matplotlib.pyplot as plt
 
+    from mmbc_casadi.studies import figures
+
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.8))
     for ax, (key, label, target) in zip(axes, CDF_PANELS):
         for name, row in per.items():
@@ -389,9 +390,8 @@ RATES_HZ = (142.0, 500.0)
 def informed_table(model: Model, seeds: int) -> str:
     """When MMBC beats the informed SMBC: figure 2's case at two sample rates, the default estimator and the
     previous one; MMBC's joint-2 RMS over the informed SMBC's and the estimate's mean bias during the move."""
-    from mmbc_casadi.config.scenario import parse_scenario
+    from mmbc_casadi.config.scenario import parse_scenario, scenario_file
     from mmbc_casadi.loop.closed_loop import simulate
-    from mmbc_casadi.studies.reproduce import scenario_file
 
     lines = ["| estimator | sample rate (Hz) | MMBC / informed SMBC, joint-2 RMS, mean (worst) | mean â − a from 0.2 s "
              "to the end of the move (kg) |", "|---|---|---|---|"]

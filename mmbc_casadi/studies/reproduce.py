@@ -12,13 +12,12 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mmbc_casadi.config.scenario import load_scenario, parse_scenario, set_dotted
+from mmbc_casadi.config.scenario import load_scenario, parse_scenario, scenario_file, set_dotted
 from mmbc_casadi.config.sweep import Case, load_sweep
 from mmbc_casadi.errors import SimulationError
 from mmbc_casadi.files import write_atomic
@@ -43,11 +42,6 @@ ESTIMATOR_VARIANTS: dict[str, dict] = {
         "estimator.model_payload": "hypothesis", "estimator.estimate": "mean"},
 }
 JOINT = 1  # joint 2, the paper's figures
-
-
-def scenario_file(name: str) -> Path:
-    """The path of a shipped scenario or sweep file, e.g. ``scenario_file("fig2.toml")``."""
-    return Path(str(resources.files("mmbc_casadi.config.scenarios").joinpath(name)))
 
 
 def _write_data(out: Path, name: str, data: Any) -> Path:

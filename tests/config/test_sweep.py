@@ -17,11 +17,10 @@ import pytest
 
 from mmbc_casadi import cli
 from mmbc_casadi.config import sweep
-from mmbc_casadi.config.scenario import load_scenario
+from mmbc_casadi.config.scenario import load_scenario, scenario_file
 from mmbc_casadi.errors import ValidationError
 from mmbc_casadi.loop.closed_loop import simulate
 from mmbc_casadi.studies import sweeps
-from mmbc_casadi.studies.reproduce import scenario_file
 
 SWEEP = {
     "base": {"simulation": {"duration_s": 1.0}, "trajectory": {"duration_s": 0.9}},

@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+import json
+import os
 import pickle
+import shutil
 
 import pytest
 from helpers import shared
@@ -23,3 +28,30 @@ def small(model, run_folder):
         summary_file.write_bytes(pickle.dumps(summary))
 
     return pickle.loads(shared.build(run_folder / "generalization-small.pickle", make).read_bytes()), out
+
+
+@pytest.fixture(scope="session")
+def quick(small, run_folder, kernel_library):
+    """``mmbc reproduce --quick --out FOLDER``, run once per test run by the first worker that asks (the CLI in
+    that process, from the run folder): ``(exit code, standard output, standard error, FOLDER)``.
+
+    Its generalization study resumes the small draw's cases (``small`` runs them); the sweeps' worker processes
+    find the session's kernel build.  Standard error is not a terminal.  Read-only, as ``small``."""
+    from mmbc_casadi.cli import main
+
+    folder = run_folder / "reproduce-quick"
+
+    def make(record):
+        shutil.rmtree(folder, ignore_errors=True)  # what a failed attempt left
+        shutil.copytree(small[1] / "cases", folder / "generalization" / "cases")
+        out, err, here = io.StringIO(), io.StringIO(), os.getcwd()
+        os.chdir(run_folder)
+        try:
+            with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                code = main(["reproduce", "--quick", "--out", str(folder)])
+        finally:
+            os.chdir(here)
+        record.write_text(json.dumps({"code": code, "out": out.getvalue(), "err": err.getvalue()}))
+
+    rec = json.loads(shared.build(run_folder / "reproduce-quick.json", make).read_text())
+    return rec["code"], rec["out"], rec["err"], folder

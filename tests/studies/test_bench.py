@@ -59,3 +59,22 @@ def test_the_c_example_stops_on_a_non_finite_likelihood(model, tmp_path, kernel_
     res = subprocess.run([str(exe)], capture_output=True, text=True)
     assert res.returncode == 1 and res.stdout == ""
     assert res.stderr.startswith("error: t = 0.0070 s: a filter gave a non-finite likelihood")
+
+
+@pytest.mark.cold
+def test_the_kernel_bench_times_each_input_set_and_refuses_a_partial_one(model, tmp_path, kernel_cc, monkeypatch):
+    """``bench.c_kernel_times`` (codegen/bench_kernels.c, built at -O0 against the session's library) times a
+    kernel over several input sets, such as the samples of a run; a file that is not whole sets of the kernel's
+    inputs stops it with a message naming the file."""
+    import numpy as np
+
+    from mmbc_casadi.errors import KernelError
+    from mmbc_casadi.studies import bench
+
+    monkeypatch.setenv("MMBC_CC", kernel_cc.command(tmp_path / "builds"))
+    sets = [[np.full(model.n, v), np.array([m])] for v, m in ((0.0, 0.0), (0.5, 1.0), (1.0, 2.3))]  # q, payload
+    ns = bench.c_kernel_times(1e-4, "-O0", inputs={"mass_matrix": sets})
+    assert ns.keys() == {k.name for k in bench.KERNELS} and all(v > 0 for v in ns.values())
+    with pytest.raises(KernelError, match=r"^bench_kernels: mmbc_puma560_mass_matrix.bin: not whole sets of the "
+                       r"kernel's inputs \(or the path is too long\)$"):
+        bench.c_kernel_times(1e-4, "-O0", inputs={"mass_matrix": [*sets, [np.zeros(model.n)]]})

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
-
 import numpy as np
 import pytest
 
@@ -32,17 +30,6 @@ def test_the_default_estimator_meets_loose_targets_on_a_small_draw(small):
     # the paper-literal estimator is measured too, and does worse (the comparison can fail)
     assert summary["estimators"]["paper-literal"]["hold_abs_kg"]["median"] > e["hold_abs_kg"]["median"]
     assert (out / "generalization.png").is_file() and (out / "summary.json").is_file()
-
-
-def test_the_study_writes_claims_and_a_summary(model, small, tmp_path):
-    """The study at --quick draws the small draw: in a copy of the small run's folder
-    its cases resume (mmbc reproduce --quick runs them afresh), and it writes its claims and summary from them."""
-    out = tmp_path / "generalization"
-    shutil.copytree(small[1], out)
-    result = g.study(out, model, seeds=1, quick=True, progress=False)
-    assert [c.study for c in result.claims] == ["generalization"] * 4
-    text = (out / "summary.md").read_text()
-    assert "seed 2" in text and "| mmbc |" in text and "| paper-literal |" in text
 
 
 @pytest.mark.parametrize("index", range(3))

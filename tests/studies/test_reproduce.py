@@ -4,11 +4,8 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 
-import pytest
-
-from mmbc_casadi.studies.reproduce import STUDIES
+from mmbc_casadi.studies import STUDIES
 
 
 def _finite(obj) -> bool:
@@ -21,25 +18,16 @@ def _finite(obj) -> bool:
     return True
 
 
-@pytest.mark.usefixtures("kernel_library")  # the sweeps' worker processes find the session's build
-def test_reproduce_quick_writes_every_study(tmp_path, small, capsys, monkeypatch):
-    """Every study, the generalization one resuming the small draw's cases (the ``small`` fixture runs them).
-
-    The CLI in this process (its subprocess runs are tested in ``tests/test_cli.py``): standard error is not a
-    terminal here either."""
-    from mmbc_casadi.cli import main
-
-    out = tmp_path / "results"
-    shutil.copytree(small[1] / "cases", out / "generalization" / "cases")
-    monkeypatch.chdir(tmp_path)
-    code = main(["reproduce", "--quick", "--out", str(out)])
-    res = capsys.readouterr()
-    assert code == 0, res.err
-    assert "| study | paper's claim | measured | holds |" in res.out
+def test_reproduce_quick_writes_every_study(quick):
+    """Every study writes its summary, its figure and the data behind it, as the README says; progress comes as
+    plain lines when standard error is not a terminal."""
+    code, stdout, stderr, out = quick
+    assert code == 0, stderr
+    assert "| study | paper's claim | measured | holds |" in stdout
     # stderr is not a terminal here: progress comes as plain lines, no carriage-return redraws
-    assert "\r" not in res.err and f"studies: {len(STUDIES)}/{len(STUDIES)} (" in res.err
-    assert "cases: 2/2 (" in res.err
-    for study in STUDIES:  # every study writes its figure and the data behind it, as the README says
+    assert "\r" not in stderr and f"studies: {len(STUDIES)}/{len(STUDIES)} (" in stderr
+    assert "cases: 2/2 (" in stderr
+    for study in STUDIES:
         folder = out / study
         summary = (folder / "summary.md").read_text()
         assert "| paper's claim | measured | holds |" in summary
@@ -64,16 +52,16 @@ def test_reproduce_quick_writes_every_study(tmp_path, small, capsys, monkeypatch
                 assert {"rms_error_deg", "peak_abs_error_deg", "final_error_deg"} <= set(c["joints"][1])
 
 
-def test_fig3_tables_are_the_cases_metrics_and_its_figure_their_time_series(tmp_path):
+def test_fig3_tables_are_the_cases_metrics_and_its_figure_their_time_series(quick):
     import numpy as np
 
+    from mmbc_casadi.config.scenario import scenario_file
     from mmbc_casadi.config.sweep import load_sweep
-    from mmbc_casadi.model import load_model
-    from mmbc_casadi.studies import reproduce, sweeps
+    from mmbc_casadi.studies import sweeps
 
-    out = tmp_path / "fig3"
-    study = reproduce.fig3(out, load_model("puma560"), seeds=1, quick=True, progress=False)
-    _, cases = load_sweep(reproduce.scenario_file("fig3.toml"), seeds=1, quick=True)
+    out = quick[3] / "fig3"
+    summary = (out / "summary.md").read_text()
+    _, cases = load_sweep(scenario_file("fig3.toml"), seeds=1, quick=True)
     done = sweeps.load_results(out, cases)
     assert len(done) == len(cases) == 2
     for case, m in done:  # each row: that payload's metrics.json, as written by the sweep
@@ -81,12 +69,21 @@ def test_fig3_tables_are_the_cases_metrics_and_its_figure_their_time_series(tmp_
         row = f"| {p:g} | " + " | ".join(f"{m['controllers'][c]['joints'][1]['rms_error_deg']:.4f} / "
                                          f"{m['controllers'][c]['joints'][1]['peak_abs_error_deg']:.4f}"
                                          for c in ("mmbc", "smbc-informed", "smbc"))
-        assert row in study.table
+        assert row in summary
         ts = sweeps.read_timeseries(sweeps.case_folder(out, case) / sweeps.TIMESERIES_CSV)
         e = ts["mmbc"]["e2_deg"]
         assert abs(np.sqrt(np.mean(e**2)) - m["controllers"]["mmbc"]["joints"][1]["rms_error_deg"]) < 1e-8
     samples = len(sweeps.read_timeseries(sweeps.case_folder(out, cases[0]) / sweeps.TIMESERIES_CSV)["mmbc"]["t_s"])
-    assert f"of the {samples} samples" in study.claims[0].measured
+    assert f"of the {samples} samples" in summary.split("| paper's claim |", 1)[1].splitlines()[2]
+
+
+def test_the_generalization_study_writes_its_claims_and_a_summary(quick):
+    """At --quick the study draws the small draw (its cases resumed here) and writes its four claims and the
+    summary of every estimator from them."""
+    _, stdout, _, out = quick
+    assert sum(line.startswith("| generalization |") for line in stdout.splitlines()) == 4
+    text = (out / "generalization" / "summary.md").read_text()
+    assert "seed 2" in text and "| mmbc |" in text and "| paper-literal |" in text
 
 
 def test_sweep_axis_names_and_no_seed_plot(tmp_path):
@@ -108,6 +105,6 @@ def test_sweep_axis_names_and_no_seed_plot(tmp_path):
 
 
 def reproduce_file(name: str):
-    from mmbc_casadi.studies.reproduce import scenario_file
+    from mmbc_casadi.config.scenario import scenario_file
 
     return scenario_file(name)
