@@ -85,13 +85,13 @@ def main() -> None:
         (ROOT / "README.md").write_text(refresh_results((ROOT / "README.md").read_text(), Path(sys.argv[2]),
                                                         Path(sys.argv[3])))
         return
-    # bench.md first: `mmbc bench scaling`'s own run (bench-scaling.md) adds the arms' tables
+    # bench.md, then `mmbc bench scaling`'s own run (bench-scaling.md): a table in both (the arms') is the latter's
     bench = "\n\n".join(p.read_text() for p in (ROOT / "docs" / "bench.md", ROOT / "docs" / "bench-scaling.md")
                         if p.is_file())
     tables = [b.strip() for b in bench.split("\n\n") if b.strip().startswith("|")]
     readme = (ROOT / "README.md").read_text()
     for name, head in HEADERS.items():
-        table = next(t for t in tables if t.startswith(head))
+        table = next(t for t in reversed(tables) if t.startswith(head))
         pattern = re.compile(rf"(<!-- bench:{name} -->\n).*?(\n<!-- /bench:{name} -->)", re.S)
         readme, count = pattern.subn(lambda m, table=table: m.group(1) + table + m.group(2), readme)
         if count != 1:
