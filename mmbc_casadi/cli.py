@@ -288,7 +288,6 @@ def _sweep(args: argparse.Namespace) -> int:
 
     from mmbc_casadi.config.sweep import load_sweep
     from mmbc_casadi.files import check_output_folder
-    from mmbc_casadi.studies import figures  # before any case runs: a first import builds matplotlib's font cache
     from mmbc_casadi.studies.sweeps import ignore_interrupts, load_results, run_sweep, summary, write_summary
 
     check_output_folder(args.out, "--out")
@@ -322,6 +321,8 @@ def _sweep(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     rows = summary(load_results(args.out, cases), axes)
     write_summary(args.out, rows)
+    from mmbc_casadi.studies import figures  # matplotlib: half a second, not to be spent while the cases run
+
     for axis in axes[:-1]:  # not the seed: the figures are means over the seeds
         figures.axis_figure(rows, axis, args.out / f"rms_vs_{axis.replace('.', '_')}",
                             f"{Path(str(args.sweep)).stem}: joint-2 RMS error against the {figures.axis_name(axis)}")

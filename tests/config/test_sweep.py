@@ -374,8 +374,10 @@ def test_sigint_stops_a_sweep_at_once_without_worker_tracebacks_and_it_resumes(t
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "mmbc_casadi", "sweep", str(spec), "--out", str(out), "--workers", "2",
            "--no-progress"]
+    # SIGINT as a terminal gives it: a suite started in the background (`.ci/run &`) hands its children SIG_IGN
     proc = subprocess.Popen(cmd, cwd=tempfile.gettempdir(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
+                            text=True, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.time() + 60
         while time.time() < deadline and not list(out.glob("cases/*/metrics.json")):
