@@ -10,41 +10,17 @@ beside it as a gauge of the shared host's speed.
 from __future__ import annotations
 
 import argparse
-import resource
-import shlex
-import subprocess
-import tempfile
-import time
-from pathlib import Path
 
 from mmbc_casadi import load_model
-from mmbc_casadi.arm.params import load_params
-from mmbc_casadi.files import shipped
-from mmbc_casadi.kernels.fingerprint import c_basename
 from mmbc_casadi.runtime import compiler
 from mmbc_casadi.studies import arm_scaling, bench
-
-
-def whole_compile_seconds(arm: str) -> tuple[float, float]:
-    """(wall, CPU) seconds of one ``cc`` of the arm's whole C file at the runtime's flags."""
-    cc = compiler.find_compiler()
-    if cc is None:
-        raise compiler.CompileError("no C compiler found")
-    source = shipped("_generated", "generated") / f"{c_basename(load_params(arm))}.c"
-    use = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu0, t0 = use.ru_utime + use.ru_stime, time.perf_counter()
-    with tempfile.TemporaryDirectory() as tmp:
-        subprocess.run([*shlex.split(cc), *compiler.compiler_flags(), str(source), "-o", str(Path(tmp) / "k.so"),
-                        "-lm"], check=True, capture_output=True)
-    use = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return time.perf_counter() - t0, use.ru_utime + use.ru_stime - cpu0
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--arm", default="panda", help="a shipped arm (default panda)")
     args = parser.parse_args()
-    parts, whole = arm_scaling.compile_seconds(args.arm), whole_compile_seconds(args.arm)
+    parts, whole = arm_scaling.compile_seconds(args.arm), arm_scaling.compile_seconds(args.arm, parts=1)
     print(f"cold compile, {' '.join(compiler.compiler_flags())}: two parts at once {parts[0]:.1f} s wall "
           f"({parts[1]:.1f} s CPU), whole file {whole[0]:.1f} s wall ({whole[1]:.1f} s CPU): "
           f"{parts[0] / whole[0]:.2f}x")

@@ -119,12 +119,13 @@ def _check(cmd: list[str], proc: subprocess.Popen, out: Path) -> None:
         raise CompileError(f"{' '.join(cmd[:3])} ... failed: {' | '.join(tail)}")
 
 
-def build_library(cc: str, flags: tuple[str, ...], source: Path, out: Path) -> None:
+def build_library(cc: str, flags: tuple[str, ...], source: Path, out: Path, parts: int | None = None) -> None:
     """Compile the C file ``source`` into the shared library ``out`` with ``cc`` and ``flags``.
 
     A partitioned file (:func:`parallel_parts` > 1) is compiled as that many objects at once (``-c
     -DMMBC_PART=p``), then linked with the same flags: the first use's compile takes about half the wall time
-    on two cores.  The objects are written beside ``out`` and removed.
+    on two cores.  The objects are written beside ``out`` and removed.  ``parts=1`` compiles the file whole
+    (a comparison); the default is :func:`parallel_parts`.
 
     Raises
     ------
@@ -132,7 +133,7 @@ def build_library(cc: str, flags: tuple[str, ...], source: Path, out: Path) -> N
         The compiler could not run, or failed (the last lines of its message).
     """
     words = shlex.split(cc)
-    parts = parallel_parts(source.read_bytes())
+    parts = parallel_parts(source.read_bytes()) if parts is None else parts
     if parts == 1:
         cmd = [*words, *flags, str(source), "-o", str(out), "-lm"]
         _check(cmd, _run(cmd), out)

@@ -44,16 +44,17 @@ def _children_cpu() -> float:
     return use.ru_utime + use.ru_stime
 
 
-def compile_seconds(arm: str) -> tuple[float, float]:
+def compile_seconds(arm: str, parts: int | None = None) -> tuple[float, float]:
     """(wall, CPU) seconds to compile the arm's shipped C into a library at the runtime's flags, cold, as the
-    loader does (``compiler.build_library``: its parts at once on a machine of several cores)."""
+    loader does (``compiler.build_library``: its parts at once on a machine of several cores), or whole with
+    ``parts=1``."""
     cc = compiler.find_compiler()
     if cc is None:
         raise compiler.CompileError("no C compiler found")
     source = shipped("_generated", "generated") / f"{c_basename(load_params(arm))}.c"
     with tempfile.TemporaryDirectory() as tmp:
         cpu0, t0 = _children_cpu(), time.perf_counter()
-        compiler.build_library(cc, compiler.compiler_flags(), source, Path(tmp) / "k.so")
+        compiler.build_library(cc, compiler.compiler_flags(), source, Path(tmp) / "k.so", parts)
         return time.perf_counter() - t0, _children_cpu() - cpu0
 
 
