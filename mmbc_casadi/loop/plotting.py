@@ -91,21 +91,31 @@ def save_figure(fig: Figure, *paths: Path) -> list[Path]:
     """Write ``fig`` to each of ``paths`` (format from the suffix, PNG without one) atomically, at :data:`DPI`,
     cropped to what is drawn, as ``bbox_inches="tight"`` crops; return ``paths``.
 
-    The crop is measured once, at :data:`DPI`, for every file ("tight" would lay the figure out again for each).
+    The layout (the figure's layout engine, if any) and the crop are worked out once, at :data:`DPI`, for every
+    file: ``savefig`` would lay the figure out again for each file, and "tight" measure it again.
     """
     import matplotlib
+    from matplotlib.layout_engine import PlaceHolderLayoutEngine
 
     bbox: Any = "tight"
-    if hasattr(fig.canvas, "get_renderer"):  # an Agg canvas; any other is measured per file
+    engine = fig.get_layout_engine()  # after fig.tight_layout(), a placeholder that lays out nothing
+    if hasattr(fig.canvas, "get_renderer"):  # an Agg canvas; any other is laid out and measured per file
         dpi, fig.dpi = fig.dpi, DPI
         try:
+            if engine is not None and not isinstance(engine, PlaceHolderLayoutEngine):
+                fig.draw_without_rendering()  # runs the layout engine, as savefig's first pass does
             bbox = fig.get_tightbbox(fig.canvas.get_renderer()).padded(matplotlib.rcParams["savefig.pad_inches"])
         finally:
             fig.dpi = dpi
-    for path in paths:
-        buf = io.BytesIO()
-        fig.savefig(buf, format=path.suffix.lstrip(".") or "png", dpi=DPI, bbox_inches=bbox)
-        write_atomic(path, buf.getvalue())
+        fig.set_layout_engine(None)  # laid out: savefig then draws each file once
+    try:
+        for path in paths:
+            buf = io.BytesIO()
+            fig.savefig(buf, format=path.suffix.lstrip(".") or "png", dpi=DPI, bbox_inches=bbox)
+            write_atomic(path, buf.getvalue())
+    finally:
+        if engine is not None and fig.get_layout_engine() is None:
+            fig.set_layout_engine(engine)
     return list(paths)
 
 
