@@ -321,11 +321,13 @@ def _sweep(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     rows = summary(load_results(args.out, cases), axes)
     write_summary(args.out, rows)
-    from mmbc_casadi.studies import figures  # matplotlib: half a second, not to be spent while the cases run
+    if not args.no_plot:
+        from mmbc_casadi.studies import figures  # matplotlib: half a second, not to be spent while the cases run
 
-    for axis in axes[:-1]:  # not the seed: the figures are means over the seeds
-        figures.axis_figure(rows, axis, args.out / f"rms_vs_{axis.replace('.', '_')}",
-                            f"{Path(str(args.sweep)).stem}: joint-2 RMS error against the {figures.axis_name(axis)}")
+        for axis in axes[:-1]:  # not the seed: the figures are means over the seeds
+            figures.axis_figure(rows, axis, args.out / f"rms_vs_{axis.replace('.', '_')}",
+                                f"{Path(str(args.sweep)).stem}: joint-2 RMS error against the "
+                                f"{figures.axis_name(axis)}")
     print((args.out / "summary.md").read_text())
     ran = outcome["done"] + len(outcome["failed"])
     print(f"{len(cases)} cases: {outcome['done']} run, {outcome['skipped']} already done, "
@@ -440,6 +442,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--force", action="store_true", help="use an --out that holds another sweep's cases")
     w.add_argument("--seeds", type=_positive_int, default=None, help="override the file's seeds")
     w.add_argument("--timeseries", action="store_true", help="also write each case's timeseries.csv")
+    w.add_argument("--no-plot", action="store_true",
+                   help="write the summary tables only, no rms_vs_<axis> figures (and no matplotlib import)")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
     w.set_defaults(run=_sweep)
     b = sub.add_parser("bench", help="print kernel and loop timings")

@@ -101,7 +101,7 @@ def test_terminated_process_resumes(tmp_path):
     spec.write_text(f'base = "{scenario_file("fig2.toml")}"\nseeds = 4\n[axes]\n"payload.mass_kg" = [0.9, 2.9]\n')
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "mmbc_casadi", "sweep", str(spec), "--out", str(out), "--workers", "1",
-           "--no-progress"]
+           "--no-progress", "--no-plot"]  # the figures: test_sweep_axis_names_and_no_seed_plot
     proc = subprocess.Popen(cmd, cwd=tempfile.gettempdir(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
     while time.time() < deadline and len(list(out.glob("cases/*/metrics.json"))) < 2:
@@ -110,12 +110,17 @@ def test_terminated_process_resumes(tmp_path):
     proc.wait()
     partial = len(list(out.glob("cases/*/metrics.json")))
     assert partial >= 2
-    res = subprocess.run(cmd, cwd=tempfile.gettempdir(), capture_output=True, text=True, timeout=300)
-    assert res.returncode == 0, res.stderr
+    # the same command, in a process that then says whether matplotlib was imported
+    main = ("import sys; from mmbc_casadi.cli import main; code = main(sys.argv[1:]); "
+            "print('matplotlib' in sys.modules); sys.exit(code)")
+    res = subprocess.run([sys.executable, "-c", main, *cmd[3:]], cwd=tempfile.gettempdir(), capture_output=True,
+                         text=True, timeout=300)
+    assert res.returncode == 0 and res.stdout.endswith("False\n"), res.stderr
     _, cases = sweep.load_sweep(spec)
     assert len(sweeps.load_results(out, cases)) == len(cases) == 8
     assert not list(out.rglob("*.tmp"))
     assert f"{len(cases) - partial} run, {partial} already done" in res.stdout or partial == len(cases)
+    assert (out / "summary.md").is_file() and not list(out.glob("rms_vs_*"))  # --no-plot
 
 
 RUNAWAY = Path(__file__).resolve().parent.parent / "helpers" / "runaway.py"
@@ -133,8 +138,8 @@ def test_a_failing_case_is_recorded_and_counted(tmp_path):
     (tmp_path / "s.toml").write_text(f"[base.simulation]\nduration_s = 1.0\n[base.trajectory]\nduration_s = 0.9\n"
                                      f"[axes]\n\"controller.controllers\" = {json.dumps(failing)}\n")
     cli = subprocess.run([sys.executable, "-m", "mmbc_casadi", "sweep", str(tmp_path / "s.toml"), "--out",
-                          str(tmp_path / "o"), "--workers", "1", "--no-progress"], capture_output=True, text=True,
-                         cwd=tempfile.gettempdir(), timeout=300)
+                          str(tmp_path / "o"), "--workers", "1", "--no-progress", "--no-plot"], capture_output=True,
+                         text=True, cwd=tempfile.gettempdir(), timeout=300)
     assert cli.returncode == 11, cli.stderr  # 10 + one failed case
 
 
@@ -373,7 +378,7 @@ def test_sigint_stops_a_sweep_at_once_without_worker_tracebacks_and_it_resumes(t
     spec.write_text(f'base = "{scenario_file("fig2.toml")}"\nseeds = {cases}\n')
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "mmbc_casadi", "sweep", str(spec), "--out", str(out), "--workers", "2",
-           "--no-progress"]
+           "--no-progress", "--no-plot"]
     # SIGINT as a terminal gives it: a suite started in the background (`.ci/run &`) hands its children SIG_IGN
     proc = subprocess.Popen(cmd, cwd=tempfile.gettempdir(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True, start_new_session=True,
