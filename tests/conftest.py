@@ -11,7 +11,7 @@ that C (``kernel_cc``, ``helpers/cold.py``).
 
 Work that several tests share is done once per run, also when pytest-xdist runs the tests on
 several workers (``helpers/shared.py``: the run's folder and a file lock): the session's kernel
-library, the VM's serialized functions (``vm_functions_file``), the generalization study's small
+library, the VM's serialized functions (``vm_functions_folder``), the generalization study's small
 draw (``tests/studies/conftest.py``) and the built-in arm's rendering (``rendered``), which starts
 in a background process when the first test starts (``prefetch``), if a selected test needs it.
 """
@@ -105,29 +105,30 @@ def model(kernel_library):
 
 
 @pytest.fixture(scope="session")
-def vm_functions_file(session_cache, run_folder) -> Path:
-    """The built-in arm's kernels serialized in the session cache (``loader.vm_functions``): built once per run
-    (seconds) if not there yet, by the first worker that asks."""
+def vm_functions_folder(session_cache, run_folder) -> Path:
+    """The built-in arm's kernels serialized in the session cache (``loader.vm_functions``, every kernel): built
+    once per run (seconds) if not there yet, by the first worker that asks."""
     params = load_params("puma560")
     with shared.locked(run_folder / "vm-functions.lock"):
-        loader.vm_functions(params)
+        functions = loader.vm_functions(params)
+        for name in functions:
+            functions[name]
     return loader.vm_functions_path(params)
 
 
 @pytest.fixture(scope="session")
-def vm_model(vm_functions_file):
+def vm_model(vm_functions_folder):
     return mmbc_casadi.load_model("puma560", backend="vm")
 
 
 @pytest.fixture
-def seed_vm(vm_functions_file, session_cache):
-    """``seed(folder)``: a copy of the session's serialized kernels where the VM fallback looks in cache ``folder``."""
+def seed_vm(vm_functions_folder, session_cache):
+    """``seed(folder)``: a copy of the session's serialized kernels where the VM fallback looks in cache ``folder``
+    (returns the copy's folder)."""
 
     def seed(folder: Path) -> Path:
-        target = folder / vm_functions_file.relative_to(session_cache)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        for suffix in (".casadi", ".sha256"):
-            shutil.copy(vm_functions_file.with_suffix(suffix), target.with_suffix(suffix))
+        target = folder / vm_functions_folder.relative_to(session_cache)
+        shutil.copytree(vm_functions_folder, target)
         return target
 
     return seed

@@ -1,10 +1,14 @@
 """The mathematics of every kernel: CasADi expressions built from the symbolic model.
 
-:func:`build_expressions` returns, for each kernel declared in :mod:`.kernels`, its input
-symbols and output expressions.  Equation numbers are the paper's.
+:class:`KernelBuilder` gives each kernel declared in :mod:`.declaration` as a CasADi Function (its input
+symbols and output expressions: :meth:`KernelBuilder.expressions`), built when first asked for;
+:func:`build_functions` gives them all.  Equation numbers are the paper's.
 """
 
 from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from functools import cached_property
 
 import casadi as ca
 
@@ -20,8 +24,6 @@ from mmbc_casadi.arm.linalg import (
 )
 from mmbc_casadi.arm.symbolic import SymbolicArm
 from mmbc_casadi.kernels.declaration import (
-    BANK_SIZES,
-    FUSED_BANK_SIZES,
     INPUTS,
     KERNELS,
     KERNELS_BY_NAME,
@@ -139,101 +141,171 @@ def linearization(arm: SymbolicArm, kp: ca.SX, kv: ca.SX, qw: ca.SX, dt: ca.SX, 
     return {"G": g_noise, "Fp": f_prime, "F": f_closed, "Phi": phi, "Qd": q_d, "Gamma": gamma}
 
 
-def build_expressions(arm: SymbolicArm) -> tuple[dict[str, tuple[list, list]], dict[str, ca.Function]]:
-    """Return ``{kernel name: (input symbols, output expressions)}`` for every kernel, and the kernels
-    already made into Functions because other kernels call them (so that their C is emitted once)."""
-    n = arm.n
-    sym: dict[str, ca.SX] = {
-        "q": arm.q, "qd": arm.qd, "qdd": arm.qdd, "tau": arm.tau, "payload": arm.payload,
-        "payload_offset": arm.payload_offset, "friction_scale": arm.friction_scale,
-    }
-    for port, (rows, cols, _) in INPUTS.items():
-        if port not in sym and "K" not in (rows, cols):
-            sym[port] = ca.SX.sym(port, *input_shape(port, n))
-    kp, kv, dt = sym["kp"], sym["kv"], sym["dt"]
+class KernelBuilder:
+    """Every kernel of one arm as a CasADi Function, each built when first asked for (with what it calls).
 
-    m = arm.mass_matrix
-    fd_expr = arm.forward_dynamics()
-    fd = ca.Function("fd", [arm.q, arm.qd, arm.tau, arm.payload, arm.friction_scale],
-                     [ca.substitute(fd_expr, arm.payload_offset, ca.SX(0.0))])
-    lin = linearization(arm, kp, kv, sym["qw"], dt, sym["closed_loop"])
-    g_noise, f_prime, f_closed, phi, q_d, gamma = (lin[k] for k in ("G", "Fp", "F", "Phi", "Qd", "Gamma"))
+    A kernel another one calls (``rk4_substep`` in ``plant_step``, ``bank_update_k3`` in ``mmbc_step_k3``, ...)
+    is built once and shared, so that its C is emitted once.  :func:`build_functions` builds them all (the code
+    generator); the VM builds only those it runs (``loader.vm_functions``).
 
-    e, ed = sym["q_des"] - arm.q, sym["qd_des"] - arm.qd
-    # M qdd_des + c + g by one recursion (the inverse dynamics at qdd_des): a third of the operations of forming M
-    ff = (arm.rne(arm.qd, sym["qdd_des"], gravity=True) + arm.reflected_inertia * sym["qdd_des"]
-          + ca.substitute(arm.friction, arm.qd, sym["qd_des"]))
-    control = ff + kv * ed + kp * e
+    Parameters
+    ----------
+    arm : SymbolicArm
+        The symbolic model (:func:`mmbc_casadi.arm.symbolic.build`).
+    """
 
-    x = sym["x"]
-    fd_offset = ca.Function("fd_offset", [arm.q, arm.qd, arm.tau, arm.payload, arm.payload_offset,
-                                          arm.friction_scale], [fd_expr])
-    outputs: dict[str, list[ca.SX]] = {
-        "mass_matrix": [m],
-        "coriolis": [arm.coriolis],
-        "coriolis_matrix": [arm.coriolis_matrix()],
-        "gravity": [arm.gravity],
-        "friction": [arm.friction],
-        "payload_split": [*arm.split(m), *arm.split(arm.rne(arm.qd, ca.SX.zeros(n), gravity=True) + arm.friction)],
-        "payload_regressor": [arm.payload_regressor()],
-        "desired_terms": _desired_terms(arm, sym),
-        "inverse_dynamics": [arm.inverse_dynamics()],
-        "forward_dynamics": [fd_expr],
-        "perturbation_jacobian": [f_prime],
-        "noise_input": [g_noise],
-        "closed_loop_matrix": [ca.substitute(f_closed, sym["closed_loop"], ca.SX(1.0))],
-        "transition": [phi, q_d, gamma],
-        "control_law": [control],
-        "rk4_substep": [_rk4(arm, fd, x, arm.tau, sym["h"])],
-        "payload_position": [arm.payload_position],
-        "energy": list(arm.energy()),
-        "payload_torque": [arm.payload_torque()],
-        "control_law_offset": [control],
-        "rk4_substep_offset": [_rk4(arm, fd_offset, x, arm.tau, sym["h"], offset=True)],
-    }
-    # Kernels without a payload_offset input see the payload at the parameter file's position.
-    for k in KERNELS:
-        if k.name in outputs and "payload_offset" not in k.inputs:
-            outputs[k.name] = [ca.substitute(o, arm.payload_offset, ca.SX(0.0)) for o in outputs[k.name]]
-    result = {k.name: ([sym[p] for p in k.inputs], outputs[k.name]) for k in KERNELS if k.name in outputs}
+    def __init__(self, arm: SymbolicArm) -> None:
+        self.arm = arm
+        sym: dict[str, ca.SX] = {
+            "q": arm.q, "qd": arm.qd, "qdd": arm.qdd, "tau": arm.tau, "payload": arm.payload,
+            "payload_offset": arm.payload_offset, "friction_scale": arm.friction_scale,
+        }
+        for port, (rows, cols, _) in INPUTS.items():
+            if port not in sym and "K" not in (rows, cols):
+                sym[port] = ca.SX.sym(port, *input_shape(port, arm.n))
+        self.sym = sym
+        self._functions: dict[str, ca.Function] = {}
+        self._pieces: dict[str, ca.Function] = {}
+        self.pieces = _Pieces(self)
 
-    made: dict[str, ca.Function] = {}
+    def function(self, name: str) -> ca.Function:
+        """Kernel ``name`` (one of :data:`KERNELS`) as a CasADi Function, built on the first call."""
+        if name not in self._functions:
+            self._functions[name] = _function(name, *self.expressions(name), self.arm.n)
+        return self._functions[name]
 
-    def function(name: str) -> ca.Function:
-        if name not in made:
-            made[name] = _function(name, *result[name], n)
-        return made[name]
+    # --- the pieces several kernels share ---------------------------------------------------------------------
 
-    result["plant_step"] = _plant_step(function("rk4_substep"), n)
-    result["plant_step_offset"] = _plant_step(function("rk4_substep_offset"), n, offset=True)
-    for name, build_piece in (("measure", _measure), ("velocity_estimate", _velocity_estimate), ("actuate", _actuate)):
-        result[name] = _ports(name, n, None, build_piece)
-    for k in BANK_SIZES:
-        result[f"bank_update_k{k}"] = _ports(f"bank_update_k{k}", n, k, lambda s, k=k: _bank_update(s, k))
-    pieces = {name: function(name) for name in ("measure", "velocity_estimate", "actuate", "plant_step",
-                                                  "transition", "payload_regressor", "control_law")}
-    pieces["linearised_regressor"] = _linearised_regressor(n, pieces["payload_regressor"])
-    pieces["kalman_covariance"] = _covariance_function(n)
-    pieces["kalman_mean"] = _mean_function(n)
-    pieces["augmented_update"] = _augmented_update(n)
-    result["filter_step"] = _ports("filter_step", n, None, lambda s: _filter_step(s, n, pieces), ca.MX)
-    result["augmented_filter_step"] = _ports("augmented_filter_step", n, None,
-                                             lambda s: _augmented_filter_step(s, pieces), ca.MX)
-    for k in FUSED_BANK_SIZES:
-        name = f"mmbc_step_k{k}"
-        pieces[f"bank_update_k{k}"] = function(f"bank_update_k{k}")
-        pieces[f"bank_means_k{k}"] = _bank_means(k, n)
-        result[name] = _ports(name, n, k, lambda s, k=k: _mmbc_step(s, k, pieces), ca.MX)
-        kernel = KERNELS_BY_NAME[name]
-        first = ca.Function(f"mmbc_first_k{k}", *_ports(name, n, k, lambda s: _mmbc_first(s, pieces), ca.MX),
-                            list(kernel.inputs), [o[0] for o in kernel.outputs])
-        # at sample 0 the switch calls mmbc_first_k<K>, else mmbc_step_k<K>: only one of them runs
-        pieces[name] = ca.Function.conditional(f"mmbc_step_or_first_k{k}", [function(name)], first)
-        result[f"sample_mmbc_k{k}"] = _ports(f"sample_mmbc_k{k}", n, k,
-                                             lambda s, k=k: _sample(s, pieces[f"mmbc_step_k{k}"], pieces), ca.MX)
-    result["sample_smbc"] = _ports("sample_smbc", n, None, lambda s: _sample(s, pieces["control_law"], pieces),
-                                   ca.MX)
-    return result, made
+    @cached_property
+    def _forward_dynamics(self) -> ca.SX:
+        return self.arm.forward_dynamics()
+
+    @cached_property
+    def _linearization(self) -> dict[str, ca.SX]:
+        s = self.sym
+        return linearization(self.arm, s["kp"], s["kv"], s["qw"], s["dt"], s["closed_loop"])
+
+    @cached_property
+    def _control(self) -> ca.SX:
+        """Eq. 18: M qdd_des + c + g by one recursion (the inverse dynamics at qdd_des: a third of the operations
+        of forming M), plus the feedback."""
+        arm, s = self.arm, self.sym
+        ff = (arm.rne(arm.qd, s["qdd_des"], gravity=True) + arm.reflected_inertia * s["qdd_des"]
+              + ca.substitute(arm.friction, arm.qd, s["qd_des"]))
+        return ff + s["kv"] * (s["qd_des"] - arm.qd) + s["kp"] * (s["q_des"] - arm.q)
+
+    def _rk4_substep(self, offset: bool) -> ca.SX:
+        arm = self.arm
+        if offset:
+            fd = ca.Function("fd_offset", [arm.q, arm.qd, arm.tau, arm.payload, arm.payload_offset,
+                                           arm.friction_scale], [self._forward_dynamics])
+        else:
+            fd = ca.Function("fd", [arm.q, arm.qd, arm.tau, arm.payload, arm.friction_scale],
+                             [ca.substitute(self._forward_dynamics, arm.payload_offset, ca.SX(0.0))])
+        return _rk4(arm, fd, self.sym["x"], arm.tau, self.sym["h"], offset=offset)
+
+    def _model_outputs(self, name: str) -> list[ca.SX] | None:
+        """The outputs of a kernel that is an expression of the symbolic model, or None for another kernel."""
+        arm, lin = self.arm, (lambda key: self._linearization[key])
+        n = arm.n
+        outputs = {
+            "mass_matrix": lambda: [arm.mass_matrix],
+            "coriolis": lambda: [arm.coriolis],
+            "coriolis_matrix": lambda: [arm.coriolis_matrix()],
+            "gravity": lambda: [arm.gravity],
+            "friction": lambda: [arm.friction],
+            "payload_split": lambda: [*arm.split(arm.mass_matrix),
+                                      *arm.split(arm.rne(arm.qd, ca.SX.zeros(n), gravity=True) + arm.friction)],
+            "payload_regressor": lambda: [arm.payload_regressor()],
+            "desired_terms": lambda: _desired_terms(arm, self.sym),
+            "inverse_dynamics": lambda: [arm.inverse_dynamics()],
+            "forward_dynamics": lambda: [self._forward_dynamics],
+            "perturbation_jacobian": lambda: [lin("Fp")],
+            "noise_input": lambda: [lin("G")],
+            "closed_loop_matrix": lambda: [ca.substitute(lin("F"), self.sym["closed_loop"], ca.SX(1.0))],
+            "transition": lambda: [lin("Phi"), lin("Qd"), lin("Gamma")],
+            "control_law": lambda: [self._control],
+            "rk4_substep": lambda: [self._rk4_substep(offset=False)],
+            "payload_position": lambda: [arm.payload_position],
+            "energy": lambda: list(arm.energy()),
+            "payload_torque": lambda: [arm.payload_torque()],
+            "control_law_offset": lambda: [self._control],
+            "rk4_substep_offset": lambda: [self._rk4_substep(offset=True)],
+        }
+        if name not in outputs:
+            return None
+        outs = outputs[name]()
+        if "payload_offset" not in KERNELS_BY_NAME[name].inputs:  # the payload at the parameter file's position
+            outs = [ca.substitute(o, arm.payload_offset, ca.SX(0.0)) for o in outs]
+        return outs
+
+    def expressions(self, name: str) -> tuple[list, list]:
+        """(input symbols, output expressions) of kernel ``name``, in the order :data:`KERNELS` declares."""
+        n, pieces = self.arm.n, self.pieces
+        outs = self._model_outputs(name)
+        if outs is not None:
+            return [self.sym[p] for p in KERNELS_BY_NAME[name].inputs], outs
+        if name in ("plant_step", "plant_step_offset"):
+            offset = name == "plant_step_offset"
+            return _plant_step(self.function("rk4_substep_offset" if offset else "rk4_substep"), n, offset=offset)
+        builders = {"measure": _measure, "velocity_estimate": _velocity_estimate, "actuate": _actuate}
+        if name in builders:
+            return _ports(name, n, None, builders[name])
+        if name == "filter_step":
+            return _ports(name, n, None, lambda s: _filter_step(s, n, pieces), ca.MX)
+        if name == "augmented_filter_step":
+            return _ports(name, n, None, lambda s: _augmented_filter_step(s, pieces), ca.MX)
+        if name == "sample_smbc":
+            return _ports(name, n, None, lambda s: _sample(s, pieces["control_law"], pieces), ca.MX)
+        kind, _, k = name.rpartition("_k")
+        k = int(k)
+        if kind == "bank_update":
+            return _ports(name, n, k, lambda s: _bank_update(s, k))
+        if kind == "mmbc_step":
+            return _ports(name, n, k, lambda s: _mmbc_step(s, k, pieces), ca.MX)
+        if kind == "sample_mmbc":
+            return _ports(name, n, k, lambda s: _sample(s, pieces[f"mmbc_step_k{k}"], pieces), ca.MX)
+        raise KeyError(f"no expressions for kernel {name!r}")
+
+    def piece(self, name: str) -> ca.Function:
+        """A Function the composite kernels call: a kernel, or a part of one (Kalman steps, the bank's means,
+        the switch at sample 0)."""
+        if name not in self._pieces:
+            self._pieces[name] = self._make_piece(name)
+        return self._pieces[name]
+
+    def _make_piece(self, name: str) -> ca.Function:
+        n = self.arm.n
+        made = {"linearised_regressor": lambda: _linearised_regressor(n, self.function("payload_regressor")),
+                "kalman_covariance": lambda: _covariance_function(n), "kalman_mean": lambda: _mean_function(n),
+                "augmented_update": lambda: _augmented_update(n)}
+        if name in made:
+            return made[name]()
+        if name.startswith("bank_means_k"):
+            return _bank_means(int(name.rpartition("_k")[2]), n)
+        if name.startswith("mmbc_step_k"):  # at sample 0 the switch calls mmbc_first_k<K>, else mmbc_step_k<K>
+            k = int(name.rpartition("_k")[2])
+            kernel = KERNELS_BY_NAME[name]
+            first = ca.Function(f"mmbc_first_k{k}", *_ports(name, n, k, lambda s: _mmbc_first(s, self.pieces), ca.MX),
+                                list(kernel.inputs), [o[0] for o in kernel.outputs])
+            return ca.Function.conditional(f"mmbc_step_or_first_k{k}", [self.function(name)], first)
+        return self.function(name)
+
+
+class _Pieces(Mapping):
+    """``pieces[name]``: :meth:`KernelBuilder.piece`, for the composite kernels' builders."""
+
+    def __init__(self, builder: KernelBuilder) -> None:
+        self._builder = builder
+
+    def __getitem__(self, name: str) -> ca.Function:
+        return self._builder.piece(name)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._builder._pieces)
+
+    def __len__(self) -> int:
+        return len(self._builder._pieces)
 
 
 def _linearised_regressor(n: int, regressor: ca.Function) -> ca.Function:
@@ -566,5 +638,5 @@ def _sample(s: dict, controller: ca.Function, f: dict[str, ca.Function]) -> list
 
 def build_functions(arm: SymbolicArm) -> dict[str, ca.Function]:
     """CasADi Functions of every kernel, named and ported as declared in :data:`KERNELS`."""
-    exprs, made = build_expressions(arm)
-    return {k.name: made[k.name] if k.name in made else _function(k.name, *exprs[k.name], arm.n) for k in KERNELS}
+    builder = KernelBuilder(arm)
+    return {k.name: builder.function(k.name) for k in KERNELS}

@@ -17,6 +17,7 @@ import subprocess
 import sys
 import tempfile
 import warnings
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -181,7 +182,7 @@ class KernelSet:
     backend: str  # "compiled" or "vm"
     manifest: dict
     library: Path | None = None
-    kernels: dict[str, CompiledKernel | VMKernel] = field(default_factory=dict)
+    kernels: Mapping[str, CompiledKernel | VMKernel] = field(default_factory=dict)
     _lib: ctypes.CDLL | None = None
 
     def __getitem__(self, name: str) -> CompiledKernel | VMKernel:
@@ -414,68 +415,110 @@ def _load_compiled(params: ArmParams, source: bytes, manifest: dict, cc: str) ->
 
 
 def vm_functions_path(params: ArmParams) -> Path:
-    """Where the kernel cache keeps ``params``' kernels as serialized CasADi Functions (the VM's cache).
+    """The folder where the kernel cache keeps ``params``' kernels as serialized CasADi Functions (the VM's cache),
+    one file per kernel (``<kernel>.casadi``, with its checksum).
 
     Named by :func:`inputs_hash`, which covers the CasADi version, the parameters and the model's source."""
-    return compiler.cache_dir() / "vm" / f"{c_basename(params)}-{inputs_hash(params)[:16]}.casadi"
+    return compiler.cache_dir() / "vm" / f"{c_basename(params)}-{inputs_hash(params)[:16]}"
 
 
-def vm_functions(params: ArmParams) -> dict:
-    """Every declared kernel of ``params`` as a CasADi Function, by name.
+class VMFunctions(Mapping):
+    """Every declared kernel of one arm as a CasADi Function, by name (in the order of :data:`KERNELS`), each
+    made when first asked for.
 
-    Read from the kernel cache (:func:`vm_functions_path`; tenths of a second) when an intact copy is there;
-    else built from the symbolic model (seconds) and stored there, unless the cache cannot be written.  A copy
-    that does not match its checksum, or does not hold every kernel, is built anew.
+    A kernel is read from the kernel cache (:func:`vm_functions_path`; milliseconds) when an intact copy is
+    there; else it is built from the symbolic model (with what it calls; tenths of a second to seconds) and
+    stored there, unless the cache cannot be written.  A copy that does not match its checksum, or holds
+    another Function, is built anew.
 
     Parameters
     ----------
     params : ArmParams
         The arm.
-
-    Returns
-    -------
-    dict of str to casadi.Function
-        In the order of :data:`KERNELS`.
     """
-    import casadi as ca
 
-    path = vm_functions_path(params)
-    names = [k.name for k in KERNELS]
-    if compiler.is_intact(path):
+    def __init__(self, params: ArmParams) -> None:
+        self.params = params
+        self.folder = vm_functions_path(params)
+        self._functions: dict[str, Any] = {}
+        self._builder: Any = None
+
+    def __getitem__(self, name: str) -> Any:
+        if name not in KERNELS_BY_NAME:
+            raise KeyError(name)
+        if name not in self._functions:
+            self._functions[name] = self._read(name) or self._build(name)
+        return self._functions[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return (k.name for k in KERNELS)
+
+    def __len__(self) -> int:
+        return len(KERNELS)
+
+    def _read(self, name: str) -> Any:
+        import casadi as ca
+
+        path = self.folder / f"{name}.casadi"
+        if compiler.is_intact(path):
+            try:
+                function = ca.Function.load(str(path))
+                if function.name() == name:
+                    return function
+            except RuntimeError:  # written by a CasADi that reads it differently: build anew
+                pass
+        return None
+
+    def _build(self, name: str) -> Any:
+        if self._builder is None:
+            from mmbc_casadi.arm.symbolic import build
+            from mmbc_casadi.kernels.expressions import KernelBuilder
+
+            self._builder = KernelBuilder(build(self.params))
+        function = self._builder.function(name)
+        path = self.folder / f"{name}.casadi"
         try:
-            reader = ca.FileDeserializer(str(path))
-            funcs = {f.name(): f for f in (reader.unpack() for _ in names)}
-            if list(funcs) == names:
-                return funcs
-        except RuntimeError:  # written by a CasADi that reads it differently: build anew
+            self.folder.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+            try:
+                function.save(str(tmp))
+                compiler.write_checksum(tmp, path.with_suffix(".sha256"))
+                os.replace(tmp, path)
+            finally:
+                tmp.unlink(missing_ok=True)
+        except OSError:  # a read-only cache: the next process builds it again
             pass
-    from mmbc_casadi.arm.symbolic import build
-    from mmbc_casadi.kernels.expressions import build_functions
+        return function
 
-    built = build_functions(build(params))
-    funcs = {name: built[name] for name in names}
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        try:
-            writer = ca.FileSerializer(str(tmp))
-            for f in funcs.values():
-                writer.pack(f)
-            del writer  # closes the file
-            compiler.write_checksum(tmp, path.with_suffix(".sha256"))
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
-    except OSError:  # a read-only cache: the next process builds them again
-        pass
-    return funcs
+
+def vm_functions(params: ArmParams) -> VMFunctions:
+    """``params``' kernels as CasADi Functions, each read from the kernel cache or built when first asked for
+    (:class:`VMFunctions`)."""
+    return VMFunctions(params)
+
+
+class _VMKernels(Mapping):
+    """``kernels[name]``: a :class:`VMKernel` of one arm's :class:`VMFunctions`, bound when first asked for."""
+
+    def __init__(self, functions: VMFunctions) -> None:
+        self._functions = functions
+        self._bound: dict[str, VMKernel] = {}
+
+    def __getitem__(self, name: str) -> VMKernel:
+        if name not in self._bound:
+            self._bound[name] = VMKernel(self._functions[name], KERNELS_BY_NAME[name], self._functions.params.dof)
+        return self._bound[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._functions)
+
+    def __len__(self) -> int:
+        return len(self._functions)
 
 
 def load_vm(params: ArmParams, manifest: dict | None = None) -> KernelSet:
-    """Kernels evaluated by CasADi's VM (no compiler involved), from :func:`vm_functions`."""
-    funcs = vm_functions(params)
-    kernels = {k.name: VMKernel(funcs[k.name], k, params.dof) for k in KERNELS}
-    return KernelSet(params, "vm", manifest or {}, None, kernels)
+    """Kernels evaluated by CasADi's VM (no compiler involved), each made when first used (:class:`VMFunctions`)."""
+    return KernelSet(params, "vm", manifest or {}, None, _VMKernels(vm_functions(params)))
 
 
 _CACHE: dict[tuple[str, str], KernelSet] = {}

@@ -7,6 +7,7 @@ build is the point of the test (then it builds with the cold tests' compiler, ``
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -189,6 +190,10 @@ def test_custom_parameter_file_generates_its_own_kernels(tmp_path, monkeypatch, 
     q = np.radians([0.0, -135.0, 135.0])
     assert light.params.joints[2].mass_kg == 3.0
     assert abs(light.gravity(q)[1]) < abs(model.gravity(q)[1])
+    # the VM builds the kernels a model runs, when it first runs them: here gravity alone
+    folder = runtime.vm_functions_path(light.params)
+    assert folder.is_relative_to(tmp_path / "cache")
+    assert sorted(p.name for p in folder.glob("*.casadi")) == ["gravity.casadi"]
 
 
 # --- the cache's and the generated files' guards (issue 13) --------------------------------------------
@@ -341,43 +346,43 @@ def test_a_broken_model_folder_in_the_cache_is_generated_again(tmp_path, monkeyp
 
 def test_the_vm_reads_its_functions_from_the_cache_and_builds_a_broken_copy_anew(tmp_path, monkeypatch, seed_vm,
                                                                                 vm_model):
-    """A cached copy is read without a symbolic build and gives the session's VM numbers to the last bit; a
-    truncated copy (checksum) or one without every kernel is built anew and replaced; a cache that cannot be
-    written still gives the functions."""
-    import casadi as ca
-
+    """A cached kernel is read without a symbolic build and gives the session's VM numbers to the last bit; a
+    truncated copy (checksum) or one that holds another Function is built anew, alone, and replaced; a cache that
+    cannot be written still gives the functions."""
     from mmbc_casadi.kernels import expressions
     from mmbc_casadi.kernels.declaration import KERNELS
 
     params = load_params("puma560")
     monkeypatch.setenv("MMBC_CACHE_DIR", str(tmp_path / "cache"))
-    path = seed_vm(tmp_path / "cache")
-    assert path == runtime.vm_functions_path(params)
-    session = {name: k._f for name, k in vm_model.kernels.kernels.items()}
+    folder = seed_vm(tmp_path / "cache")
+    assert folder == runtime.vm_functions_path(params)
     builds = []
 
-    def build(arm):
-        builds.append(arm)
-        return session
+    class Counting(expressions.KernelBuilder):
+        def function(self, name):
+            builds.append(name)
+            return super().function(name)
 
-    monkeypatch.setattr(expressions, "build_functions", build)
+    monkeypatch.setattr(expressions, "KernelBuilder", Counting)
     read = runtime.vm_functions(params)
-    assert builds == [] and list(read) == [k.name for k in KERNELS]
+    assert list(read) == [k.name for k in KERNELS]
     rng = np.random.default_rng(4)
     for name in ("mass_matrix", "transition", "mmbc_step_k3"):
-        f, g = read[name], session[name]
+        f, g = read[name], vm_model.kernels[name]._f
         args = [rng.uniform(0.1, 1.0, f.size_in(i)) for i in range(f.n_in())]
         for a, b in zip(f.call(args), g.call(args)):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert builds == []
 
-    path.write_bytes(path.read_bytes()[:1000])  # truncated
-    assert runtime.vm_functions(params).keys() == read.keys() and len(builds) == 1
-    assert compiler.is_intact(path)  # written anew
-    writer = ca.FileSerializer(str(path))
-    writer.pack(read["mass_matrix"])
-    del writer
-    compiler.write_checksum(path, path.with_suffix(".sha256"))  # intact, but one kernel only
-    assert runtime.vm_functions(params).keys() == read.keys() and len(builds) == 2
+    mass = folder / "mass_matrix.casadi"
+    mass.write_bytes(mass.read_bytes()[:1000])  # truncated
+    again = runtime.vm_functions(params)
+    assert again["mass_matrix"].name() == "mass_matrix" and again["gravity"].name() == "gravity"
+    assert builds == ["mass_matrix"] and compiler.is_intact(mass)  # built alone, written anew
+    shutil.copy(mass, folder / "gravity.casadi")
+    compiler.write_checksum(folder / "gravity.casadi", folder / "gravity.sha256")  # intact, another Function
+    assert runtime.vm_functions(params)["gravity"].name() == "gravity" and builds == ["mass_matrix", "gravity"]
 
     monkeypatch.setenv("MMBC_CACHE_DIR", "/dev/null/cache")  # cannot be created
-    assert runtime.vm_functions(params).keys() == read.keys() and len(builds) == 3
+    assert runtime.vm_functions(params)["gravity"].name() == "gravity"
+    assert builds == ["mass_matrix", "gravity", "gravity"]
