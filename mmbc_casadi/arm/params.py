@@ -7,6 +7,7 @@ inertias in kg m^2, angles in degrees in the files and radians everywhere in cod
 
 from __future__ import annotations
 
+import functools
 import math
 import tomllib
 from dataclasses import dataclass
@@ -175,8 +176,10 @@ def _joint(i: int, raw: object) -> Joint:
     )
 
 
+@functools.lru_cache(maxsize=64)
 def parse_params(text: str, origin: str = "<string>") -> ArmParams:
-    """Parse and check the TOML text of a parameter file."""
+    """Parse and check the TOML text of a parameter file (one parse per text and origin in a process: the
+    parameters are immutable, and a sweep loads its arm at every case)."""
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -257,6 +260,7 @@ def load_params(name_or_path: str | Path = "puma560", *, tip: str | None = None)
                         else str(path))
 
 
+@functools.lru_cache(maxsize=64)
 def _references_urdf(text: str) -> bool:
     try:
         return "urdf" in tomllib.loads(text)

@@ -8,6 +8,7 @@ of those folders is hashed, found by glob, so moving code between them keeps the
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from importlib import metadata
@@ -29,8 +30,9 @@ def model_sources() -> list[Path]:
     return [p for folder in MODEL_FOLDERS for p in sorted((_PACKAGE / folder).glob("*.py"))]
 
 
+@functools.cache
 def casadi_version() -> str:
-    """The installed CasADi's version, read from its metadata (no import of CasADi itself)."""
+    """The installed CasADi's version, read from its metadata (no import of CasADi itself), once per process."""
     return metadata.version("casadi")
 
 
@@ -45,12 +47,30 @@ def manifest_name(params: ArmParams) -> str:
 
 
 def inputs_hash(params: ArmParams) -> str:
-    """SHA-256 (hex) of everything that goes into the generated code (cheap: no symbolic build)."""
+    """SHA-256 (hex) of everything that goes into the generated code (cheap: no symbolic build; the model's source
+    is read again only when a file of it is added, removed or changed: :func:`sources_digest`)."""
     h = hashlib.sha256()
     h.update(f"casadi {casadi_version()}\n".encode())
     h.update(json.dumps(CODEGEN_OPTIONS, sort_keys=True).encode())
     h.update(params.source_text.encode())
-    for path in model_sources():
-        h.update(path.relative_to(_PACKAGE).as_posix().encode())
-        h.update(path.read_bytes())
+    h.update(sources_digest())
     return h.hexdigest()
+
+
+_DIGESTS: dict[tuple, bytes] = {}
+
+
+def sources_digest() -> bytes:
+    """SHA-256 of :func:`model_sources` (each file's path and bytes), kept per process against each file's size and
+    modification time (a stat per file where reading and hashing them all takes milliseconds: :func:`inputs_hash`
+    runs at every :func:`~mmbc_casadi.model.load_model`, once per case of a sweep)."""
+    sources = model_sources()
+    stamp = tuple((p, st.st_mtime_ns, st.st_size) for p in sources for st in (p.stat(),))
+    if stamp not in _DIGESTS:
+        h = hashlib.sha256()
+        for path in sources:
+            h.update(path.relative_to(_PACKAGE).as_posix().encode())
+            h.update(path.read_bytes())
+        _DIGESTS.clear()
+        _DIGESTS[stamp] = h.digest()
+    return _DIGESTS[stamp]

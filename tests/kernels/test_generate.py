@@ -56,6 +56,35 @@ def test_inputs_hash_changes_with_the_parameter_file():
     assert edited != codegen.inputs_hash(p)
 
 
+def test_the_model_sources_are_hashed_again_when_a_file_changes(tmp_path, monkeypatch):
+    """The digest of the model's source is kept per process against each file's size and time: it is read again
+    after an edit, an added file or a removed one, and not otherwise."""
+    import os
+
+    from mmbc_casadi.kernels import fingerprint
+
+    package = tmp_path / "mmbc_casadi"
+    for folder in fingerprint.MODEL_FOLDERS:
+        shutil.copytree(fingerprint._PACKAGE / folder, package / folder, ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setattr(fingerprint, "_PACKAGE", package)
+    reads = []
+    read_bytes = Path.read_bytes
+    monkeypatch.setattr(Path, "read_bytes", lambda self: reads.append(self) or read_bytes(self))
+    first = fingerprint.sources_digest()
+    assert len(reads) == len(fingerprint.model_sources()) > 10
+    reads.clear()
+    assert fingerprint.sources_digest() == first and reads == []
+    edited = package / "kernels" / "expressions.py"
+    stat = edited.stat()
+    edited.write_bytes(edited.read_bytes().replace(b"Equation numbers", b"Equation NUMBERS"))  # the same size
+    os.utime(edited, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1))
+    after_edit = fingerprint.sources_digest()
+    (package / "arm" / "extra.py").write_text("x = 1\n")
+    added = fingerprint.sources_digest()
+    (package / "arm" / "extra.py").unlink()
+    assert len({first, after_edit, added}) == 3 and fingerprint.sources_digest() == after_edit
+
+
 def test_every_exported_symbol_is_prefixed(rendered):
     """The C exports ``mmbc_puma560_<kernel>`` and its companions, never a bare ``mass_matrix``; the header too."""
     import re
