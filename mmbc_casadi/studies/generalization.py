@@ -227,9 +227,9 @@ def _share(values: list, limit: float) -> dict[str, float | int]:
 
 
 def run(out: Path, model: Model, seed: int = TEST_SEED, n: int = DEFAULT_CASES, workers: int | None = None,
-        progress: bool = True) -> dict[str, Any]:
-    """Draw, run and summarize; write ``out/summary.json``, the CDF figure ``out/generalization.png``, and
-    return the summary.
+        progress: bool = True, figure: bool = True) -> dict[str, Any]:
+    """Draw, run and summarize; write ``out/summary.json``, the CDF figure ``out/generalization.png`` (and
+    ``.svg``), and return the summary.
 
     Parameters
     ----------
@@ -245,6 +245,8 @@ def run(out: Path, model: Model, seed: int = TEST_SEED, n: int = DEFAULT_CASES, 
         Processes (default: the machine's cores).
     progress : bool
         Show a progress bar.
+    figure : bool
+        Draw the CDF figure (seconds); False writes the summary only.
 
     Returns
     -------
@@ -266,8 +268,9 @@ def run(out: Path, model: Model, seed: int = TEST_SEED, n: int = DEFAULT_CASES, 
     per = measures(load_results(out, cases), draws)
     summary = {"seed": seed, "cases": n, "estimators": summarize(per)}
     write_atomic(out / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
-    role = {TEST_SEED: " (the test seed)", TRAIN_SEED: " (the training seed)"}.get(seed, "")
-    cdf_figure(per, out / "generalization", f"{n} random scenarios, seed {seed}{role}")
+    if figure:
+        role = {TEST_SEED: " (the test seed)", TRAIN_SEED: " (the training seed)"}.get(seed, "")
+        cdf_figure(per, out / "generalization", f"{n} random scenarios, seed {seed}{role}")
     return summary
 
 

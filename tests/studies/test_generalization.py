@@ -29,7 +29,7 @@ def test_the_default_estimator_meets_loose_targets_on_a_small_draw(small):
     assert e["hold_abs_kg"]["median"] <= 0.3
     # the paper-literal estimator is measured too, and does worse (the comparison can fail)
     assert summary["estimators"]["paper-literal"]["hold_abs_kg"]["median"] > e["hold_abs_kg"]["median"]
-    assert (out / "generalization.png").is_file() and (out / "summary.json").is_file()
+    assert (out / "summary.json").is_file() and not (out / "generalization.png").exists()  # figure=False
 
 
 @pytest.mark.parametrize("index", range(3))
