@@ -11,13 +11,13 @@ import pytest
 def _figure(layout: str | None):
     import matplotlib.pyplot as plt
 
-    fig = plt.figure(figsize=(6, 4), layout=layout)
-    axes = fig.subplots(2, 2)
-    for i, ax in enumerate(axes.flat):
-        ax.plot(np.arange(10) * 10.0**i, label=f"line {i}")
+    fig = plt.figure(figsize=(5, 2.5), layout=layout)
+    axes = fig.subplots(1, 2)
+    for i, ax in enumerate(axes):
+        ax.plot(np.arange(10) * 10.0 ** (3 * i), label=f"line {i}")
         ax.set_title(f"panel {i}")
         ax.set_ylabel("a long label (N m)")
-    axes[0, 0].legend(loc="center left", bbox_to_anchor=(1.0, 0.5))  # outside the axes: the crop must hold it
+    axes[1].legend(loc="center left", bbox_to_anchor=(1.0, 0.5))  # outside the axes: the crop must hold it
     fig.suptitle("a title")
     if layout is None:
         fig.tight_layout()  # leaves a placeholder engine, as the studies' figures do
