@@ -66,14 +66,14 @@ def test_to_pandas(every, monkeypatch):
         every.to_pandas()
 
 
-def test_plot_has_every_controller(every, tmp_path):
+def test_plot_has_every_controller(every):
     import matplotlib.pyplot as plt
 
     from mmbc_casadi.loop.plotting import STYLE, label
 
-    fig = every.plot(tmp_path / "run.png")
+    fig = every.plot()  # writing it: test_cli's --plot, and save_figure's own test
     try:
-        assert (tmp_path / "run.png").stat().st_size > 10_000
+        fig.draw_without_rendering()  # every artist draws
         titles = [ax.get_title() for ax in fig.axes]
         assert sum("hypothesis probabilities" in t for t in titles) == 3  # mmbc, mmbc-centroid, imm
         payload = next(ax for ax in fig.axes if ax.get_title().startswith("payload"))
