@@ -105,9 +105,12 @@ def model(kernel_library):
 
 
 @pytest.fixture(scope="session")
-def vm_functions_folder(session_cache, run_folder) -> Path:
+def vm_functions_folder(session_cache, run_folder, request) -> Path:
     """The built-in arm's kernels serialized in the session cache (``loader.vm_functions``, every kernel): built
-    once per run (seconds) if not there yet, by the first worker that asks."""
+    once per run (seconds) if not there yet, by the first worker that asks.  When the run renders the arm, the
+    rendering's kernels fill that cache (``helpers/cold.py``'s ``RENDER``): it is awaited, not done twice."""
+    if _renders(request.session):
+        request.getfixturevalue("rendered_file")
     params = load_params("puma560")
     with shared.locked(run_folder / "vm-functions.lock"):
         functions = loader.vm_functions(params)
@@ -178,12 +181,18 @@ def rendered(rendered_file) -> dict[str, bytes]:
     return pickle.loads(rendered_file.read_bytes())
 
 
+def _renders(session: pytest.Session) -> bool:
+    """Whether a selected test needs the run's rendering."""
+    needed = set().union(*(item.fixturenames for item in session.items))
+    return bool(needed & {"rendered", "rendered_file", "render_once"})
+
+
 @pytest.fixture(scope="session", autouse=True)
-def prefetch(request, run_folder) -> None:
+def prefetch(request, run_folder, session_cache) -> None:
     """Start the rendering in the background if the selected tests need it (seconds of CPU): it runs beside the
-    first tests, on another core, instead of holding up the first test that needs it."""
-    needed = set().union(*(item.fixturenames for item in request.session.items))
-    if needed & {"rendered", "rendered_file", "render_once"}:
+    first tests, on another core, instead of holding up the first test that needs it (in the session's cache
+    environment: it fills the VM's cache too)."""
+    if _renders(request.session):
         shared.prefetch(rendering(run_folder / "rendered.pickle"))
 
 

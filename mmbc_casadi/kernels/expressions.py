@@ -1,8 +1,8 @@
 """The mathematics of every kernel: CasADi expressions built from the symbolic model.
 
 :class:`KernelBuilder` gives each kernel declared in :mod:`.declaration` as a CasADi Function (its input
-symbols and output expressions: :meth:`KernelBuilder.expressions`), built when first asked for;
-:func:`build_functions` gives them all.  Equation numbers are the paper's.
+symbols and output expressions: :meth:`KernelBuilder.expressions`), built when first asked for.
+Equation numbers are the paper's.
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ from mmbc_casadi.arm.linalg import (
 from mmbc_casadi.arm.symbolic import SymbolicArm
 from mmbc_casadi.kernels.declaration import (
     INPUTS,
-    KERNELS,
     KERNELS_BY_NAME,
     PLANT_SUBSTEPS,
     dim,
@@ -145,8 +144,8 @@ class KernelBuilder:
     """Every kernel of one arm as a CasADi Function, each built when first asked for (with what it calls).
 
     A kernel another one calls (``rk4_substep`` in ``plant_step``, ``bank_update_k3`` in ``mmbc_step_k3``, ...)
-    is built once and shared, so that its C is emitted once.  :func:`build_functions` builds them all (the code
-    generator); the VM builds only those it runs (``loader.vm_functions``).
+    is built once and shared, so that its C is emitted once.  The code generator builds them all
+    (``generate.render``); the VM builds only those it runs (``loader.vm_functions``).
 
     Parameters
     ----------
@@ -634,9 +633,3 @@ def _sample(s: dict, controller: ca.Function, f: dict[str, ca.Function]) -> list
     if controller.name() == "control_law":
         return [x_next, q_meas, bank_out[0], applied, saturated]
     return [*bank_out, x_next, q_meas, applied, saturated]
-
-
-def build_functions(arm: SymbolicArm) -> dict[str, ca.Function]:
-    """CasADi Functions of every kernel, named and ported as declared in :data:`KERNELS`."""
-    builder = KernelBuilder(arm)
-    return {k.name: builder.function(k.name) for k in KERNELS}

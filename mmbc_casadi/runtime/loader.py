@@ -435,13 +435,17 @@ class VMFunctions(Mapping):
     ----------
     params : ArmParams
         The arm.
+    builder : KernelBuilder, optional
+        The :class:`~mmbc_casadi.kernels.expressions.KernelBuilder` of ``params``' symbolic model to build missing
+        kernels with (one that has built some already, e.g. for ``generate.render``, shares them); default: a new
+        one, made when a kernel is first missing.
     """
 
-    def __init__(self, params: ArmParams) -> None:
+    def __init__(self, params: ArmParams, builder: Any = None) -> None:
         self.params = params
         self.folder = vm_functions_path(params)
         self._functions: dict[str, Any] = {}
-        self._builder: Any = None
+        self._builder = builder
 
     def __getitem__(self, name: str) -> Any:
         if name not in KERNELS_BY_NAME:
@@ -491,10 +495,10 @@ class VMFunctions(Mapping):
         return function
 
 
-def vm_functions(params: ArmParams) -> VMFunctions:
+def vm_functions(params: ArmParams, builder: Any = None) -> VMFunctions:
     """``params``' kernels as CasADi Functions, each read from the kernel cache or built when first asked for
-    (:class:`VMFunctions`)."""
-    return VMFunctions(params)
+    (:class:`VMFunctions`, which takes ``builder``)."""
+    return VMFunctions(params, builder)
 
 
 class _VMKernels(Mapping):

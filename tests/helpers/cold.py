@@ -78,8 +78,13 @@ def kernel_cc(library: Path) -> KernelCC:
 
 
 RENDER = ("import pickle, sys; from mmbc_casadi.arm.params import load_params; "
-          "from mmbc_casadi.kernels import generate; "
-          "open(sys.argv[1], 'wb').write(pickle.dumps(generate.render(load_params('puma560'))))")
+          "from mmbc_casadi.arm.symbolic import build; from mmbc_casadi.kernels import generate; "
+          "from mmbc_casadi.kernels.expressions import KernelBuilder; from mmbc_casadi.runtime import loader; "
+          "params = load_params('puma560'); builder = KernelBuilder(build(params)); "
+          "open(sys.argv[1], 'wb').write(pickle.dumps(generate.render(params, builder))); "
+          "vm = loader.vm_functions(params, builder); [vm[name] for name in vm]")
+"""The rendering, in a process of its own; its kernels, built for it, then fill the VM's cache of the session
+(``vm_functions_folder`` reads them there instead of building them again)."""
 
 
 def rendering(path: Path) -> Callable[[], Path]:
