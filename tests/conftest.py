@@ -215,10 +215,12 @@ def render_once(monkeypatch, rendered):
 LONGEST_FIRST = (
     "tests/studies/test_reproduce.py::test_reproduce_quick_writes_every_study",
     "tests/studies/test_linearization.py::test_without_pinocchio_the_bench_says_so",
-    "tests/runtime/test_loader.py::test_no_compiler_falls_back_to_vm_with_one_warning",
-    "tests/runtime/test_loader.py::test_failing_compiler_falls_back_to_vm",
+    "tests/config/test_sweep.py::test_sigint_stops_a_sweep_at_once_without_worker_tracebacks_and_it_resumes",
+    "tests/config/test_sweep.py::test_dask_local_cluster_equals_serial",
+    "tests/test_cli.py::test_simulate_writes_metrics_and_timeseries",
     "tests/config/test_scenario.py::test_any_mapping_loads_or_raises_the_documented_error",
-    "tests/config/test_sweep.py::test_terminated_process_resumes",
+    "tests/config/test_sweep.py::test_a_scheduler_that_is_not_dask_gives_one_line_and_exit_2",
+    "tests/test_casadi_api.py::test_the_readme_minimum_torque_example_solves",
 )
 """Tests of several seconds each (``pytest --durations``), started first: pytest-xdist's workers then share out the
 short tests at the end, rather than one worker running a long test alone while the other waits."""

@@ -256,8 +256,8 @@ class KernelBuilder:
             return _ports(name, n, None, lambda s: _augmented_filter_step(s, pieces), ca.MX)
         if name == "sample_smbc":
             return _ports(name, n, None, lambda s: _sample(s, pieces["control_law"], pieces), ca.MX)
-        kind, _, k = name.rpartition("_k")
-        k = int(k)
+        kind, _, size = name.rpartition("_k")
+        k = int(size) if size.isdigit() else 0
         if kind == "bank_update":
             return _ports(name, n, k, lambda s: _bank_update(s, k))
         if kind == "mmbc_step":
