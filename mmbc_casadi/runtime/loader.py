@@ -451,7 +451,8 @@ class VMFunctions(Mapping):
         if name not in KERNELS_BY_NAME:
             raise KeyError(name)
         if name not in self._functions:
-            self._functions[name] = self._read(name) or self._build(name)
+            function = self._read(name)
+            self._functions[name] = self._build(name) if function is None else function
         return self._functions[name]
 
     def __iter__(self) -> Iterator[str]:
