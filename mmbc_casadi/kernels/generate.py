@@ -80,7 +80,7 @@ def render(params: ArmParams, builder: KernelBuilder | None = None) -> dict[str,
     from mmbc_casadi.arm.symbolic import build
     from mmbc_casadi.kernels.expressions import KernelBuilder
 
-    builder = builder or KernelBuilder(build(params))
+    builder = KernelBuilder(build(params)) if builder is None else builder
     funcs = {k.name: builder.function(k.name) for k in kernels_mod.KERNELS}
     base = c_basename(params)
     with tempfile.TemporaryDirectory() as tmp:

@@ -20,7 +20,7 @@ import warnings
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -30,6 +30,9 @@ from mmbc_casadi.files import shipped
 from mmbc_casadi.kernels.declaration import KERNELS, KERNELS_BY_NAME, Kernel, dim, input_shape
 from mmbc_casadi.kernels.fingerprint import c_basename, inputs_hash
 from mmbc_casadi.runtime import compiler
+
+if TYPE_CHECKING:
+    from mmbc_casadi.kernels.expressions import KernelBuilder
 
 BACKENDS = ("auto", "compiled", "vm")
 
@@ -441,7 +444,7 @@ class VMFunctions(Mapping):
         one, made when a kernel is first missing.
     """
 
-    def __init__(self, params: ArmParams, builder: Any = None) -> None:
+    def __init__(self, params: ArmParams, builder: KernelBuilder | None = None) -> None:
         self.params = params
         self.folder = vm_functions_path(params)
         self._functions: dict[str, Any] = {}
@@ -496,7 +499,7 @@ class VMFunctions(Mapping):
         return function
 
 
-def vm_functions(params: ArmParams, builder: Any = None) -> VMFunctions:
+def vm_functions(params: ArmParams, builder: KernelBuilder | None = None) -> VMFunctions:
     """``params``' kernels as CasADi Functions, each read from the kernel cache or built when first asked for
     (:class:`VMFunctions`, which takes ``builder``)."""
     return VMFunctions(params, builder)
