@@ -107,8 +107,9 @@ class CompiledKernel:
     def schedule(self, logs: dict[str, np.ndarray], first: int, last: int) -> None:
         """Call the kernel for k = first..last, each port in ``logs`` aimed at row k of its log.
 
-        The pointers of every sample are computed up front; a sample then costs two
-        ``memmove`` of the pointer tables and the call.  Logs must be C-contiguous float64.
+        The pointer tables of every sample are computed up front; a sample then costs one call, handed its
+        rows of those tables (the kernel's own tables then hold the last sample's).  Logs must be C-contiguous
+        float64.
         """
         rows = last - first + 1
         tables = []
@@ -123,16 +124,14 @@ class CompiledKernel:
             arrays[port] = log
             which = 0 if table is self._arg else 1
             tables[which][:, i] = log.ctypes.data + (first + np.arange(rows, dtype=np.uint64)) * log.strides[0]
-        arg_addr, res_addr = ctypes.addressof(self._arg), ctypes.addressof(self._res)
-        arg_bytes, res_bytes = ctypes.sizeof(self._arg), ctypes.sizeof(self._res)
         a_base, r_base = tables[0].ctypes.data, tables[1].ctypes.data
         a_step, r_step = tables[0].strides[0], tables[1].strides[0]
-        move, fn, ptrs = ctypes.memmove, self._fn, self._ptrs
+        fn, iw, w = self._fn, self._ptrs[2], self._ptrs[3]
         for j in range(rows):
-            move(arg_addr, a_base + j * a_step, arg_bytes)
-            move(res_addr, r_base + j * r_step, res_bytes)
-            if fn(*ptrs, 0) != 0:
+            if fn(a_base + j * a_step, r_base + j * r_step, iw, w, 0) != 0:
                 raise KernelError(f"kernel {self.name} returned an error at sample {first + j}")
+        ctypes.memmove(self._arg, a_base + (rows - 1) * a_step, ctypes.sizeof(self._arg))
+        ctypes.memmove(self._res, r_base + (rows - 1) * r_step, ctypes.sizeof(self._res))
 
     def __call__(self) -> None:
         if self._fn(*self._ptrs, 0) != 0:
