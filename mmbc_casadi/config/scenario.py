@@ -647,19 +647,20 @@ SHIPPED_PACKAGE = "mmbc_casadi.config.scenarios"
 """Where the shipped scenario and sweep files live (installed with the package)."""
 
 
-def shipped_files() -> dict[str, Path]:
-    """The shipped scenario and sweep files by name: ``{"fig2": .../fig2.toml, ...}``, sorted by name."""
+def _shipped_folder() -> Path:
     from importlib import resources
 
-    folder = Path(str(resources.files(SHIPPED_PACKAGE)))
-    return {p.stem: p for p in sorted(folder.glob("*.toml"))}
+    return Path(str(resources.files(SHIPPED_PACKAGE)))
+
+
+def shipped_files() -> dict[str, Path]:
+    """The shipped scenario and sweep files by name: ``{"fig2": .../fig2.toml, ...}``, sorted by name."""
+    return {p.stem: p for p in sorted(_shipped_folder().glob("*.toml"))}
 
 
 def scenario_file(name: str) -> Path:
     """The path of a shipped scenario or sweep file, e.g. ``scenario_file("fig2.toml")``."""
-    from importlib import resources
-
-    return Path(str(resources.files(SHIPPED_PACKAGE).joinpath(name)))
+    return _shipped_folder() / name
 
 
 def resolve_source(source: str | Path) -> Path:

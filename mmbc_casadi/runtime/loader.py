@@ -463,10 +463,13 @@ class VMFunctions(Mapping):
     def __len__(self) -> int:
         return len(KERNELS)
 
+    def _path(self, name: str) -> Path:
+        return self.folder / f"{name}.casadi"
+
     def _read(self, name: str) -> Any:
         import casadi as ca
 
-        path = self.folder / f"{name}.casadi"
+        path = self._path(name)
         if compiler.is_intact(path):
             try:
                 function = ca.Function.load(str(path))
@@ -483,7 +486,7 @@ class VMFunctions(Mapping):
 
             self._builder = KernelBuilder(build(self.params))
         function = self._builder.function(name)
-        path = self.folder / f"{name}.casadi"
+        path = self._path(name)
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
             tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")

@@ -530,8 +530,7 @@ def run(what: str, as_json: Path | None) -> int:
     if what not in WHAT:
         raise ValidationError("what", f"got {what!r}; allowed: {', '.join(WHAT)}")
     model = load_model("puma560", backend="compiled")
-    need_vm = what in ("kernels", "runs", "all")  # the VM needs the symbolic model: about 2 s to build
-    vm_model = load_model("puma560", backend="vm") if need_vm else None
+    vm_model = load_model("puma560", backend="vm")  # builds (or reads) a kernel only when a table runs it
     res: dict = {"machine": machine_info()}
     # the fused steps over a replayed run's samples, for every C timing of them (the kernel, step and flag tables)
     steps = step_figures(model, BANK_SIZES if what in ("scaling", "all") else (3,)) if what in (
@@ -539,7 +538,7 @@ def run(what: str, as_json: Path | None) -> int:
     inputs = fused_inputs(steps)
     c_ns = c_kernel_times(inputs=inputs) if what in ("kernels", "steps", "scaling", "all") else {}
     if what in ("kernels", "all"):
-        res["kernels"] = kernel_table(model, vm_model, c_ns)  # type: ignore[arg-type]
+        res["kernels"] = kernel_table(model, vm_model, c_ns)
         print(format_kernel_table(res["kernels"]))
         q0, qd0 = np.radians([10.0, -60.0, 120.0]), np.array([0.5, -0.3, 0.8])
         drift, e0 = model.energy_drift(q0, qd0, 2.3)
