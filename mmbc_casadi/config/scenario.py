@@ -15,6 +15,7 @@ reference.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import tomllib
 from collections.abc import Mapping
@@ -518,7 +519,7 @@ class Scenario:
         """
         if not isinstance(raw, Mapping):
             raise ValidationError("scenario", f"expected a table, got {type(raw).__name__}")
-        return cls._from_resolved(merge(defaults(), _model_relative_to(raw, source) if source is not None else raw))
+        return cls._from_resolved(merge(_defaults(), _model_relative_to(raw, source) if source is not None else raw))
 
     @classmethod
     def _from_resolved(cls, s: Mapping[str, Any]) -> Scenario:
@@ -561,27 +562,33 @@ TABLES: dict[str, type] = {f.name: f.default_factory for f in fields(Scenario)  
 
 
 def defaults() -> dict[str, Any]:
-    """The default scenario as plain data, from the dataclass fields' defaults."""
+    """The default scenario as plain data, from the dataclass fields' defaults (a new copy each call)."""
+    return copy.deepcopy(_defaults())
+
+
+@functools.cache
+def _defaults() -> dict[str, Any]:
+    """:func:`defaults`, made once: the base every resolution merges over (:func:`merge` copies it)."""
     return {f.name: _plain(f.default if f.default_factory is MISSING else f.default_factory())  # type: ignore[misc]
             for f in fields(Scenario)}
 
 
 def merge(base: dict[str, Any], update: Mapping[str, Any], where: str = "") -> dict[str, Any]:
-    """Deep-merge ``update`` into a copy of ``base``; unknown tables and keys are rejected."""
-    out = copy.deepcopy(base)
-    allowed = set(base)
+    """Deep-merge ``update`` into a copy of ``base``; unknown tables and keys are rejected.
+
+    Each value of the result is copied once: ``update``'s where it gives one, else ``base``'s."""
+    given = {}
     for key, value in update.items():
         name = f"{where}{key}"
-        if key not in allowed:
-            raise ValidationError(name, f"unknown key{did_you_mean(key, allowed)}; "
-                                  f"allowed: {', '.join(sorted(allowed))}")
+        if key not in base:
+            raise ValidationError(name, f"unknown key{did_you_mean(key, base)}; allowed: {', '.join(sorted(base))}")
         if isinstance(base[key], dict):
             if not isinstance(value, Mapping):
                 raise ValidationError(name, f"expected a table, got {type(value).__name__}")
-            out[key] = merge(base[key], value, f"{name}.")
+            given[key] = merge(base[key], value, f"{name}.")
         else:
-            out[key] = copy.deepcopy(value)
-    return out
+            given[key] = copy.deepcopy(value)
+    return {key: given[key] if key in given else copy.deepcopy(value) for key, value in base.items()}
 
 
 @overload
@@ -703,7 +710,7 @@ def parse_scenario(source: ScenarioSource = None, overrides: Mapping[str, Any] |
     else:
         source = resolve_source(source)
         raw = _model_relative_to(read_toml(source), source)
-    resolved = merge(defaults(), raw)
+    resolved = merge(_defaults(), raw)
     if tables:
         resolved = merge(resolved, tables)
     if overrides:

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mmbc_casadi.config.scenario import load_scenario, read_toml, resolve_source, set_dotted
+from mmbc_casadi.config.scenario import Scenario, load_scenario, parse_scenario, read_toml, resolve_source, set_dotted
 from mmbc_casadi.errors import ValidationError, reject_unknown
 
 SWEEP_KEYS = ("base", "seeds", "axes", "description")
@@ -52,10 +52,14 @@ class Case:
     base: dict[str, Any] = field(repr=False)
     overrides: dict[str, Any] = field(repr=False)
 
+    def resolve(self) -> Scenario:
+        """The case's scenario (validated when the sweep was loaded; made again on each call)."""
+        return parse_scenario(self.base, self.overrides)
+
     @property
     def scenario(self) -> dict[str, Any]:
-        """The case's resolved scenario (validated when the sweep was loaded; made again on each access)."""
-        return load_scenario(set_dotted(self.base, self.overrides))
+        """The case's resolved scenario as plain data (:meth:`resolve`'s ``to_dict()``)."""
+        return self.resolve().to_dict()
 
 
 def case_id(scenario: Mapping[str, Any]) -> str:

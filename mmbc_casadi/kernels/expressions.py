@@ -376,10 +376,11 @@ def _first_argmax(values: list) -> tuple:
     return best, top
 
 
-def _quadratic(fit: list[list], support: list) -> tuple:
-    """(c2, c1) of the least-squares quadratic c2 a^2 + c1 a + c0 through (a_j, support_j); ``fit``: the fit
-    matrix's first two rows as lists of entries."""
-    return (sum(f * v for f, v in zip(fit[0], support)), sum(f * v for f, v in zip(fit[1], support)))
+def _quadratic(fit: ca.SX, support: ca.SX) -> tuple:
+    """(c2, c1) of the least-squares quadratic c2 a^2 + c1 a + c0 through (a_j, support_j): the first two rows
+    of ``fit`` (3, K) times the column ``support`` (K)."""
+    c2, c1 = ca.vertsplit(ca.mtimes(fit[:2, :], support))
+    return c2, c1
 
 
 def _vertex(c2: ca.SX, c1: ca.SX, lo: ca.SX, hi: ca.SX) -> ca.SX:
@@ -403,33 +404,31 @@ def _bank_update(s: dict, k: int) -> list:
       intersection of confidence intervals rule): after a payload change the long windows
       disagree with the short ones and are skipped, and restarted from the chosen window's sums.
     """
-    bank, log_p, loglik = s["bank_kg"], s["log_p"], s["loglik"]
-    maha = ca.vertsplit(s["mahalanobis"])  # scalars: indexing an SX in these loops costs more than the algebra
-    fit = [ca.horzsplit(s["fit"][r, :]) for r in range(2)]
-    lp = [log_p[j] + loglik[j] for j in range(k)]
+    # elementwise operations on whole columns (one call each), sums and scans over their entries as scalars
+    # (indexing an SX in these loops costs more than the algebra)
+    bank = ca.vertsplit(s["bank_kg"])
+    lp = s["log_p"] + s["loglik"]
     top = lp[0]
-    for v in lp[1:]:
+    for v in ca.vertsplit(lp)[1:]:
         top = ca.fmax(top, v)
-    e = [ca.exp(v - top) for v in lp]
-    total = sum(e)
-    p = [ca.fmax(v / total, s["floor"]) for v in e]
-    total = sum(p)
-    p = [v / total for v in p]
-    mean = sum(bank[j] * p[j] for j in range(k))
+    e = ca.exp(lp - top)
+    p = ca.fmax(e / ca.sum1(e), s["floor"])
+    p = p / ca.sum1(p)
+    mean = ca.dot(s["bank_kg"], p)
     if k >= 3:
-        best, _ = _first_argmax(p)
+        best, _ = _first_argmax(ca.vertsplit(p))
         lo, hi = bank[0], bank[0]
         for j in range(1, k):
             lo, hi = ca.fmin(lo, bank[j]), ca.fmax(hi, bank[j])
         changed = best != s["best"]
-        slow = [s["memory"] * ca.if_else(changed, 0, s["support"][j]) - 0.5 * maha[j] for j in range(k)]
-        c2, c1 = _quadratic(fit, slow)
+        slow = s["memory"] * ca.if_else(changed, 0, s["support"]) - 0.5 * s["mahalanobis"]
+        c2, c1 = _quadratic(s["fit"], slow)
         interpolated = ca.if_else(c2 < 0, _vertex(c2, c1, lo, hi), mean)
-        windowed, windows_new, chosen = _windowed(s, k, maha, fit, mean, lo, hi)
+        windowed, windows_new, chosen = _windowed(s, mean, lo, hi)
         mode = s["interpolate"]
         estimate = ca.if_else(mode > 1.5, windowed, ca.if_else(mode > 0.5, interpolated, mean))
         use = ca.logic_and(mode > 0.5, mode < 1.5)
-        support_new = ca.vertcat(*[ca.if_else(use, v, s["support"][j]) for j, v in enumerate(slow)])
+        support_new = ca.if_else(use, slow, s["support"])
         best_new = ca.if_else(use, best, s["best"])
         windows_new = ca.if_else(mode > 1.5, windows_new, s["windows"])
         chosen = ca.if_else(mode > 1.5, chosen, -1)
@@ -438,28 +437,27 @@ def _bank_update(s: dict, k: int) -> list:
         windows_new = ca.if_else(restarted, ca.SX.zeros(windows_new.shape), windows_new)
         xs = s["bank_xhat"]  # x_j = x_0 + (a_j - a_0) slope: the state at the new estimate is on that line
         at_estimate = xs[:, 0] + (estimate - bank[0]) / (bank[k - 1] - bank[0]) * (xs[:, k - 1] - xs[:, 0])
-        xs_new = ca.horzcat(*[ca.if_else(restarted, at_estimate, xs[:, j]) for j in range(k)])
+        xs_new = ca.if_else(restarted, ca.repmat(at_estimate, 1, k), xs)
     else:
         estimate, support_new, best_new, windows_new, chosen = mean, s["support"], s["best"], s["windows"], -1
         restarted, xs_new = ca.SX(0), s["bank_xhat"]
-    valid = _is_finite(sum(loglik[j] for j in range(k)))
-    return [ca.vertcat(*[ca.log(v) for v in p]), ca.vertcat(*p), support_new, best_new, windows_new, chosen,
+    valid = _is_finite(ca.sum1(s["loglik"]))
+    return [ca.log(p), p, support_new, best_new, windows_new, chosen,
             estimate, mean, valid, xs_new, restarted]
 
 
-def _windowed(s: dict, k: int, maha: list, fit: list[list], mean: ca.SX, lo: ca.SX, hi: ca.SX) -> tuple:
+def _windowed(s: dict, mean: ca.SX, lo: ca.SX, hi: ca.SX) -> tuple:
     """(estimate, updated window sums (K, W), the chosen window's index) of the windowed estimate."""
-    sums = [ca.vertsplit(col) for col in ca.horzsplit(s["windows"])]  # sums[w][j]
-    memories = ca.vertsplit(s["window_memories"])
-    cols = [[memory * sums_w[j] - 0.5 * maha[j] for j in range(k)] for memory, sums_w in zip(memories, sums)]
-    w_count = len(cols)
+    # each window's K sums as one column: an elementwise operation on it is one call, not K
+    windows, half_maha = s["windows"], 0.5 * s["mahalanobis"]
+    cols = [memory * windows[:, w] - half_maha for w, memory in enumerate(ca.vertsplit(s["window_memories"]))]
     gamma = s["window_gamma"]
     low, high = -_DBL_MAX, _DBL_MAX
     consistent = ca.SX(1)
     chosen = ca.SX(0)
     estimate = mean
     for w, col in enumerate(cols):
-        c2, c1 = _quadratic(fit, col)
+        c2, c1 = _quadratic(s["fit"], col)
         concave = c2 < 0
         a_w = ca.if_else(concave, _vertex(c2, c1, lo, hi), mean)
         half = gamma / ca.sqrt(ca.if_else(concave, -2 * c2, 1e-12))
@@ -471,17 +469,10 @@ def _windowed(s: dict, k: int, maha: list, fit: list[list], mean: ca.SX, lo: ca.
             estimate = ca.if_else(consistent, a_w, estimate)
             chosen = ca.if_else(consistent, w, chosen)
     # windows longer than the chosen one restart from its sums: their old evidence is of another payload
-    at_chosen = [_select(cols, chosen, j) for j in range(k)]
-    new = [[ca.if_else(w > chosen, at_chosen[j], cols[w][j]) for w in range(w_count)] for j in range(k)]
-    return estimate, ca.vertcat(*[ca.horzcat(*row) for row in new]), chosen
-
-
-def _select(cols: list, index: ca.SX, j: int) -> ca.SX:
-    """cols[index][j] for a symbolic integer index."""
-    out = cols[0][j]
+    at_chosen = cols[0]
     for w in range(1, len(cols)):
-        out = ca.if_else(index == w, cols[w][j], out)
-    return out
+        at_chosen = ca.if_else(chosen == w, cols[w], at_chosen)
+    return estimate, ca.horzcat(*[ca.if_else(w > chosen, at_chosen, col) for w, col in enumerate(cols)]), chosen
 
 
 def _covariance_function(n: int) -> ca.Function:

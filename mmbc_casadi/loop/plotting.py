@@ -92,7 +92,8 @@ def save_figure(fig: Figure, *paths: Path) -> list[Path]:
     cropped to what is drawn, as ``bbox_inches="tight"`` crops; return ``paths``.
 
     The layout (the figure's layout engine, if any) and the crop are worked out once, at :data:`DPI`, for every
-    file: ``savefig`` would lay the figure out again for each file, and "tight" measure it again.
+    file: ``savefig`` would lay the figure out again for each file, and "tight" measure it again.  The engine is
+    run by itself: savefig's first pass draws the whole figure, without output, to run it.
     """
     import matplotlib
     from matplotlib.layout_engine import PlaceHolderLayoutEngine
@@ -103,7 +104,7 @@ def save_figure(fig: Figure, *paths: Path) -> list[Path]:
         dpi, fig.dpi = fig.dpi, DPI
         try:
             if engine is not None and not isinstance(engine, PlaceHolderLayoutEngine):
-                fig.draw_without_rendering()  # runs the layout engine, as savefig's first pass does
+                engine.execute(fig)  # what savefig's first pass (a draw without output) is for
             bbox = fig.get_tightbbox(fig.canvas.get_renderer()).padded(matplotlib.rcParams["savefig.pad_inches"])
         finally:
             fig.dpi = dpi

@@ -295,12 +295,12 @@ def estimators(out: Path, model: Model, seeds: int, quick: bool, progress: bool)
     for name, ov in tqdm(ESTIMATOR_VARIANTS.items(), desc="estimators", disable=not progress, leave=False):
         ratios, a_err = [], []
         for case in ensemble:
-            m = simulate(load_scenario(set_dotted(case.scenario, ov)), model=model).metrics()
+            m = simulate(parse_scenario(case.scenario, ov), model=model).metrics()
             ratios.append(_j2(m, "mmbc", "rms_error_deg") / _j2(m, "smbc-informed", "rms_error_deg"))
             a_err.append(abs(m["controllers"]["mmbc"]["payload_estimate_kg"]["final"]
                              - case.scenario["payload"]["mass_kg"]))
-        f2 = simulate(load_scenario(set_dotted(load_scenario(scenario_file("fig2.toml")), ov)), model=model).metrics()
-        f4 = simulate(load_scenario(set_dotted(drop, ov)), model=model).metrics()
+        f2 = simulate(parse_scenario(scenario_file("fig2.toml"), ov), model=model).metrics()
+        f4 = simulate(parse_scenario(drop, ov), model=model).metrics()
         lock = f2["controllers"]["mmbc"]["payload_estimate_kg"]["lock_time_s"]
         rec = f4["controllers"]["mmbc"]["events"][0]["recovery_time_s"]
         rows[name] = (float(np.mean(ratios)), float(np.max(ratios)), lock, rec, float(np.mean(a_err)))
@@ -329,14 +329,14 @@ COMPARED = ("mmbc", "slotine-li", "akf", "imm", "smbc-informed")
 def compare(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
     """MMBC against Slotine-Li adaptive control, an augmented-state Kalman filter and IMM."""
     every = {"controller.controllers": list(COMPARED)}
-    f2 = simulate(load_scenario(load_scenario(scenario_file("fig2.toml")), overrides=every), model=model)
-    f4 = simulate(load_scenario(load_scenario(scenario_file("fig4.toml")), overrides=every), model=model)
+    f2 = simulate(parse_scenario(scenario_file("fig2.toml"), every), model=model)
+    f4 = simulate(parse_scenario(scenario_file("fig4.toml"), every), model=model)
     files = f2.write(out / "fig2", replace=True) + f4.write(out / "fig4", replace=True)
     _, ensemble = load_sweep(scenario_file("fig3.toml"), seeds=min(seeds, 2), quick=quick)
     rms: dict[str, list[float]] = {c: [] for c in COMPARED}
     locks: dict[str, list[float | None]] = {c: [] for c in COMPARED}
     for case in tqdm(ensemble, desc="compare", disable=not progress, leave=False):
-        m = simulate(load_scenario(set_dotted(case.scenario, every)), model=model).metrics()["controllers"]
+        m = simulate(parse_scenario(case.scenario, every), model=model).metrics()["controllers"]
         for c in COMPARED:
             rms[c].append(m[c]["joints"][JOINT]["rms_error_deg"])
             locks[c].append(m[c]["payload_estimate_kg"]["lock_time_s"])
@@ -377,12 +377,12 @@ def future(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> 
     def measure(over: dict) -> dict:
         ratio, err = [], []
         for case in ensemble:
-            m = simulate(load_scenario(set_dotted(case.scenario, over)), model=model).metrics()
+            m = simulate(parse_scenario(case.scenario, over), model=model).metrics()
             ratio.append(_j2(m, "mmbc", "rms_error_deg") / _j2(m, "smbc-informed", "rms_error_deg"))
             final = m["controllers"]["mmbc"]["payload_estimate_kg"]["final"]
             err.append(abs(final - case.scenario["payload"]["mass_kg"]))
-        f2 = simulate(load_scenario(set_dotted(fig2_sc, over)), model=model).metrics()["controllers"]["mmbc"]
-        f4 = simulate(load_scenario(set_dotted(drop_sc, over)), model=model).metrics()["controllers"]["mmbc"]
+        f2 = simulate(parse_scenario(fig2_sc, over), model=model).metrics()["controllers"]["mmbc"]
+        f4 = simulate(parse_scenario(drop_sc, over), model=model).metrics()["controllers"]["mmbc"]
         return {"ratio": float(np.mean(ratio)), "worst": float(np.max(ratio)), "a_err": float(np.mean(err)),
                 "lock": f2["payload_estimate_kg"]["lock_time_s"], "recovery": f4["events"][0]["recovery_time_s"]}
 

@@ -57,8 +57,8 @@ def run_case(case: Case, timeseries: bool = False) -> dict[str, Any]:
     dict
         ``{"metrics": the Result's metrics with "case": {"id", "labels"}, "timeseries": str or None}``.
     """
-    model = load_model(case.scenario["model"])
-    result = simulate(case.scenario, model=model)
+    scenario = case.resolve()
+    result = simulate(scenario, model=load_model(scenario.model))
     metrics = result.metrics()
     metrics["case"] = {"id": case.id, "labels": case.labels}
     return {"metrics": metrics, "timeseries": result.timeseries_csv() if timeseries else None}

@@ -9,7 +9,6 @@ from helpers.oracle import mass_matrix as rne_mass_matrix
 from helpers.oracle import payload_position as fk_payload_position
 from helpers.oracle import potential, rne
 from helpers.states import random_state
-from scipy.linalg import expm
 
 N_SAMPLES = 40
 
@@ -128,6 +127,8 @@ def test_closed_loop_and_noise_input(model, params, states):
 
 
 def test_phi_second_order_series_error_shrinks_as_dt_cubed(model, params, states):
+    from scipy.linalg import expm  # here: its import costs a quarter second of every worker's collection
+
     kp, kv = np.array([100.0, 200.0, 50.0]), np.array([20.0, 30.0, 10.0])
     qw = np.ones(params.dof)
     s = states[1]

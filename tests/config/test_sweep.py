@@ -65,9 +65,11 @@ def test_process_pool_equals_serial(serial, tmp_path):
 
 
 def test_dask_local_cluster_equals_serial(serial, tmp_path):
+    """The cases run by a Dask worker process, through the client's executor (one worker: several processes
+    writing one sweep folder are test_process_pool_equals_serial's)."""
     distributed = pytest.importorskip("dask.distributed")
     cases, expect = serial
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as lc, \
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as lc, \
             distributed.Client(lc) as client:
         sweeps.run_sweep(cases, tmp_path, client.get_executor(), progress=False)
     assert metrics_of(tmp_path, cases) == expect
