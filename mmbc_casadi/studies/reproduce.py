@@ -445,7 +445,7 @@ def future(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> 
     files = figures.variants_figure(shown, "Future work: MMBC joint-2 RMS error over the informed SMBC's, "
                                     f"{len(ensemble)} runs each", out / "future",
                                     "MMBC / informed SMBC joint-2 RMS error (log scale)")
-    files += offset.write(out / "centroid")
+    files += offset.write(out / "centroid", replace=True)  # a rerun into the same folder replaces it, as above
     files += figures.tracking_figure(offset, "Mass and centroid: 3.9 kg with its centre of mass 0.3 m beyond the "
                                      f"wrist centre (seed {offset.scenario.simulation.seed})", out / "centroid",
                                      probabilities=False)

@@ -31,13 +31,19 @@ def small(model, run_folder):
     return pickle.loads(shared.build(run_folder / "generalization-small.pickle", make).read_bytes()), out
 
 
+STALE = ("fig2/metrics.json", "future/centroid/metrics.json")
+"""Files of an earlier run in ``quick``'s folder before it runs: its run replaces each (a rerun of ``mmbc
+reproduce`` into the same folder)."""
+
+
 @pytest.fixture(scope="session")
 def quick(small, run_folder, kernel_library):
     """``mmbc reproduce --quick --out FOLDER``, run once per test run by the first worker that asks (the CLI in
     that process, from the run folder): ``(exit code, standard output, standard error, FOLDER)``.
 
     Its generalization study resumes the small draw's cases (``small`` runs them); the sweeps' worker processes
-    find the session's kernel build.  Standard error is not a terminal.  Read-only, as ``small``."""
+    find the session's kernel build.  Standard error is not a terminal.  FOLDER first holds what an earlier run
+    leaves and a rerun replaces (:data:`STALE`).  Read-only, as ``small``."""
     from mmbc_casadi.cli import main
 
     folder = run_folder / "reproduce-quick"
@@ -45,6 +51,9 @@ def quick(small, run_folder, kernel_library):
     def make(record):
         shutil.rmtree(folder, ignore_errors=True)  # what a failed attempt left
         shutil.copytree(small[1] / "cases", folder / "generalization" / "cases")
+        for name in STALE:  # as an earlier run into the same folder leaves them
+            (folder / name).parent.mkdir(parents=True, exist_ok=True)
+            (folder / name).write_text("{}")
         out, err, here = io.StringIO(), io.StringIO(), os.getcwd()
         os.chdir(run_folder)
         try:

@@ -38,10 +38,10 @@ def test_reproduce_quick_writes_every_study(quick):
         assert _finite(json.loads((out / study / f"{study}.json").read_text()))
     assert "cost" not in (out / "future" / "summary.md").read_text().split("|---", 1)[0].rsplit("\n", 2)[-2]
     assert "µs" not in (out / "future" / "summary.md").read_text()  # timings live in `mmbc bench estimators`
-    for study in ("fig2", "fig4"):
-        m = json.loads((out / study / "metrics.json").read_text())
-        assert set(m["controllers"]) == {"mmbc", "smbc", "smbc-informed"} and _finite(m["controllers"])
-        assert (out / study / "timeseries.csv").stat().st_size > 0
+    for study, more in (("fig2", ()), ("fig4", ()), ("future/centroid", ("mmbc-centroid",))):
+        m = json.loads((out / study / "metrics.json").read_text())  # fig2's and the centroid's replaced STALE's
+        assert set(m["controllers"]) == {"mmbc", "smbc", "smbc-informed", *more}
+        assert _finite(m["controllers"]) and (out / study / "timeseries.csv").stat().st_size > 0
     for study in ("fig3", "trajectories"):
         index = json.loads((out / study / "index.json").read_text())
         assert index
