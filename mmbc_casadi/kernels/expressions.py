@@ -404,8 +404,8 @@ def _bank_update(s: dict, k: int) -> list:
       intersection of confidence intervals rule): after a payload change the long windows
       disagree with the short ones and are skipped, and restarted from the chosen window's sums.
     """
-    # elementwise operations on whole columns (one call each), sums and scans over their entries as scalars
-    # (indexing an SX in these loops costs more than the algebra)
+    # elementwise operations, sums and products on whole columns (a call each, not one per hypothesis); the scans
+    # over hypotheses on their entries split once (indexing an SX in these loops costs more than the algebra)
     bank = ca.vertsplit(s["bank_kg"])
     lp = s["log_p"] + s["loglik"]
     top = lp[0]

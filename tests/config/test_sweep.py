@@ -408,8 +408,8 @@ def test_sigint_stops_a_sweep_at_once_without_worker_tracebacks_and_it_resumes(t
 @pytest.mark.skipif(importlib.util.find_spec("distributed") is None, reason="no Dask: pip install -e '.[distributed]'")
 @pytest.mark.parametrize("reply", [None, b"HTTP/1.1 200 OK\r\nContent-Length: 2\r\n\r\nhi"])
 def test_a_scheduler_that_is_not_dask_gives_one_line_and_exit_2(reply, tmp_path):
-    """A listener on 127.0.0.1 that never answers, or answers as an HTTP server: no hang, no traceback (the CLI
-    imports Dask, in its process: this one is not made to)."""
+    """A listener on 127.0.0.1 that never answers, or answers as an HTTP server: no hang, no traceback (Dask is
+    imported by the CLI's process only)."""
     import socket
     import threading
 
