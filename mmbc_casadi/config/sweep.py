@@ -53,7 +53,13 @@ class Case:
     overrides: dict[str, Any] = field(repr=False)
 
     def resolve(self) -> Scenario:
-        """The case's scenario (validated when the sweep was loaded; made again on each call)."""
+        """The case's scenario, made again on each call (it was validated when the sweep was loaded).
+
+        Returns
+        -------
+        Scenario
+            The sweep's base with the case's overrides.
+        """
         return parse_scenario(self.base, self.overrides)
 
     @property
