@@ -7,7 +7,6 @@ Equation numbers are the paper's.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
 from functools import cached_property
 
 import casadi as ca
@@ -291,20 +290,15 @@ class KernelBuilder:
         return self.function(name)
 
 
-class _Pieces(Mapping):
-    """``pieces[name]``: :meth:`KernelBuilder.piece`, for the composite kernels' builders."""
+class _Pieces:
+    """``pieces[name]``: :meth:`KernelBuilder.piece`, for the composite kernels' builders (indexing only: a piece
+    is built when first asked for, so there is no list of them to iterate)."""
 
     def __init__(self, builder: KernelBuilder) -> None:
         self._builder = builder
 
     def __getitem__(self, name: str) -> ca.Function:
         return self._builder.piece(name)
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._builder._pieces)
-
-    def __len__(self) -> int:
-        return len(self._builder._pieces)
 
 
 def _linearised_regressor(n: int, regressor: ca.Function) -> ca.Function:

@@ -295,10 +295,10 @@ def estimators(out: Path, model: Model, seeds: int, quick: bool, progress: bool)
     for name, ov in tqdm(ESTIMATOR_VARIANTS.items(), desc="estimators", disable=not progress, leave=False):
         ratios, a_err = [], []
         for case in ensemble:
-            m = simulate(parse_scenario(case.scenario, ov), model=model).metrics()
+            sc = case.resolve()
+            m = simulate(sc.with_overrides(ov), model=model).metrics()
             ratios.append(_j2(m, "mmbc", "rms_error_deg") / _j2(m, "smbc-informed", "rms_error_deg"))
-            a_err.append(abs(m["controllers"]["mmbc"]["payload_estimate_kg"]["final"]
-                             - case.scenario["payload"]["mass_kg"]))
+            a_err.append(abs(m["controllers"]["mmbc"]["payload_estimate_kg"]["final"] - sc.payload.mass_kg))
         f2 = simulate(parse_scenario(scenario_file("fig2.toml"), ov), model=model).metrics()
         f4 = simulate(parse_scenario(drop, ov), model=model).metrics()
         lock = f2["controllers"]["mmbc"]["payload_estimate_kg"]["lock_time_s"]
@@ -336,7 +336,7 @@ def compare(out: Path, model: Model, seeds: int, quick: bool, progress: bool) ->
     rms: dict[str, list[float]] = {c: [] for c in COMPARED}
     locks: dict[str, list[float | None]] = {c: [] for c in COMPARED}
     for case in tqdm(ensemble, desc="compare", disable=not progress, leave=False):
-        m = simulate(parse_scenario(case.scenario, every), model=model).metrics()["controllers"]
+        m = simulate(case.resolve().with_overrides(every), model=model).metrics()["controllers"]
         for c in COMPARED:
             rms[c].append(m[c]["joints"][JOINT]["rms_error_deg"])
             locks[c].append(m[c]["payload_estimate_kg"]["lock_time_s"])
@@ -377,10 +377,10 @@ def future(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> 
     def measure(over: dict) -> dict:
         ratio, err = [], []
         for case in ensemble:
-            m = simulate(parse_scenario(case.scenario, over), model=model).metrics()
+            sc = case.resolve()
+            m = simulate(sc.with_overrides(over), model=model).metrics()
             ratio.append(_j2(m, "mmbc", "rms_error_deg") / _j2(m, "smbc-informed", "rms_error_deg"))
-            final = m["controllers"]["mmbc"]["payload_estimate_kg"]["final"]
-            err.append(abs(final - case.scenario["payload"]["mass_kg"]))
+            err.append(abs(m["controllers"]["mmbc"]["payload_estimate_kg"]["final"] - sc.payload.mass_kg))
         f2 = simulate(parse_scenario(fig2_sc, over), model=model).metrics()["controllers"]["mmbc"]
         f4 = simulate(parse_scenario(drop_sc, over), model=model).metrics()["controllers"]["mmbc"]
         return {"ratio": float(np.mean(ratio)), "worst": float(np.max(ratio)), "a_err": float(np.mean(err)),
