@@ -28,6 +28,7 @@ import pytest
 from helpers import shared
 from helpers.cold import KernelCC, library_folder_name, rendering
 from helpers.cold import kernel_cc as cold_kernel_cc
+from helpers.render import fill_vm_cache
 
 import mmbc_casadi
 from mmbc_casadi.arm.params import BUILTIN_MODELS, load_params
@@ -108,14 +109,12 @@ def model(kernel_library):
 def vm_functions_folder(session_cache, run_folder, request) -> Path:
     """The built-in arm's kernels serialized in the session cache (``loader.vm_functions``, every kernel): built
     once per run (seconds) if not there yet, by the first worker that asks.  When the run renders the arm, the
-    rendering's kernels fill that cache (``helpers/cold.py``'s ``RENDER``): it is awaited, not done twice."""
+    rendering's kernels fill that cache (``helpers/render.py``): it is awaited, not done twice."""
     if _renders(request.session):
         request.getfixturevalue("rendered_file")
     params = load_params("puma560")
     with shared.locked(run_folder / "vm-functions.lock"):
-        functions = loader.vm_functions(params)
-        for name in functions:
-            functions[name]
+        fill_vm_cache(params)
     return loader.vm_functions_path(params)
 
 

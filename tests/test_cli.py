@@ -17,13 +17,17 @@ def mmbc(*args):
                           cwd=tempfile.gettempdir(), timeout=600)
 
 
-@pytest.mark.usefixtures("kernel_library")  # the subprocess finds the session's build
-def test_simulate_writes_metrics_and_timeseries(tmp_path):
-    """A shipped scenario by name, from a folder outside the checkout, with --plot."""
+@pytest.mark.usefixtures("kernel_library")
+def test_simulate_writes_metrics_and_timeseries(tmp_path, monkeypatch, capsys):
+    """A shipped scenario by name, from a folder outside the checkout, with --plot.  In this process (the
+    CLI's exit codes and messages in a process of its own: the tests below)."""
+    from mmbc_casadi.cli import main
+
     out = tmp_path / "run"
-    res = mmbc("simulate", "fig4", "--out", str(out), "--set", "simulation.duration_s=1.0",
-               "--set", "trajectory.duration_s=0.8", "--plot")
-    assert res.returncode == 0, res.stderr
+    monkeypatch.chdir(tempfile.gettempdir())
+    code = main(["simulate", "fig4", "--out", str(out), "--set", "simulation.duration_s=1.0",
+                 "--set", "trajectory.duration_s=0.8", "--plot"])
+    assert code == 0, capsys.readouterr().err
     m = json.loads((out / "metrics.json").read_text())
     assert m["scenario"]["simulation"]["duration_s"] == 1.0
     assert m["scenario"]["payload"]["events"] == [{"time_s": 0.6, "mass_kg": 0.0}]  # fig4.toml's drop

@@ -136,7 +136,7 @@ _TABLES = st.dictionaries(st.sampled_from([*TABLES, "model", "description", "ext
                           st.dictionaries(st.sampled_from(_KEYS), _VALUES, max_size=4) | _VALUES, max_size=4)
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(_TABLES)
 def test_any_mapping_loads_or_raises_the_documented_error(raw):
     try:

@@ -77,14 +77,8 @@ def kernel_cc(library: Path) -> KernelCC:
     return KernelCC(library, hashlib.sha256(source).hexdigest(), cc)
 
 
-RENDER = ("import pickle, sys; from mmbc_casadi.arm.params import load_params; "
-          "from mmbc_casadi.arm.symbolic import build; from mmbc_casadi.kernels import generate; "
-          "from mmbc_casadi.kernels.expressions import KernelBuilder; from mmbc_casadi.runtime import loader; "
-          "params = load_params('puma560'); builder = KernelBuilder(build(params)); "
-          "open(sys.argv[1], 'wb').write(pickle.dumps(generate.render(params, builder))); "
-          "vm = loader.vm_functions(params, builder); [vm[name] for name in vm]")
-"""The rendering, in a process of its own; its kernels, built for it, then fill the VM's cache of the session
-(``vm_functions_folder`` reads them there instead of building them again)."""
+RENDER_SCRIPT = Path(__file__).with_name("render.py")
+"""The rendering's script (``helpers/render.py``)."""
 
 
 def rendering(path: Path) -> Callable[[], Path]:
@@ -94,7 +88,7 @@ def rendering(path: Path) -> Callable[[], Path]:
     env, cwd = dict(os.environ), tempfile.gettempdir()  # not the checkout: the installed package
 
     def render_to(tmp: Path) -> None:
-        proc = subprocess.run([sys.executable, "-c", RENDER, str(tmp)], capture_output=True, text=True,
+        proc = subprocess.run([sys.executable, str(RENDER_SCRIPT), str(tmp)], capture_output=True, text=True,
                               cwd=cwd, env=env)
         assert proc.returncode == 0, proc.stderr[-2000:]
 
