@@ -77,8 +77,9 @@ def run_once(pytest_args: list[str]) -> dict[str, float | str | None]:
                "PYTHONPATH": os.pathsep.join([str(ROOT / "docs"), *filter(None, [os.environ.get("PYTHONPATH")])])}
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p", "suite_time",
-                               *pytest_args], cwd=ROOT, env=env, capture_output=True, text=True)
+        # -P: the checkout is not put on sys.path, as the `pytest` command does not (an installed package runs)
+        proc = subprocess.run([sys.executable, "-P", "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p",
+                               "suite_time", *pytest_args], cwd=ROOT, env=env, capture_output=True, text=True)
         wall = time.perf_counter() - t0
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         procs = {p.stem: json.loads(p.read_text()) for p in Path(records).glob("*.json")}
