@@ -11,9 +11,14 @@ from __future__ import annotations
 import pickle
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from mmbc_casadi.arm.params import ArmParams
+    from mmbc_casadi.kernels.expressions import KernelBuilder
 
 
-def fill_vm_cache(params, builder=None) -> None:
+def fill_vm_cache(params: ArmParams, builder: KernelBuilder | None = None) -> None:
     """Serialize every kernel of ``params`` into the VM's cache (``loader.vm_functions``); ``builder``: a
     ``KernelBuilder`` that has built them already."""
     from mmbc_casadi.runtime import loader
