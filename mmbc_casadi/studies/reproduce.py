@@ -288,14 +288,14 @@ def trajectories(out: Path, model: Model, seeds: int, quick: bool, progress: boo
 def estimators(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
     """The estimator's design choices, each measured on the payload ensemble and the drop."""
     _, ensemble = load_sweep(scenario_file("fig3.toml"), seeds=min(seeds, 2), quick=quick)
+    scenarios = [case.resolve() for case in ensemble]  # once: each variant overrides them
     drop = load_scenario(scenario_file("fig4.toml"))
     lines = ["| estimator variant | MMBC / informed joint-2 RMS, ensemble mean (worst) | lock time, 2.3 kg (s) "
              "| drop recovery (s) | final â error, ensemble mean abs (kg) |", "|---|---|---|---|---|"]
     rows = {}
     for name, ov in tqdm(ESTIMATOR_VARIANTS.items(), desc="estimators", disable=not progress, leave=False):
         ratios, a_err = [], []
-        for case in ensemble:
-            sc = case.resolve()
+        for sc in scenarios:
             m = simulate(sc.with_overrides(ov), model=model).metrics()
             ratios.append(_j2(m, "mmbc", "rms_error_deg") / _j2(m, "smbc-informed", "rms_error_deg"))
             a_err.append(abs(m["controllers"]["mmbc"]["payload_estimate_kg"]["final"] - sc.payload.mass_kg))
@@ -373,11 +373,11 @@ def future(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> 
     """The paper's future work (section 3.3): a single-joint bank; bank size and spacing; mass and centroid."""
     fig2_sc, drop_sc = load_scenario(scenario_file("fig2.toml")), load_scenario(scenario_file("fig4.toml"))
     _, ensemble = load_sweep(scenario_file("fig3.toml"), seeds=min(seeds, 2), quick=quick)
+    scenarios = [case.resolve() for case in ensemble]  # once: each measure overrides them
 
     def measure(over: dict) -> dict:
         ratio, err = [], []
-        for case in ensemble:
-            sc = case.resolve()
+        for sc in scenarios:
             m = simulate(sc.with_overrides(over), model=model).metrics()
             ratio.append(_j2(m, "mmbc", "rms_error_deg") / _j2(m, "smbc-informed", "rms_error_deg"))
             err.append(abs(m["controllers"]["mmbc"]["payload_estimate_kg"]["final"] - sc.payload.mass_kg))
