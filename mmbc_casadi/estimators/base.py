@@ -131,7 +131,9 @@ class Estimator(ABC):
         Class attribute: eq. (18) is evaluated with ``offset_estimate`` (``control_law_offset``).
     fused_kernel : str or None
         Class attribute: the fused engine's kernel family that runs this controller
-        (``"mmbc"``, ``"smbc"``, ``"smbc-informed"``), or None for the Python engine only.
+        (``"mmbc"``, ``"smbc"``, ``"smbc-informed"``), or None for the Python engine only.  It is
+        not inherited (:func:`fused_family`): a subclass runs fused only if it declares it again,
+        saying that its maths is still the kernel's.
     """
 
     name: ClassVar[str] = ""
@@ -194,6 +196,25 @@ class Estimator(ABC):
             The commanded torque before saturation, or None.
         """
         return None
+
+
+def fused_family(cls: type[Estimator]) -> str | None:
+    """The fused kernel family that runs ``cls``: its own ``fused_kernel``, never an inherited one.
+
+    A subclass of a built-in estimator that overrides ``update`` (or anything else) no longer does
+    the kernel's maths, so it runs in the Python engine unless it declares ``fused_kernel`` itself.
+
+    Parameters
+    ----------
+    cls : type of Estimator
+        The estimator class.
+
+    Returns
+    -------
+    str or None
+        ``"mmbc"``, ``"smbc"``, ``"smbc-informed"``, or None (the Python engine only).
+    """
+    return cls.__dict__.get("fused_kernel")
 
 
 _REGISTRY: dict[str, type[Estimator]] = {}

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from mmbc_casadi.errors import SimulationError, ValidationError
-from mmbc_casadi.estimators.base import Estimator
+from mmbc_casadi.estimators.base import Estimator, fused_family
 from mmbc_casadi.estimators.delta_mmae import (
     filter_constants,
     initial_bank_state,
@@ -51,17 +51,17 @@ def unsupported(scenario: Mapping[str, Any], estimators: Mapping[str, type[Estim
         return f"simulation.substeps must be {PLANT_SUBSTEPS}"
     if scenario.payload.offset_m:
         return "payload.offset_m must be 0"
-    others = [name for name, cls in estimators.items() if cls.fused_kernel is None]
+    others = [name for name, cls in estimators.items() if fused_family(cls) is None]
     if others:
         return f"{', '.join(others)} run in the python engine only"
-    if not any(cls.fused_kernel == "mmbc" for cls in estimators.values()):
+    if not any(fused_family(cls) == "mmbc" for cls in estimators.values()):
         return None
     if est.reading != "absolute":
         return "estimator.reading must be 'absolute'"
     if est.model_payload != "estimate":
         return "estimator.model_payload must be 'estimate'"
     if len(est.bank_kg) not in FUSED_BANK_SIZES:
-        return f"the bank must have K in {FUSED_BANK_SIZES} hypotheses, not {len(est['bank_kg'])}"
+        return f"the bank must have K in {FUSED_BANK_SIZES} hypotheses, not {len(est.bank_kg)}"
     return None
 
 
@@ -85,7 +85,7 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Mapping[str, An
     sim, ctl, est = sc.simulation, sc.controller, sc.estimator
     q_des, qd_des, qdd_des = desired
     n, steps = model.n, len(q_des) - 1
-    kind = estimator.fused_kernel
+    kind = fused_family(estimator)
 
     def padded(shape: tuple[int, ...], fill: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """(log, behind): row k of ``behind`` is row k - 1 of ``log`` (views of one array)."""

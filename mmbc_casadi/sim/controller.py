@@ -25,9 +25,27 @@ STABILITY_MARGIN = 1.0 - 1e-6
 
 @dataclass(frozen=True)
 class Gains:
-    kp: np.ndarray  # N m / rad
-    kv: np.ndarray  # N m s / rad
-    j_min: np.ndarray  # kg m^2, the inertia they were designed for
+    """The PD gains of eq. (18), per joint; read-only arrays, shared by every controller of a run.
+
+    Attributes
+    ----------
+    kp : ndarray, shape (n,)
+        Proportional gains (N m/rad).
+    kv : ndarray, shape (n,)
+        Derivative gains (N m s/rad).
+    j_min : ndarray, shape (n,)
+        The inertias they were designed for (kg m^2).
+    """
+
+    kp: np.ndarray
+    kv: np.ndarray
+    j_min: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "kv", "j_min"):  # an estimator's code cannot change another controller's gains
+            value = np.array(getattr(self, name), dtype=float)
+            value.flags.writeable = False
+            object.__setattr__(self, name, value)
 
 
 def sampled_pole_radius(natural_frequency: float, damping_ratio: float, dt: float, inertia_ratio: float = 1.0) -> float:

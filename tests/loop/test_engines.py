@@ -107,3 +107,36 @@ def test_the_readmes_estimator_example_runs():
     from mmbc_casadi.estimators import lookup as find
 
     assert find("halfway").__name__ == "Halfway"
+
+
+def test_a_subclass_of_a_builtin_estimator_runs_its_own_update(model, tmp_path):
+    """A subclass overriding ``update`` is not the fused kernel's maths: the default engine runs it in Python."""
+    (tmp_path / "clamped.py").write_text(
+        "from mmbc_casadi.estimators.delta_mmae import DeltaMMAE\n\n\n"
+        "class Clamped(DeltaMMAE):\n"
+        "    def update(self, sample):\n"
+        "        super().update(sample)\n"
+        "        self.estimate = min(self.estimate, 1.0)\n"
+        "        return self.estimate\n")
+    (tmp_path / "s.toml").write_text('[controller]\ncontrollers = ["clamped.py:Clamped"]\n')
+    name = f"{tmp_path / 'clamped.py'}:Clamped"
+    auto = mmbc_casadi.simulate(tmp_path / "s.toml", model=model).runs[name]
+    python = mmbc_casadi.simulate(tmp_path / "s.toml", model=model, engine="python").runs[name]
+    assert auto.payload_estimate.max() == 1.0
+    np.testing.assert_array_equal(auto.payload_estimate, python.payload_estimate)
+    with pytest.raises(ValidationError, match=r"engine: .*:Clamped run in the python engine only"):
+        mmbc_casadi.simulate(tmp_path / "s.toml", model=model, engine="fused")
+
+
+def test_an_estimator_cannot_change_the_gains_other_controllers_use(model, tmp_path):
+    """The gains an estimator is built from are read-only: a plugin scaling them in place fails, naming it."""
+    (tmp_path / "greedy.py").write_text(
+        "from mmbc_casadi.estimators.fixed import FixedEstimate\n\n\n"
+        "class Greedy(FixedEstimate):\n"
+        "    @classmethod\n"
+        "    def from_setup(cls, setup):\n"
+        "        setup.gains.kp[:] *= 3\n"
+        "        return super().from_setup(setup)\n")
+    (tmp_path / "s.toml").write_text('[controller]\ncontrollers = ["smbc-informed", "greedy.py:Greedy"]\n')
+    with pytest.raises(ValueError, match="read-only"):
+        mmbc_casadi.simulate(tmp_path / "s.toml", model=model)
