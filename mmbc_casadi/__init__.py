@@ -2,7 +2,9 @@
 
 ``load_model("puma560")`` gives the arm's dynamics (``"ur5"``, ``"panda"`` or a URDF: any serial arm);
 ``casadi_model(...)`` the same model as CasADi expressions and Functions; ``simulate(...)`` runs the closed
-loop and returns a :class:`Result`; ``simulate("fig4")`` runs a shipped scenario by name (:func:`shipped_files`).
+loop and returns a :class:`Result`; ``simulate("fig4")`` runs a shipped scenario by name (:func:`shipped_files`);
+``Controller(model, Trajectory.rest_to_rest(...))`` is the same controller and estimator for a loop of your own
+(a real arm, another simulator): ``tau = ctrl.step(q_measured)`` once per sample.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ _LAZY = {
     "Scenario": "config.scenario", "load_scenario": "config.scenario", "parse_scenario": "config.scenario",
     "shipped_files": "config.scenario",
     "simulate": "loop.closed_loop", "Result": "loop.results", "Run": "loop.results",
+    "Controller": "loop.controller", "Trajectory": "sim.trajectory", "ControlSettings": "config.settings",
+    "Gains": "sim.controller", "design_gains": "sim.controller",
     "Estimator": "estimators.base", "register": "estimators.base",
     "MMBCError": "errors", "ValidationError": "errors", "KernelError": "errors", "SimulationError": "errors",
     "KernelBackendWarning": "runtime.loader",

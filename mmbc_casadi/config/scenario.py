@@ -23,6 +23,8 @@ from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any, overload
 
+import numpy as np
+
 from mmbc_casadi.arm.params import BUILTIN_MODELS, ArmParams, load_params
 from mmbc_casadi.errors import ValidationError, did_you_mean, reject_unknown
 from mmbc_casadi.estimators import delta_mmae as dm
@@ -44,7 +46,7 @@ from mmbc_casadi.estimators.delta_mmae import (
 from mmbc_casadi.files import read_input
 from mmbc_casadi.kernels.declaration import WINDOWS
 from mmbc_casadi.sim.controller import check_sampled_loop
-from mmbc_casadi.sim.trajectory import PROFILES
+from mmbc_casadi.sim.trajectory import PROFILES, RestToRest, Trajectory
 from mmbc_casadi.validate import boolean, integer, items, number, numbers, one_of
 
 # The controllers the paper compares: the default of ``controller.controllers``.
@@ -198,6 +200,11 @@ class TrajectorySpec:
                 raise ValidationError(f"trajectory.{key}[{i}]", f"joint {i + 1} at {v:g} deg is outside its limits "
                                       f"[{lo:g}, {hi:g}] deg")
         return tuple(pose)
+
+    def motion(self) -> RestToRest:
+        """The move as a :class:`~mmbc_casadi.sim.trajectory.Trajectory` (radians)."""
+        return Trajectory.rest_to_rest(np.radians(self.start_deg), np.radians(self.end_deg), self.duration_s,
+                                       self.profile)
 
 
 @dataclass(frozen=True, kw_only=True)

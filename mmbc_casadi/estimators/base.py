@@ -14,7 +14,7 @@ Adding an estimator::
     class MyEstimator(Estimator):
         @classmethod
         def from_setup(cls, setup):
-            return cls(initial_kg=setup.scenario.controller.initial_estimate_kg)
+            return cls(initial_kg=setup.settings.controller.initial_estimate_kg)
 
         def __init__(self, *, initial_kg):
             self.estimate = initial_kg
@@ -33,7 +33,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
@@ -67,8 +67,6 @@ class Sample:
         Desired acceleration at sample k - 1 (rad/s^2).
     q_des, qd_des : ndarray, shape (n,)
         Desired position (rad) and velocity (rad/s) at sample k - 1.
-    payload_true : float
-        The plant's payload now (kg).  Only the informed SMBC reads it.
     yp_des, tau_des0 : ndarray, shape (n,), or None
         At sample k - 1, precomputed by the loop before the run (the ``desired_terms`` kernel): the
         payload regressor at the desired motion (N m/kg) and the torque the desired motion needs
@@ -85,7 +83,6 @@ class Sample:
     qdd_des: np.ndarray
     q_des: np.ndarray
     qd_des: np.ndarray
-    payload_true: float = 0.0
     yp_des: np.ndarray | None = None
     tau_des0: np.ndarray | None = None
     yp_des_next: np.ndarray | None = None
@@ -94,24 +91,37 @@ class Sample:
 
 @dataclass(frozen=True, eq=False)
 class Setup:
-    """What an estimator is built from: the arm, the loop's gains and period, and the resolved scenario.
+    """What an estimator is built from: the arm, the loop's gains and period, and its settings.
 
     Attributes
     ----------
     model : Model
         The arm and its kernels.
     gains : Gains
-        The PD gains of eq. (18).
+        The PD gains of eq. (18) (read-only arrays).
     dt : float
         Control period (s).
-    scenario : Mapping
-        The resolved scenario (its ``estimator``, ``comparators`` and ``controller`` tables).
+    settings : ControlSettings
+        The validated ``controller``, ``estimator`` and ``comparators`` tables and whether the
+        model compensates friction (``settings.friction``): :class:`mmbc_casadi.config.settings.ControlSettings`.
+    true_payload_kg : ndarray, shape (samples,), or None
+        The true payload at every sample (kg), given only to the informed SMBC (the one
+        controller that is told the truth); None elsewhere.
+    true_offset_m : float
+        The true payload's centre-of-mass offset (m), with ``true_payload_kg``.
     """
 
     model: Model
     gains: Gains
     dt: float
-    scenario: Mapping[str, Any]
+    settings: Any
+    true_payload_kg: np.ndarray | None = None
+    true_offset_m: float = 0.0
+
+    @property
+    def scenario(self) -> Any:
+        """Deprecated name of :attr:`settings` (its ``controller``, ``estimator`` and ``comparators`` tables)."""
+        return self.settings
 
 
 class Estimator(ABC):

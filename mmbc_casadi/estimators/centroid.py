@@ -62,12 +62,12 @@ class CentroidMMAE(Estimator):
         CentroidMMAE
             A fresh estimator at its initial estimate.
         """
-        est, sc = setup.scenario.estimator, setup.scenario
+        est, sc = setup.settings.estimator, setup.settings
         return cls(model=setup.model, gains=setup.gains, bank_kg=est.centroid_bank_kg,
                    offsets_m=est.centroid_bank_m, dt=setup.dt,
                    initial_estimate=sc.controller.initial_estimate_kg,
                    probability_floor=est.probability_floor, process_noise=est.process_noise,
-                   friction=sc.simulation.friction, measured_joints=est.measured_joints)
+                   friction=sc.friction, measured_joints=est.measured_joints)
 
     def __init__(self, *, model: Model, gains: Gains, bank_kg: list[float], offsets_m: list[float], dt: float,
                  initial_estimate: float = 0.0, probability_floor: float = 1e-3,

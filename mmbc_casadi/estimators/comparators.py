@@ -52,9 +52,9 @@ class SlotineLi(Estimator):
     @classmethod
     def from_setup(cls, setup: Setup) -> SlotineLi:
         """Gain ``comparators.slotine_li_gain``."""
-        sc = setup.scenario
+        sc = setup.settings
         return cls(model=setup.model, gains=setup.gains, gamma=sc.comparators.slotine_li_gain,
-                   friction=sc.simulation.friction, initial_estimate=sc.controller.initial_estimate_kg,
+                   friction=sc.friction, initial_estimate=sc.controller.initial_estimate_kg,
                    dt=setup.dt)
 
     def __init__(self, *, model: Model, gains: Gains, gamma: float, friction: bool, initial_estimate: float,
@@ -131,11 +131,11 @@ class AugmentedKF(Estimator):
     @classmethod
     def from_setup(cls, setup: Setup) -> AugmentedKF:
         """``estimator.process_noise`` and the ``comparators.akf_*`` fields."""
-        sc = setup.scenario
+        sc = setup.settings
         cmp_, est = sc.comparators, sc.estimator
         return cls(model=setup.model, gains=setup.gains, process_noise=est.process_noise,
                    payload_noise=cmp_.akf_payload_noise, prior_sd=cmp_.akf_prior_sd_kg, dt=setup.dt,
-                   friction=sc.simulation.friction, initial_estimate=sc.controller.initial_estimate_kg,
+                   friction=sc.friction, initial_estimate=sc.controller.initial_estimate_kg,
                    measured_joints=est.measured_joints)
 
     def __init__(self, *, model: Model, gains: Gains, process_noise: float | list[float], payload_noise: float,
@@ -212,11 +212,11 @@ class IMM(Estimator):
     @classmethod
     def from_setup(cls, setup: Setup) -> IMM:
         """``estimator.bank_kg`` and ``comparators.imm_stay_probability``."""
-        sc = setup.scenario
+        sc = setup.settings
         est = sc.estimator
         return cls(model=setup.model, gains=setup.gains, bank_kg=est.bank_kg,
                    stay=sc.comparators.imm_stay_probability, process_noise=est.process_noise, dt=setup.dt,
-                   friction=sc.simulation.friction, initial_estimate=sc.controller.initial_estimate_kg,
+                   friction=sc.friction, initial_estimate=sc.controller.initial_estimate_kg,
                    measured_joints=est.measured_joints)
 
     def __init__(self, *, model: Model, gains: Gains, bank_kg: list[float], stay: float,

@@ -339,11 +339,11 @@ class DeltaMMAE(Estimator):
         DeltaMMAE
             A fresh estimator at its initial estimate.
         """
-        est, sc = setup.scenario.estimator, setup.scenario
+        est, sc = setup.settings.estimator, setup.settings
         return cls(model=setup.model, gains=setup.gains, bank_kg=est.bank_kg, dt=setup.dt,
                    initial_estimate=sc.controller.initial_estimate_kg,
                    probability_floor=est.probability_floor, process_noise=est.process_noise,
-                   friction=sc.simulation.friction, reading=est.reading, direction=est.direction,
+                   friction=sc.friction, reading=est.reading, direction=est.direction,
                    forcing=est.forcing, model_payload=est.model_payload, estimate=est.estimate,
                    likelihood_memory_s=est.likelihood_memory_s, measured_joints=est.measured_joints,
                    window_memories_s=est.window_memories_s, window_gamma=est.window_gamma,

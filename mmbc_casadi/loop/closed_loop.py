@@ -110,7 +110,7 @@ def desired_motion(sc: Scenario) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarr
     acceleration (rad/s^2) at each, every array one row per sample."""
     sim, tr = sc.simulation, sc.trajectory
     t = np.arange(round(sim.duration_s * sim.sample_rate_hz) + 1) * (1.0 / sim.sample_rate_hz)
-    traj = Trajectory(np.radians(tr.start_deg), np.radians(tr.end_deg), tr.duration_s, tr.profile)
+    traj = Trajectory.rest_to_rest(np.radians(tr.start_deg), np.radians(tr.end_deg), tr.duration_s, tr.profile)
     return t, traj.table(t)
 
 

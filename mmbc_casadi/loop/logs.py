@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mmbc_casadi.estimators.base import Estimator
+
+if TYPE_CHECKING:
+    from mmbc_casadi.loop.controller import Controller
 
 
 @dataclass(eq=False)
@@ -43,8 +47,8 @@ class Logs:
                    p=None if probabilities is None else np.zeros((samples, len(probabilities))),
                    offset=np.zeros(samples) if uses_offset else None)
 
-    def record(self, k: int, x: np.ndarray, est: Estimator) -> None:
-        """Log sample ``k``'s state and the estimator's current outputs."""
+    def record(self, k: int, x: np.ndarray, est: Estimator | Controller) -> None:
+        """Log sample ``k``'s state and what eq. (18) used (a controller's) or an estimator's current outputs."""
         self.x[k] = x
         self.a_hat[k] = est.estimate
         if self.p is not None:

@@ -162,11 +162,7 @@ class Result:
         qd_des : ndarray, shape (samples, n)
             Desired joint velocities (rad/s).
         """
-        from mmbc_casadi.sim.trajectory import Trajectory
-
-        tr = self.scenario.trajectory
-        q, qd, _ = Trajectory(np.radians(tr.start_deg), np.radians(tr.end_deg), tr.duration_s,
-                              tr.profile).table(next(iter(self.runs.values())).t)
+        q, qd, _ = self.scenario.trajectory.motion().table(next(iter(self.runs.values())).t)
         return q, qd
 
     def columns(self) -> dict[str, dict[str, np.ndarray]]:

@@ -7,41 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.scenarios import random_scenario
 
 import mmbc_casadi
 from mmbc_casadi.errors import SimulationError, ValidationError
 from mmbc_casadi.estimators import lookup
 
 SCENARIOS = 12
-
-
-def random_scenario(rng: np.random.Generator, params) -> dict:
-    """A feasible random scenario: a move in the workspace, payloads 0-5 kg, a drop or pick-up or none."""
-    lim = np.degrees(params.joint_limits)
-    while True:
-        start, end = (rng.uniform(lim[:, 0] + 10, lim[:, 1] - 10) for _ in range(2))
-        mass = float(rng.uniform(0.0, 5.0))
-        change = rng.integers(3)  # 0 static, 1 drop, 2 pick-up
-        events = [] if change == 0 else [{"time_s": float(rng.uniform(0.2, 1.2)),
-                                          "mass_kg": float(rng.uniform(0.0, mass) if change == 1
-                                                           else rng.uniform(mass, 5.0))}]
-        k = int(rng.choice([3, 5]))
-        overrides = {
-            "trajectory.start_deg": start.tolist(), "trajectory.end_deg": end.tolist(),
-            "trajectory.duration_s": float(rng.uniform(1.0, 1.5)), "simulation.duration_s": 1.5,
-            "simulation.seed": int(rng.integers(1000)), "simulation.friction": bool(rng.integers(2)),
-            "payload.mass_kg": mass, "payload.events": events,
-            "controller.initial_estimate_kg": float(rng.uniform(0.0, 5.0)),
-            "controller.fixed_estimate_kg": float(rng.uniform(0.0, 5.0)),
-            "estimator.bank_kg": np.linspace(0.0, 5.0, k).tolist(),
-            "estimator.estimate": str(rng.choice(["interpolated", "mean"])),
-            "estimator.forcing": bool(rng.random() < 0.8),
-        }
-        try:
-            sc = mmbc_casadi.load_scenario(overrides=overrides)
-            return sc, mmbc_casadi.simulate(sc, engine="python")
-        except (ValidationError, SimulationError):  # infeasible or unstable draw: draw again
-            continue
 
 
 @pytest.mark.parametrize("index", range(SCENARIOS))
@@ -61,7 +33,8 @@ def test_engines_agree_on_random_scenarios(model, params, index):
 
 @pytest.mark.parametrize("engine", ["python", "fused"])
 def test_a_nan_measurement_stops_the_run(model, engine, monkeypatch):
-    """A NaN reaches the encoders; both engines stop naming the time, rather than returning an estimate."""
+    """A NaN reaches the encoders; both engines stop naming the controller and the time, rather than returning an
+    estimate (the Python engine's Controller refuses the measurement, the fused bank its likelihood)."""
     from mmbc_casadi.loop import closed_loop
 
     def nan_noise(rng, steps, n, strength, dt):
@@ -70,7 +43,8 @@ def test_a_nan_measurement_stops_the_run(model, engine, monkeypatch):
         return noise
 
     monkeypatch.setattr(closed_loop, "draw_torque_noise", nan_noise)
-    with pytest.raises(SimulationError, match=r"t = 0\.0070 s.*non-finite likelihood"):
+    with pytest.raises(SimulationError,
+                       match=r"^mmbc: .*t = 0\.0070 s.*(non-finite likelihood|measurement is not finite)"):
         mmbc_casadi.simulate(model=model, engine=engine, controller__controllers=["mmbc"])
 
 
@@ -84,14 +58,17 @@ def test_a_users_estimator_runs_from_a_scenario_file(model, tmp_path):
     (tmp_path / "halfway.py").write_text(
         "from mmbc_casadi.estimators import Estimator\n\n\n"
         "class Halfway(Estimator):\n"
-        "    '''a_hat moves half-way to the true payload each sample (an informed toy).'''\n\n"
+        "    '''a_hat moves half-way to the SMBC's fixed estimate each sample (a toy).'''\n\n"
         "    @classmethod\n"
         "    def from_setup(cls, setup):\n"
-        "        return cls()\n\n"
+        "        est = cls()\n"
+        "        est.target = setup.settings.controller.fixed_estimate_kg\n"
+        "        return est\n\n"
         "    def update(self, sample):\n"
-        "        self.estimate += 0.5 * (sample.payload_true - self.estimate)\n"
+        "        self.estimate += 0.5 * (self.target - self.estimate)\n"
         "        return self.estimate\n")
-    (tmp_path / "s.toml").write_text('[controller]\ncontrollers = ["halfway.py:Halfway", "smbc-informed"]\n')
+    (tmp_path / "s.toml").write_text('[controller]\nfixed_estimate_kg = 2.3\n'
+                                     'controllers = ["halfway.py:Halfway", "smbc-informed"]\n')
     result = mmbc_casadi.simulate(tmp_path / "s.toml", model=model)
     name = f"{tmp_path / 'halfway.py'}:Halfway"
     a = result.runs[name].payload_estimate
@@ -99,14 +76,17 @@ def test_a_users_estimator_runs_from_a_scenario_file(model, tmp_path):
 
 
 def test_the_readmes_estimator_example_runs():
-    """The README's 'estimator of your own' snippet, executed as written."""
+    """The README's 'estimator of your own' snippet, executed as written: its toy finds the payload."""
     readme = Path(__file__).resolve().parents[2] / "README.md"
     block = next(b for b in readme.read_text("utf-8").split("```python\n")[1:] if "@register(" in b)
     namespace: dict = {}
     exec(compile("import mmbc_casadi\n" + block.split("```")[0], "README.md", "exec"), namespace)
-    from mmbc_casadi.estimators import lookup as find
-
-    assert find("halfway").__name__ == "Halfway"
+    result = namespace["result"]
+    name = next(n for n in result.runs if n != "smbc")
+    a = result.runs[name].payload_estimate
+    assert abs(a[-1] - 2.3) < 0.15  # fig2's payload
+    rms = {c: v["joints"][1]["rms_error_deg"] for c, v in result.metrics()["controllers"].items()}
+    assert rms[name] < 0.5 * rms["smbc"]
 
 
 def test_a_subclass_of_a_builtin_estimator_runs_its_own_update(model, tmp_path):

@@ -10,7 +10,7 @@ START, END = np.radians([0.0, -135.0, 135.0]), np.radians([90.0, -90.0, 45.0])
 
 @pytest.mark.parametrize("profile", PROFILES)
 def test_rest_to_rest_and_derivatives(profile):
-    tr = Trajectory(START, END, 1.5, profile)
+    tr = Trajectory.rest_to_rest(START, END, 1.5, profile)
     q0, v0, _ = tr.sample(0.0)
     q1, v1, _ = tr.sample(1.5)
     np.testing.assert_allclose(q0, START)
@@ -26,7 +26,7 @@ def test_rest_to_rest_and_derivatives(profile):
 
 def test_quintic_peaks_match_the_reference():
     """shared/reference/puma560.md: peak speeds 1.96/0.98/1.96 rad/s, accelerations 4.03/2.01/4.03."""
-    tr = Trajectory(START, END, 1.5)
+    tr = Trajectory.rest_to_rest(START, END, 1.5)
     _, v, a = tr.table(np.linspace(0, 1.5, 3001))
     np.testing.assert_allclose(np.abs(v).max(axis=0), [1.96, 0.98, 1.96], atol=0.01)
     np.testing.assert_allclose(np.abs(a).max(axis=0), [4.03, 2.01, 4.03], atol=0.01)

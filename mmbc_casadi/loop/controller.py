@@ -1,0 +1,288 @@
+"""``Controller``: MMBC (or any registered estimator with eq. 18) stepped in the user's own loop.
+
+One object holds everything a control sample needs: the desired motion sampled at the control
+rate, what depends on it alone (``desired_terms``), the gains, the estimator and eq. (18).  Each
+call of :meth:`Controller.step` takes the encoder reading of this sample and returns the torque to
+hold until the next one, saturated at the arm's limits.  The first sample, the velocity estimate
+(a backward difference), the estimator's one-sample history and its look-ahead are handled
+inside.  The package's own simulation (:func:`mmbc_casadi.simulate`, Python engine) drives this
+same object against its plant::
+
+    ctrl = Controller(model, Trajectory.rest_to_rest(q0, q1, 1.5))
+    for k in range(ctrl.samples):
+        tau = ctrl.step(read_encoders())   # rad -> N m, held for 1 / rate_hz s
+        apply(tau)
+
+Sample k is at t = k / rate_hz.  Nothing is allocated per step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from mmbc_casadi.config.scenario import Scenario
+from mmbc_casadi.config.settings import ControlSettings
+from mmbc_casadi.errors import SimulationError, ValidationError
+from mmbc_casadi.estimators.base import Estimator, Sample, Setup, lookup, register
+from mmbc_casadi.model import Model
+from mmbc_casadi.sim.controller import ControlLaw, Gains, design_gains, desired_terms
+from mmbc_casadi.sim.plant import payload_schedule
+from mmbc_casadi.sim.trajectory import Trajectory
+
+
+class Controller:
+    """A model-based controller with a payload estimator, for any loop: a real arm, MuJoCo, ROS.
+
+    Parameters
+    ----------
+    model : Model
+        The arm (:func:`mmbc_casadi.load_model`).
+    trajectory : Trajectory
+        The desired motion, in the model's joint coordinates (rad).
+    estimator : str or Estimator subclass
+        A registered estimator (``"mmbc"``, ``"smbc"``, ``"slotine-li"``, ...), ``"module:Class"``,
+        ``"file.py:Class"``, or the class itself.
+    rate_hz : float
+        Control rate (Hz): :meth:`step` is called every 1 / rate_hz s.
+    options : Mapping, optional
+        Scenario tables for the estimator and the design, validated as in a scenario file:
+        ``{"estimator": {"bank_kg": [0, 1, 2, 3]}, "controller": {"initial_estimate_kg": 1.0}}``
+        (tables ``controller``, ``estimator``, ``comparators``).
+    gains : Gains, optional
+        The PD gains; by default designed as in a scenario (``controller.natural_frequency_rad_s``,
+        ``controller.damping_ratio`` at the smallest inertia along the trajectory), with the
+        sampled loop's stability checked.
+    friction : bool
+        The model compensates the arm's friction (eq. 18 and the filters).
+    duration_s : float, optional
+        How long the controller runs (s); default the trajectory's duration.  A trajectory that
+        ends at rest is held after its end.
+    true_payload_kg : float or ndarray, optional
+        The true payload (kg), constant or one value per sample: only for ``"smbc-informed"``, the
+        one controller that is told the truth.
+    true_offset_m : float
+        The true payload's centre-of-mass offset (m), with ``true_payload_kg``.
+
+    Attributes
+    ----------
+    estimator : Estimator
+        The estimator (its own state; read :attr:`estimate` for what eq. 18 used).
+    gains : Gains
+        The PD gains (read-only arrays).
+    settings : ControlSettings
+        The validated options.
+    dt : float
+        Control period (s).
+    samples : int
+        Samples the controller has a desired motion for (``k = 0 .. samples - 1``).
+
+    Raises
+    ------
+    ValidationError
+        A bad argument or option, named; a trajectory that does not fit the arm.
+    """
+
+    def __init__(self, model: Model, trajectory: Trajectory, *, estimator: str | type[Estimator] = "mmbc",
+                 rate_hz: float = 142.0, options: Mapping[str, Any] | None = None, gains: Gains | None = None,
+                 friction: bool = True, duration_s: float | None = None,
+                 true_payload_kg: float | np.ndarray | None = None, true_offset_m: float = 0.0) -> None:
+        if not isinstance(model, Model):
+            raise ValidationError("model", f"expected a Model (load_model(...)), got {type(model).__name__}")
+        if not isinstance(trajectory, Trajectory):
+            raise ValidationError("trajectory", f"expected a Trajectory (Trajectory.rest_to_rest, .from_arrays, "
+                                  f".from_csv, .via_points), got {type(trajectory).__name__}")
+        if trajectory.n != model.n:
+            raise ValidationError("trajectory", f"has {trajectory.n} joints, the arm {model.params.name!r} {model.n}")
+        cls = _estimator_class(estimator)
+        settings = ControlSettings.build(model.params, cls.name,
+                                         rate_hz=rate_hz, friction=friction, options=options)
+        until = trajectory.duration if duration_s is None else duration_s
+        if not isinstance(until, (int, float)) or not math.isfinite(until) or until < 0:
+            raise ValidationError("duration_s", f"expected a time of at least 0 s, got {until!r}")
+        t = np.arange(round(until * settings.sample_rate_hz) + 1) * settings.dt
+        self._setup(model, cls, settings, t, trajectory.table(t), gains, None, true_payload_kg, true_offset_m)
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, model: Model | None = None, estimator: str | None = None,
+                      gains: Gains | None = None) -> Controller:
+        """The controller of one of a scenario's controllers, over the scenario's whole run.
+
+        Parameters
+        ----------
+        scenario : Scenario
+            A validated scenario (:func:`mmbc_casadi.parse_scenario`).
+        model : Model, optional
+            The arm, if already loaded (else the scenario's ``model``).
+        estimator : str, optional
+            Which of ``controller.controllers``; default the first.
+        gains : Gains, optional
+            The PD gains; by default designed from the scenario's ``[controller]`` table.
+
+        Returns
+        -------
+        Controller
+            With the scenario's settings and desired motion; the informed SMBC is told the
+            scenario's payload.
+        """
+        from mmbc_casadi.loop.closed_loop import desired_motion  # the scenario's sampled motion, one definition
+        from mmbc_casadi.model import load_model
+
+        if not isinstance(scenario, Scenario):
+            raise ValidationError("scenario", f"expected a Scenario (parse_scenario(...)), got "
+                                  f"{type(scenario).__name__}")
+        name = scenario.controller.controllers[0] if estimator is None else estimator
+        if name not in scenario.controller.controllers:
+            raise ValidationError("estimator", f"{name!r} is not one of the scenario's controllers "
+                                  f"{list(scenario.controller.controllers)}")
+        t, desired = desired_motion(scenario)
+        return cls._for_run(model or load_model(scenario.model), lookup(name), scenario, t, desired, gains, None,
+                            payload_schedule(scenario.payload, t))
+
+    @classmethod
+    def _for_run(cls, model: Model, estimator: type[Estimator], scenario: Scenario, t: np.ndarray,
+                 desired: tuple[np.ndarray, np.ndarray, np.ndarray], gains: Gains | None,
+                 terms: tuple[np.ndarray, np.ndarray] | None, truth: np.ndarray) -> Controller:
+        """A scenario's controller from what a simulation computed once for all its controllers."""
+        self = cls.__new__(cls)
+        self._setup(model, estimator, ControlSettings.from_scenario(scenario), t, desired, gains, terms, truth,
+                    scenario.payload.offset_m)
+        return self
+
+    def _setup(self, model: Model, cls: type[Estimator], settings: ControlSettings, t: np.ndarray,
+               desired: tuple[np.ndarray, np.ndarray, np.ndarray], gains: Gains | None,
+               terms: tuple[np.ndarray, np.ndarray] | None, true_payload_kg: float | np.ndarray | None,
+               true_offset_m: float) -> None:
+        """Everything that depends on the desired motion alone, once (unless given); then :meth:`reset`."""
+        ctl = settings.controller
+        self.model, self.settings, self.dt = model, settings, settings.dt
+        self._cls = cls
+        self._t = t
+        self._q_des, self._qd_des, self._qdd_des = desired
+        self.samples = len(t)
+        if gains is None:
+            gains = design_gains(model, self._q_des, ctl.natural_frequency_rad_s, ctl.damping_ratio, self.dt)
+        elif not isinstance(gains, Gains):
+            raise ValidationError("gains", f"expected Gains (design_gains(...)) or None, got {type(gains).__name__}")
+        self.gains = gains
+        self._yp_des, self._tau_des0 = desired_terms(model, *desired, settings.friction) if terms is None else terms
+        truth = None
+        if true_payload_kg is not None:
+            truth = np.broadcast_to(np.asarray(true_payload_kg, dtype=float), t.shape).copy()
+            if not np.isfinite(truth).all() or (truth < 0).any():
+                raise ValidationError("true_payload_kg", "must be finite and at least 0 kg")
+        self._truth, self._offset_true = truth, float(true_offset_m)
+        self._limit = model.params.array("torque_limit_nm")
+        self.reset()
+
+    def reset(self) -> None:
+        """Start again at sample 0: a fresh estimator at its initial estimate, no history."""
+        model, n = self.model, self.model.n
+        self.estimator = self._cls.from_setup(Setup(model=model, gains=self.gains, dt=self.dt, settings=self.settings,
+                                                    true_payload_kg=self._truth, true_offset_m=self._offset_true))
+        self._law = ControlLaw(model, self.gains, self.settings.friction, with_offset=self.estimator.uses_offset)
+        self._velocity = model.kernels.fresh("velocity_estimate", dt=np.array([self.dt]), first=np.ones(1))
+        self._actuate = model.kernels.fresh("actuate", limit=self._limit, noise=np.zeros(n))
+        self._q = self._velocity.inp["q_meas"]
+        self._q_prev = self._velocity.inp["q_prev"]
+        self._qd = self._velocity.out["qd_est"]
+        self._first = self._velocity.inp["first"]
+        self._tau_cmd = self._actuate.inp["tau"]
+        self.torque = self._actuate.out["tau_applied"]
+        self._sample = Sample(t=0.0, z=np.zeros(n), q=np.zeros(n), qd=np.zeros(n), tau=np.zeros(n),
+                              qdd_des=np.zeros(n), q_des=np.zeros(n), qd_des=np.zeros(n), yp_des=np.zeros(n),
+                              tau_des0=np.zeros(n), yp_des_next=np.zeros(n), tau_des0_next=np.zeros(n))
+        self.sample = 0
+        self.estimate = float(self.estimator.estimate)
+        self.offset_estimate = float(self.estimator.offset_estimate)
+        self.saturated = False
+
+    @property
+    def time(self) -> float:
+        """The time of the next sample (s)."""
+        return self.sample * self.dt
+
+    @property
+    def probabilities(self) -> np.ndarray | None:
+        """The estimator's hypothesis probabilities after the last step (a multiple-model estimator), else None."""
+        return self.estimator.probabilities
+
+    @property
+    def desired(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The desired position (rad), velocity (rad/s) and acceleration (rad/s^2) of the next sample."""
+        k = min(self.sample, self.samples - 1)
+        return self._q_des[k], self._qd_des[k], self._qdd_des[k]
+
+    def step(self, q_meas: np.ndarray) -> np.ndarray:
+        """One control sample: the torque to hold until the next one.
+
+        Parameters
+        ----------
+        q_meas : ndarray, shape (n,)
+            The measured joint positions at this sample (rad, the model's joint coordinates).
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            The torque (N m), saturated at the arm's limits (:attr:`saturated` says whether any
+            joint was).  The controller's own buffer, overwritten by the next step: copy it to keep it.
+
+        Raises
+        ------
+        ValidationError
+            ``q_meas`` of the wrong shape.
+        SimulationError
+            A non-finite measurement, or a step past the last sample, naming the sample.
+        """
+        k = self.sample
+        if k >= self.samples:
+            raise SimulationError(f"sample {k} (t = {k * self.dt:.4f} s) is past the controller's last, "
+                                  f"{self.samples - 1}; make it with a longer duration_s")
+        q, sample = self._q, self._sample
+        try:
+            q[:] = q_meas
+        except (ValueError, TypeError):
+            raise ValidationError("q_meas", f"expected {self.model.n} joint positions (rad), got "
+                                  f"{np.shape(q_meas)}") from None
+        total = float(q.sum())
+        if total - total != 0.0:  # NaN or inf, without allocating
+            raise SimulationError(f"sample {k} (t = {k * self.dt:.4f} s): the measurement is not finite: {q_meas}")
+        q_des, qd_des, qdd_des = self._q_des[k], self._qd_des[k], self._qdd_des[k]
+        self._velocity()
+        est = self.estimator
+        if k > 0:
+            sample.t = k * self.dt
+            np.subtract(q, q_des, out=sample.z)
+            est.update(sample)
+        self.estimate, self.offset_estimate = est.estimate, est.offset_estimate  # what eq. 18 uses now
+        tau = est.torque(q, self._qd, q_des, qd_des, qdd_des)
+        if tau is None:
+            tau = self._law(q, self._qd, q_des, qd_des, qdd_des, est.estimate, est.offset_estimate)
+        self._tau_cmd[:] = tau
+        self._actuate()
+        self.saturated = bool(self._actuate.out["saturated"][0])
+        # this sample is the next one's history
+        nxt = min(k + 1, self.samples - 1)
+        self._q_prev[:] = q
+        self._first[0] = 0.0
+        sample.q[:], sample.qd[:], sample.tau[:], sample.qdd_des[:] = q, self._qd, self.torque, qdd_des
+        sample.q_des[:], sample.qd_des[:] = q_des, qd_des
+        sample.yp_des[:], sample.tau_des0[:] = self._yp_des[k], self._tau_des0[k]  # type: ignore[index]
+        sample.yp_des_next[:], sample.tau_des0_next[:] = self._yp_des[nxt], self._tau_des0[nxt]  # type: ignore[index]
+        self.sample = k + 1
+        return self.torque
+
+
+def _estimator_class(estimator: object) -> type[Estimator]:
+    """The estimator class named by ``estimator`` (a name or the class itself)."""
+    if isinstance(estimator, type) and issubclass(estimator, Estimator):
+        if not estimator.name:  # as a scenario's "module:Class" name registers it
+            register(f"{estimator.__module__}:{estimator.__qualname__}")(estimator)
+        return estimator
+    if not isinstance(estimator, str):
+        raise ValidationError("estimator", f"expected an estimator name or an Estimator subclass, got "
+                              f"{type(estimator).__name__}")
+    return lookup(estimator)
