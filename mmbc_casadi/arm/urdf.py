@@ -20,8 +20,14 @@ friction of the real arm) comes from a small TOML *sidecar* beside it (``data/ur
     limits_deg = [-360.0, 360.0]       # default: <limit lower upper>
 
 Conventions: the joint angles are the URDF's own; fixed joints are merged into the moving body
-before them (their links' inertials added, their transforms folded into the next joint's
-origin); links beyond the tip, and fixed links before the first moving joint, are left out.
+before them (their links' inertials added, whether inside the chain, off it or between the last
+moving joint and the tip; their transforms folded into the next joint's origin); links below the
+tip, and fixed links before the first moving joint, are left out.  What is left out below the tip
+is named in one warning with its mass, unless it has none or the sidecar's ``below_tip_kg`` says
+that mass (the sidecar's author left it out knowingly: the Panda's hand, beyond its flange)::
+
+    below_tip_kg = 0.76                # the links below the tip weigh this much and are left out
+
 The payload is a point mass at the tip frame's origin (plus the sidecar's offset), carried by
 the last moving body; the centroid estimator's offset moves it along the tip frame's z axis.
 """
@@ -52,7 +58,8 @@ SNAP = 1e-9
 """Rotation entries within this of 0 or +-1 are snapped to it: URDFs write pi/2 as 1.57079632679,
 whose cosine (5e-12) would otherwise fill the symbolic expressions with vanishing terms."""
 
-_SIDECAR_KEYS = {"name", "description", "urdf", "tip", "gravity_m_s2", "coulomb_smoothing_rad_s", "payload", "joints"}
+_SIDECAR_KEYS = {"name", "description", "urdf", "tip", "gravity_m_s2", "coulomb_smoothing_rad_s", "below_tip_kg",
+                 "payload", "joints"}
 _SIDECAR_JOINT_KEYS = {"rotor_inertia_kg_m2", "viscous_nm_s_rad", "coulomb_nm", "encoder_counts_per_deg",
                        "torque_limit_nm", "limits_deg"}
 _PAYLOAD_KEYS = {"offset_m", "max_kg"}
@@ -219,23 +226,31 @@ def _chain(robot: _Robot, origin: str, tip: str) -> tuple[str, list[Any]]:
     return link, path
 
 
-def _body_links(robot: _Robot, origin: str, start: str, path_links: set[str], tip: str) -> list[tuple[str, np.ndarray]]:
-    """The links rigidly attached to ``start`` (itself included), with their transforms from it.
-
-    Fixed joints are followed, except into the chain's next links (``path_links``) and beyond the tip;
-    a moving joint off the chain is refused: its subtree would move the arm's bodies.
-    """
-    children: dict[str, list[Any]] = {}
+def _children(robot: _Robot) -> dict[str, list[_Joint]]:
+    """Each link's child joints, in the URDF's order."""
+    children: dict[str, list[_Joint]] = {}
     for joint in robot.joints:
         children.setdefault(joint.parent, []).append(joint)
+    return children
+
+
+def _body_links(robot: _Robot, origin: str, start: str, next_bodies: set[str],
+                tip: str) -> list[tuple[str, np.ndarray]]:
+    """The links rigidly attached to ``start`` (itself included), with their transforms from it.
+
+    Fixed joints are followed, on the chain and off it, except below the tip; the moving joint into the chain's
+    next body (its child in ``next_bodies``) ends the body; any other moving joint is refused: its subtree would
+    move the arm's bodies.
+    """
+    children = _children(robot)
     found, todo = [], [(start, np.eye(4))]
     while todo:
         link, t = todo.pop()
         found.append((link, t))
         if link == tip:
-            continue  # links beyond the tip are left out
+            continue  # links below the tip are left out
         for joint in children.get(link, []):
-            if joint.child in path_links:
+            if joint.child in next_bodies:
                 continue
             if joint.type != "fixed":
                 raise ValidationError(f"{origin}: joint {joint.name!r}",
@@ -243,6 +258,30 @@ def _body_links(robot: _Robot, origin: str, start: str, path_links: set[str], ti
                                       f"to the tip {tip!r} is supported")
             todo.append((joint.child, t @ _transform(joint)))
     return found
+
+
+def _below_tip(robot: _Robot, tip: str) -> list[tuple[str, float]]:
+    """The links below ``tip`` that have mass, in the URDF's order, with their masses (kg)."""
+    children, below, todo = _children(robot), set(), [tip]
+    while todo:
+        for joint in children.get(todo.pop(), []):
+            below.add(joint.child)
+            todo.append(joint.child)
+    masses = [(name, robot.inertials[name]) for name in robot.links if name in below]
+    return [(name, float(i.mass)) for name, i in masses if i is not None and i.mass]
+
+
+def _warn_below_tip(robot: _Robot, origin: str, tip: str, acknowledged_kg: float | None) -> None:
+    """One warning naming what :func:`_below_tip` leaves out and its total mass, unless it is massless or the
+    sidecar's ``below_tip_kg`` (``acknowledged_kg``) says that mass."""
+    below = _below_tip(robot, tip)
+    total = sum(m for _, m in below)
+    if total == 0.0 or (acknowledged_kg is not None and math.isclose(total, acknowledged_kg, rel_tol=1e-9)):
+        return
+    names = ", ".join(name for name, _ in below)
+    said = "" if acknowledged_kg is None else f" (its sidecar's below_tip_kg says {acknowledged_kg:g} kg)"
+    warnings.warn(f"{origin}: {names} ({total:.3g} kg) {'is' if len(below) == 1 else 'are'} below the tip "
+                  f"{tip!r} and left out{said}", stacklevel=4)
 
 
 def _transform(joint: _Joint) -> np.ndarray:
@@ -312,6 +351,12 @@ def build_params(urdf_text: str, urdf_origin: str, tip: str | None, sidecar: Sid
         A malformed URDF, a loop, a missing or unreachable tip, a prismatic or floating joint in the
         chain, a moving joint branching off it, an inertia that is not positive definite, a moving body
         with no mass, a sidecar key or joint name that is unknown: one line naming the element.
+
+    Warns
+    -----
+    UserWarning
+        One naming the links below the tip that are left out, with their mass (none if they are massless or the
+        sidecar's ``below_tip_kg`` says their mass); one per joint whose encoder resolution is assumed.
     """
     tip = tip if tip is not None else (sidecar.raw.get("tip") if sidecar is not None else None)
     if tip is None:
@@ -325,7 +370,7 @@ def build_params(urdf_text: str, urdf_origin: str, tip: str | None, sidecar: Sid
             if name not in names:
                 raise ValidationError(f"joints.{name}", f"no moving joint {name!r} between the root and {tip!r}"
                                                         f"{did_you_mean(name, names)}; joints: {', '.join(names)}")
-    path_links = {j.child for j in path}
+    next_bodies = {j.child for j in moving}
     joints, before = [], np.eye(4)  # before: fixed transforms since the last moving joint
     for joint in path:
         if joint.type == "fixed":
@@ -337,7 +382,7 @@ def build_params(urdf_text: str, urdf_origin: str, tip: str | None, sidecar: Sid
         if np.linalg.norm(axis) == 0.0:
             raise ValidationError(f"{urdf_origin}: joint {joint.name!r}", "has a zero axis")
         axis = _snap(axis / np.linalg.norm(axis))
-        body = _body_links(robot, urdf_origin, joint.child, path_links, tip)
+        body = _body_links(robot, urdf_origin, joint.child, next_bodies, tip)
         mass, com, inertia = _inertial(robot, urdf_origin, body)
         joints.append(_joint(joint, urdf_origin, placement_t, axis, mass, com, inertia,
                              sidecar.joint(joint.name) if sidecar is not None else {}, sidecar is not None))
@@ -346,9 +391,11 @@ def build_params(urdf_text: str, urdf_origin: str, tip: str | None, sidecar: Sid
         if j.mass_kg == 0.0 and j.reflected_inertia == 0.0 and j is not joints[-1]:
             raise ValidationError(f"{urdf_origin}: link {joint.child!r}",
                                   f"moved by joint {joint.name!r} has zero mass and inertia and no rotor inertia")
-    payload = sidecar.raw.get("payload", {}) if sidecar is not None else {}
-    offset = np.array(numbers("payload.offset_m", payload.get("offset_m", [0.0, 0.0, 0.0]), 3))
     raw = sidecar.raw if sidecar is not None else {}
+    acknowledged = number("below_tip_kg", raw["below_tip_kg"], 0.0) if "below_tip_kg" in raw else None
+    _warn_below_tip(robot, urdf_origin, tip, acknowledged)
+    payload = raw.get("payload", {})
+    offset = np.array(numbers("payload.offset_m", payload.get("offset_m", [0.0, 0.0, 0.0]), 3))
     rot_tip = _rotation_of(tip_t)
     return ArmParams(
         name=_name(robot, sidecar),

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import shutil
+import warnings
 from importlib import resources
 
 import numpy as np
@@ -206,6 +207,32 @@ def test_matches_pinocchio_with_a_payload_offset(arm, tmp_path):
         payload = float(rng.uniform(0.2, 1.0) * side["payload"]["max_kg"])
         _compare(f, pa.shipped_arm(arm, payload, PAYLOAD_OFFSET_M), s, payload, 0.0,
                  f"{arm} state {i}, payload {payload:.3g} kg at {PAYLOAD_OFFSET_M}")
+
+
+# ---------------------------------------------------------------------- tips behind fixed links with mass
+
+# example-robot-data's URDF, the tip, and the fixed links with mass on the way (merged into the moving body before)
+MASSIVE_TIPS = [
+    ("panda_description/urdf/panda.urdf", "panda_hand"),  # panda_joint8, panda_hand_joint: the hand's 0.73 kg
+    ("z1_description/urdf/z1.urdf", "gripperMover"),  # gripperStator's 0.53 kg, fixed between joint6 and jointGripper
+]
+
+
+@pytest.mark.parametrize(("urdf", "tip"), MASSIVE_TIPS, ids=[tip for _, tip in MASSIVE_TIPS])
+@pytest.mark.parametrize("payload", [0.0, 1.3])
+def test_fixed_links_with_mass_are_merged_as_in_pinocchio(urdf, tip, payload):
+    """A fixed link's inertial, inside the chain or between the last moving joint and the tip, is the moving body's
+    before it: M, g, C qd, the dynamics and F' agree with Pinocchio on the URDF pruned below the tip."""
+    try:
+        path = pa.example_robot_data_file(urdf)
+    except LookupError as exc:
+        pytest.skip(str(exc))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # no sidecar: the encoder default; the Panda's fingers below the hand
+        f = _toolkit_function(build(load_params(path, tip=tip)))
+    oracle = pa.urdf_arm(path, tip, payload_kg=payload)
+    for i, s in enumerate(_states(oracle.model, np.random.default_rng(15), 4)):
+        _compare(f, oracle, s, payload, 0.0, f"{path.name} at {tip}, state {i}, payload {payload:g} kg")
 
 
 # ------------------------------------------------------------------------------------------------ PUMA-560

@@ -54,7 +54,8 @@ SIDECAR = ('name = "two_link"\ntip = "tool"\n[payload]\nmax_kg = 4.0\n'
 
 
 def test_a_hand_built_chain_is_read_as_the_conventions_say(tmp_path):
-    params = load_params(_write(tmp_path, _two_link(), SIDECAR))
+    with pytest.warns(UserWarning, match=r"hand \(0.5 kg\) is below the tip 'tool' and left out"):
+        params = load_params(_write(tmp_path, _two_link(), SIDECAR))
     assert params.name == "two_link" and params.dof == 2 and [j.name for j in params.joints] == ["j1", "j2"]
     j1, j2 = params.joints
     assert isinstance(j2.placement, OriginPlacement) and j2.placement.translation == (0.0, 0.0, 0.3)
@@ -88,8 +89,62 @@ def test_without_a_sidecar_the_encoder_default_is_named_in_one_warning_per_joint
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         params = load_params(_write(tmp_path, _two_link()), tip="tool")
-    assert params.name == "two_link" and len(caught) == 2
-    assert "no encoder_counts_per_deg for joint 'j1'" in str(caught[0].message)
+    encoders = [str(w.message) for w in caught if "encoder_counts_per_deg" in str(w.message)]
+    assert params.name == "two_link" and len(encoders) == 2
+    assert "no encoder_counts_per_deg for joint 'j1'" in encoders[0]
+
+
+def _left_out(tmp_path, text: str, tip: str | None = None, sidecar: str = SIDECAR):
+    """(params, the warnings that name what is left out below the tip)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        params = load_params(_write(tmp_path, text, sidecar), tip=tip)
+    return params, [str(w.message) for w in caught if "below the tip" in str(w.message)]
+
+
+FINGERS = (_link("finger_a", 0.01) + _link("finger_b", 0.02) + _joint("finger_a_joint", "hand", "finger_a", "prismatic")
+           + _joint("finger_b_joint", "hand", "finger_b", "prismatic"))
+
+
+def test_fixed_links_with_mass_are_merged_into_the_moving_body_before_them(tmp_path):
+    """Inside the chain (a spacer fixed between j1's link and j2) and between the last joint and the tip (the
+    hand behind two fixed joints): their masses are the moving body's."""
+    joints = (_joint("j1", "base", "l1", axis="0 0 1") + _joint("spacer_joint", "l1", "spacer", "fixed")
+              + _joint("j2", "spacer", "l2") + _joint("tool_joint", "l2", "tool", "fixed", xyz="0 0 0.2")
+              + _joint("hand_joint", "tool", "hand", "fixed"))
+    links = _link("base") + _link("l1") + _link("spacer", 0.25) + _link("l2") + _link("tool", None) + _link("hand", 0.5)
+    params, _ = _left_out(tmp_path, _two_link(links=links, joints=joints), tip="hand")
+    assert [j.mass_kg for j in params.joints] == [1.25, 1.5]
+    np.testing.assert_allclose(params.joints[0].com_m, (0.0, 0.0, (1.0 * 0.1 + 0.25 * 0.4) / 1.25), atol=1e-15)
+
+
+def test_what_lies_below_the_tip_is_named_in_one_warning_with_its_mass(tmp_path):
+    params, left = _left_out(tmp_path, _two_link(extra=FINGERS), tip="hand")
+    assert left == ["arm.urdf: finger_a, finger_b (0.03 kg) are below the tip 'hand' and left out"]
+    assert params.joints[-1].mass_kg == 1.5  # the hand merged, the fingers left out
+    _, left = _left_out(tmp_path, _two_link(extra=FINGERS))  # the sidecar's tip, "tool"
+    assert left == ["arm.urdf: hand, finger_a, finger_b (0.53 kg) are below the tip 'tool' and left out"]
+    _, left = _left_out(tmp_path, _two_link())
+    assert left == ["arm.urdf: hand (0.5 kg) is below the tip 'tool' and left out"]
+
+
+def test_a_massless_subtree_below_the_tip_is_left_out_without_a_word(tmp_path):
+    marker = _link("marker", None) + _link("frame", 0.0) + _joint("marker_joint", "hand", "marker", "fixed") + (
+        _joint("frame_joint", "marker", "frame", "fixed"))
+    params, left = _left_out(tmp_path, _two_link(extra=marker), tip="hand")
+    assert left == [] and params.joints[-1].mass_kg == 1.5
+
+
+def test_a_sidecar_that_says_the_mass_below_its_tip_is_not_warned(tmp_path):
+    _, left = _left_out(tmp_path, _two_link(), sidecar=SIDECAR.replace("[payload]", "below_tip_kg = 0.5\n[payload]"))
+    assert left == []
+    _, left = _left_out(tmp_path, _two_link(extra=FINGERS),
+                        sidecar=SIDECAR.replace("[payload]", "below_tip_kg = 0.5\n[payload]"))
+    assert left == ["arm.urdf: hand, finger_a, finger_b (0.53 kg) are below the tip 'tool' and left out "
+                    "(its sidecar's below_tip_kg says 0.5 kg)"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert load_params("panda").dof == 7  # its hand and fingers, 0.76 kg beyond the flange: said in panda.toml
 
 
 @pytest.mark.parametrize(("text", "tip", "message"), [
@@ -124,6 +179,7 @@ def test_bad_urdfs_are_one_line_naming_the_element(tmp_path, text, tip, message)
     ('tip = "tool"\nmass = 3\n', "mass: unknown key"),
     ('name = "two link"\ntip = "tool"\n', "name: must be an identifier"),
     ('tip = "tool"\n[payload]\noffset_m = [0, 0]\n', "payload.offset_m: expected 3 values, got 2"),
+    ('tip = "tool"\nbelow_tip_kg = -0.5\n', "below_tip_kg: must be >= 0"),
 ])
 def test_bad_sidecars_are_one_line(tmp_path, sidecar, message):
     with pytest.raises(ValidationError, match=message.replace("(", r"\(")), warnings.catch_warnings():

@@ -37,13 +37,19 @@ _ROBOTS = "cmeel.prefix/share/example-robot-data/robots"
 
 def example_robot_data_urdf(arm: str) -> Path:
     """The installed example-robot-data's URDF of ``arm``; raises ``LookupError`` when it is not installed."""
+    return example_robot_data_file(ARMS[arm][0])
+
+
+def example_robot_data_file(relative: str) -> Path:
+    """A file of the installed example-robot-data's ``robots/`` folder, e.g. ``z1_description/urdf/z1.urdf``;
+    raises ``LookupError`` when example-robot-data is not installed or has no such file."""
     try:
         dist = metadata.distribution("example-robot-data")
     except metadata.PackageNotFoundError:
         raise LookupError("example-robot-data is not installed") from None
-    path = Path(str(dist.locate_file(f"{_ROBOTS}/{ARMS[arm][0]}")))
+    path = Path(str(dist.locate_file(f"{_ROBOTS}/{relative}")))
     if not path.is_file():
-        raise LookupError(f"example-robot-data {dist.version} has no {ARMS[arm][0]}")
+        raise LookupError(f"example-robot-data {dist.version} has no {relative}")
     return path
 
 
