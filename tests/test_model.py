@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import json
 import math
+import shutil
+import subprocess
+import sys
+import warnings
+from importlib import resources
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 import mmbc_casadi
+from mmbc_casadi.casadi_api import casadi_model
 from mmbc_casadi.errors import ValidationError
 
 Q = np.radians([0.0, -135.0, 135.0])
@@ -126,3 +134,40 @@ def test_scalar_arguments_are_real_numbers(model, payload, text):
     with pytest.raises(ValidationError) as err:
         model.gravity(Q, payload)
     assert str(err.value).startswith(text) and "\n" not in str(err.value)
+
+
+TIPS = {"panda_link6": 6, "panda_link8": 7, "panda_hand": 7}  # the hand behind two fixed joints: 0.73 kg more
+
+
+def _gravity_at_tips(urdf, tips) -> dict[str, list[float]]:
+    """Each tip's model's gravity at q = 0.3 rad everywhere (VM kernels, read from or written to the kernel cache)."""
+    out = {}
+    for tip in tips:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # no sidecar: the encoder default, the fingers below the hand
+            model = mmbc_casadi.load_model(urdf, "vm", tip=tip)
+        out[tip] = model.gravity(np.full(model.params.dof, 0.3)).tolist()
+    return out
+
+
+def test_one_urdf_at_three_tips_has_three_sets_of_kernels(tmp_path, monkeypatch):
+    """In one process and in a fresh one reading the kernel cache the first one wrote (in another order), each tip's
+    model has its own kernels: gravity of its shape, equal to the symbolic model's (``casadi_model``)."""
+    monkeypatch.setenv("MMBC_CACHE_DIR", str(tmp_path / "cache"))
+    urdf = tmp_path / "panda.urdf"
+    shutil.copy(resources.files("mmbc_casadi.arm.data").joinpath("panda.urdf"), urdf)  # no sidecar beside it
+    want = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for tip, dof in TIPS.items():
+            want[tip] = np.array(casadi_model(urdf, tip=tip).gravity(np.full(dof, 0.3), 0.0)).ravel()
+    here = _gravity_at_tips(urdf, ["panda_link8", "panda_link6", "panda_hand"])
+    code = (f"import json, sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); from test_model import "
+            f"_gravity_at_tips; print(json.dumps(_gravity_at_tips({str(urdf)!r}, {list(reversed(TIPS))!r})))")
+    fresh = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                                      timeout=300).stdout)
+    for got in (here, fresh):
+        for tip, dof in TIPS.items():
+            assert len(got[tip]) == dof, tip
+            np.testing.assert_allclose(got[tip], want[tip], rtol=1e-12, atol=1e-12, err_msg=tip)
+    assert abs(want["panda_hand"][1] - want["panda_link8"][1]) > 1.0  # the hand's weight on joint 2, N m

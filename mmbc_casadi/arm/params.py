@@ -98,6 +98,7 @@ class ArmParams:
     payload_max_kg: float
     source_text: str  # the parameter file's text (and its URDF's): part of the kernels' content hash
     payload_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)  # the centroid offset's direction, in frame i
+    tip: str | None = None  # a URDF arm's last link (the chain runs from the root to it); None for a DH arm
 
     @property
     def dof(self) -> int:

@@ -116,7 +116,7 @@ def _rotation_of(t: np.ndarray) -> np.ndarray:
 
 
 def _inertia_tuple(inertia: np.ndarray) -> tuple[float, ...]:
-    return (inertia[0, 0], inertia[1, 1], inertia[2, 2], inertia[0, 1], inertia[1, 2], inertia[0, 2])
+    return tuple(float(inertia[i, j]) for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (1, 2), (0, 2)))
 
 
 @dataclass(frozen=True)
@@ -408,6 +408,7 @@ def build_params(urdf_text: str, urdf_origin: str, tip: str | None, sidecar: Sid
         payload_max_kg=number("payload.max_kg", payload.get("max_kg", 10.0), 0.0, open_low=True),
         source_text=urdf_source_text(sidecar.text if sidecar is not None else "", urdf_origin, urdf_text),
         payload_axis=tuple(float(v) for v in rot_tip[:, 2]),  # type: ignore[arg-type]
+        tip=tip,
     )
 
 

@@ -1,13 +1,15 @@
 """What identifies an arm's generated code, computed without building the symbolic model.
 
 The generated C is a function of the CasADi version, the code-generation options, the
-arm's parameter file and the Python source of two folders: ``arm/`` (the symbolic model)
-and ``kernels/`` (the declaration, the expressions and the generator).  Every ``.py`` file
+arm's parameter file, the parameters resolved from it (a URDF arm's tip among them) and the
+Python source of two folders: ``arm/`` (the symbolic model) and ``kernels/`` (the declaration,
+the expressions and the generator).  Every ``.py`` file
 of those folders is hashed, found by glob, so moving code between them keeps the check whole.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import json
@@ -48,13 +50,25 @@ def manifest_name(params: ArmParams) -> str:
 
 def inputs_hash(params: ArmParams) -> str:
     """SHA-256 (hex) of everything that goes into the generated code (cheap: no symbolic build; the model's source
-    is read again only when a file of it is added, removed or changed: :func:`sources_digest`)."""
+    is read again only when a file of it is added, removed or changed: :func:`sources_digest`).
+
+    That is the CasADi version, the code-generation options, the parameter file's text (a URDF arm's sidecar and
+    URDF), the parameters resolved from it (:func:`resolved_params`: a URDF arm's tip, its bodies, sidecar values)
+    and the model's source.  One URDF at two tips therefore has two hashes, and two sets of kernels.
+    """
     h = hashlib.sha256()
     h.update(f"casadi {casadi_version()}\n".encode())
     h.update(json.dumps(CODEGEN_OPTIONS, sort_keys=True).encode())
     h.update(params.source_text.encode())
+    h.update(resolved_params(params).encode())
     h.update(sources_digest())
     return h.hexdigest()
+
+
+def resolved_params(params: ArmParams) -> str:
+    """Every field of ``params`` but its ``source_text``, by name: the dataclasses' ``repr`` (floats written exactly;
+    a tenth of the time of a JSON dump of ``dataclasses.asdict``)."""
+    return repr([(f.name, getattr(params, f.name)) for f in dataclasses.fields(params) if f.name != "source_text"])
 
 
 _DIGESTS: dict[tuple, bytes] = {}

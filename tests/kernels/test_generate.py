@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
+import warnings
+from importlib import resources
 from pathlib import Path
 
 from mmbc_casadi.arm.params import load_params
@@ -54,6 +57,19 @@ def test_inputs_hash_changes_with_the_parameter_file():
     p = load_params("puma560")
     edited = codegen.inputs_hash(type(p)(**{**p.__dict__, "source_text": p.source_text + "\n# edit\n"}))
     assert edited != codegen.inputs_hash(p)
+
+
+def test_inputs_hash_changes_with_the_tip_and_the_resolved_parameters(tmp_path):
+    """One URDF (same source text) at three tips: three hashes; an edit of a resolved value alone changes it too."""
+    urdf = tmp_path / "panda.urdf"
+    shutil.copy(resources.files("mmbc_casadi.arm.data").joinpath("panda.urdf"), urdf)  # no sidecar beside it
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the encoder default, what is below the tip
+        arms = [load_params(urdf, tip=tip) for tip in ("panda_link6", "panda_link8", "panda_hand")]
+    assert len({p.source_text for p in arms}) == 1
+    assert len({codegen.inputs_hash(p) for p in arms}) == 3
+    p = arms[1]
+    assert codegen.inputs_hash(dataclasses.replace(p, gravity_m_s2=9.80665)) != codegen.inputs_hash(p)
 
 
 def test_the_model_sources_are_hashed_again_when_a_file_changes(tmp_path, monkeypatch):
