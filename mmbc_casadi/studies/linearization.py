@@ -49,6 +49,7 @@ import subprocess
 import tempfile
 import time
 import tomllib
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -141,6 +142,8 @@ def truncated_params(name: str, tip: str) -> ArmParams:
     ------
     ValidationError
         ``name`` is not a URDF arm, or ``tip`` is not a link of its chain.
+
+    Unlike :func:`~mmbc_casadi.arm.params.load_params` at such a tip, it does not warn of the links below the cut.
     """
     from mmbc_casadi.arm import urdf
 
@@ -152,7 +155,9 @@ def truncated_params(name: str, tip: str) -> ArmParams:
     on_path = set(_path_joints(text, tip))
     raw = {**side.raw, "name": f"{name}_{tip}", "tip": tip,
            "joints": {j: v for j, v in side.raw.get("joints", {}).items() if j in on_path}}
-    return urdf.build_params(text, side.raw["urdf"], tip, urdf.Sidecar(side.text, side.origin, raw))
+    with warnings.catch_warnings():  # the links below the cut are left out on purpose: not worth a warning
+        warnings.filterwarnings("ignore", message=r".* below the tip .* and left out")
+        return urdf.build_params(text, side.raw["urdf"], tip, urdf.Sidecar(side.text, side.origin, raw))
 
 
 def arm_params(spec: ArmSpec) -> ArmParams:

@@ -8,6 +8,8 @@ absent.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -96,7 +98,9 @@ def test_the_panda_cut_at_a_link_is_the_toolkits_chain():
     specs = lin.sweep_specs()
     assert specs[-1].tip == "panda_link8" and specs[0].key == "panda to panda_link2" and len(specs) == 6
     for k in (2, 4):
-        cut = lin.truncated_params("panda", f"panda_link{k}")
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # the links below the cut are left out on purpose, without a word
+            cut = lin.truncated_params("panda", f"panda_link{k}")
         assert cut.dof == k
         assert [j.name for j in cut.joints] == [j.name for j in whole.joints[:k]]
         assert [j.reflected_inertia for j in cut.joints] == [j.reflected_inertia for j in whole.joints[:k]]
