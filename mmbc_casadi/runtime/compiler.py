@@ -8,8 +8,9 @@ compiling at once never see half a file.
 
 A non-editable install (``pip install .``) also compiles the built-in arm's library once, at
 :data:`INSTALLED_FLAGS`, into the package (``mmbc_casadi/_prebuilt``, by ``setup.py``):
-:func:`compile_library` returns that library, with no compile, whenever its recorded source
-hash is the source's and no ``MMBC_CFLAGS`` asks for other flags (``MMBC_PREBUILT=0`` ignores it).
+:func:`installed_library` returns that library, and the loader uses it with no compile and no cache,
+whenever its recorded source hash is the source's and no ``MMBC_CFLAGS`` asks for other flags
+(``MMBC_PREBUILT=0`` ignores it).
 A new library is stamped with its checksum only after a check (``verify``) has loaded it and
 called it: a compiler that exits 0 but writes garbage never poisons the cache.
 """
@@ -273,7 +274,8 @@ def elf_symbols(path: Path) -> set[str] | None:
 
 
 def compile_library(source: bytes, stem: str, cc: str, folder: Path,
-                    verify: Callable[[Path], str | None] | None = None) -> Path:
+                    verify: Callable[[Path], str | None] | None = None,
+                    on_build: Callable[[], None] | None = None) -> Path:
     """Return the cached library for ``source``, compiling it if it is not there yet.
 
     The library and its checksum are built in a temporary folder that is renamed into
@@ -292,6 +294,9 @@ def compile_library(source: bytes, stem: str, cc: str, folder: Path,
     verify : callable, optional
         ``verify(library)`` -> None when the newly built library loads and answers, else the
         reason; called before the checksum is written, so a failing library is never stamped.
+    on_build : callable, optional
+        Called once a build is decided, before the compiler starts (the loader starts its check of the
+        source there, to run beside the compile); not called when the library is in the cache.
 
     Returns
     -------
@@ -303,9 +308,6 @@ def compile_library(source: bytes, stem: str, cc: str, folder: Path,
     CompileError
         The compiler failed, or its output failed ``verify``.
     """
-    installed = installed_library(source, stem)
-    if installed is not None:
-        return installed
     flags = compiler_flags()
     target = library_path(source, cc, flags, stem, folder)
     if is_intact(target):
@@ -316,6 +318,8 @@ def compile_library(source: bytes, stem: str, cc: str, folder: Path,
         src = tmp / f"{stem}.c"
         src.write_bytes(source)
         out = tmp / target.name
+        if on_build is not None:
+            on_build()
         parts = parallel_parts(source)
         print(f"compiling kernels (first use)… {stem} with {cc} {' '.join(flags)}"
               f"{f', {parts} parts at once' if parts > 1 else ''}, into {folder}", file=sys.stderr, flush=True)

@@ -373,44 +373,81 @@ def _writable(folder: Path) -> Path:
         return alt
 
 
-def _load_compiled(params: ArmParams, source: bytes, manifest: dict, cc: str) -> KernelSet:
+def library_problem(library: Path, prefix: str = "") -> str | None:
+    """Why ``library`` must not be loaded, or None: it fails its checksum (:func:`compiler.is_intact`) or does
+    not define the kernels (its symbols, read without loading it: :func:`expected_symbols`).
+
+    Checked before every ``dlopen`` of a kernel library, wherever it comes from (the install, the cache, a build).
+    """
+    if not compiler.is_intact(library):
+        return "is corrupt (checksum mismatch)"
+    names = compiler.elf_symbols(library)
+    if names is not None and not expected_symbols(prefix) <= names:
+        return "does not define the kernels (not built from this source)"
+    return None
+
+
+def _source_check(params: ArmParams, source: bytes, prefix: str) -> tuple[Any, Any]:
+    """``(start, verify)`` for :func:`compiler.compile_library`: ``start()`` begins :func:`check_source` in a
+    thread, beside the compile; ``verify(library)`` awaits it (raising its error) and then :func:`verify_library`.
+    """
+    import threading
+
+    verdict: list[BaseException | None] = []
+
+    def check() -> None:
+        try:
+            check_source(params, source)
+            verdict.append(None)
+        except BaseException as exc:  # handed to the main thread
+            verdict.append(exc)
+
+    thread = threading.Thread(target=check, daemon=True)
+
+    def verify(lib: Path) -> str | None:
+        thread.join()
+        if verdict and verdict[0] is not None:
+            raise verdict[0]
+        return verify_library(lib, params.dof, prefix)
+
+    return thread.start, verify
+
+
+def _cached_library(params: ArmParams, source: bytes, cc: str, prefix: str) -> Path:
+    """The cache's library of ``source``: the one there, unless it is broken, else built (its C checked
+    against the model while it compiles: :func:`check_source`)."""
     folder = _writable(compiler.cache_dir() / "lib")
     stem = c_basename(params)
-    prefix = manifest.get("symbol_prefix", "")
     target = compiler.library_path(source, cc, compiler.compiler_flags(), stem, folder)
-    if target.parent.exists() and not compiler.is_intact(target):
-        warnings.warn(f"cached kernel library {target} is corrupt (checksum mismatch); rebuilding",
-                      KernelBackendWarning, stacklevel=3)
+    problem = library_problem(target, prefix) if target.parent.exists() else None
+    if problem is not None:
+        warnings.warn(f"cached kernel library {target} {problem}; rebuilding", KernelBackendWarning, stacklevel=4)
         compiler.discard(target)
-    elif target.parent.exists():
-        names = compiler.elf_symbols(target)  # read without loading it
-        if names is not None and not expected_symbols(prefix) <= names:
-            warnings.warn(f"cached kernel library {target} does not define the kernels (not built from this "
-                          "source); rebuilding", KernelBackendWarning, stacklevel=3)
-            compiler.discard(target)
-    verify = None
-    if not compiler.is_intact(target):  # a build: the source is checked against the model while it compiles
-        import threading
+    start, verify = _source_check(params, source, prefix)
+    return compiler.compile_library(source, stem, cc, folder, verify=verify, on_build=start)
 
-        verdict: list[BaseException | None] = []
 
-        def check() -> None:
-            try:
-                check_source(params, source)
-                verdict.append(None)
-            except BaseException as exc:  # handed to the main thread
-                verdict.append(exc)
+def _installed(params: ArmParams, source: bytes, prefix: str) -> Path | None:
+    """The library built into the package at install time from ``source`` (:func:`compiler.installed_library`),
+    if it defines the kernels; else None, with a warning when one is there but broken.
 
-        thread = threading.Thread(target=check, daemon=True)
-        thread.start()
+    No source check: the library was not compiled from the cache, and its stamp names this very C.
+    """
+    library = compiler.installed_library(source, c_basename(params))
+    problem = None if library is None else library_problem(library, prefix)
+    if problem is not None:
+        warnings.warn(f"installed kernel library {library} {problem}; using the cache", KernelBackendWarning,
+                      stacklevel=4)
+        return None
+    return library
 
-        def verify(lib: Path) -> str | None:
-            thread.join()
-            if verdict and verdict[0] is not None:
-                raise verdict[0]
-            return verify_library(lib, params.dof, prefix)
 
-    path = compiler.compile_library(source, stem, cc, folder, verify=verify)
+def _load_compiled(params: ArmParams, source: bytes, manifest: dict, cc: str) -> KernelSet:
+    prefix = manifest.get("symbol_prefix", "")
+    path = _installed(params, source, prefix) or _cached_library(params, source, cc, prefix)
+    problem = library_problem(path, prefix)
+    if problem is not None:  # replaced since it was checked or built
+        raise compiler.CompileError(f"kernel library {path} {problem}")
     lib = ctypes.CDLL(str(path))
     kernels = {k.name: CompiledKernel(lib, k, params.dof, prefix=prefix) for k in KERNELS}
     return KernelSet(params, "compiled", manifest, path, kernels)

@@ -83,3 +83,47 @@ def test_a_non_editable_install_needs_no_compile(tmp_path):
     assert not (tmp_path / "cache" / "lib").exists() or not any((tmp_path / "cache" / "lib").iterdir())
     stamp = json.loads((installed / f"{c_basename(load_params('puma560'))}.json").read_text())
     assert stamp["flags"][0] in ("-O2", "-O3")
+
+
+LOAD = ("import json, sys, threading, mmbc_casadi; m = mmbc_casadi.load_model('puma560', backend='compiled'); "
+        "print(json.dumps({'package': mmbc_casadi.__file__, 'library': str(m.kernels.library), "
+        "'imported': sorted(n for n in ('casadi', 'mmbc_casadi.kernels.generate') if n in sys.modules), "
+        "'threads': [t.name for t in threading.enumerate()]}))")
+
+
+def _load_installed(site: Path, cache: Path) -> dict:
+    """Load the model in a new process that imports the package from ``site``, with the empty cache ``cache``."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MMBC_PREBUILT", "MMBC_CFLAGS")}
+    env.update(MMBC_CACHE_DIR=str(cache), PYTHONPATH=str(site))
+    proc = subprocess.run([sys.executable, "-c", LOAD], capture_output=True, text=True, env=env,
+                          cwd=tempfile.gettempdir(), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "compiling kernels" not in proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _installed_package(kernel_library: Path, site: Path) -> Path:
+    """A copy of the package laid out as ``pip install .`` lays it out in ``site``: its code, ``generated/`` as
+    ``_generated``, and the session's library as the library built at install time (``_prebuilt``, with its
+    checksum and stamp).  Returns the copy's ``_prebuilt``."""
+    import mmbc_casadi
+
+    package = site / "mmbc_casadi"
+    shutil.copytree(Path(mmbc_casadi.__file__).parent, package,
+                    ignore=shutil.ignore_patterns("__pycache__", compiler.INSTALLED_FOLDER))
+    if not (package / "_generated").is_dir():  # an editable install reads the checkout's generated/
+        shutil.copytree(loader.shipped("_generated", "generated"), package / "_generated",
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    source, _ = loader._generated_files(load_params("puma560"))
+    return _installed_copy(kernel_library, package / compiler.INSTALLED_FOLDER, source).parent
+
+
+def test_the_installed_library_loads_without_casadi_or_a_source_check(kernel_library, tmp_path):
+    """Issue 26: with the library built at install time and an empty cache, loading neither renders the model
+    (in a thread) nor imports CasADi: the library was not compiled from the cache, so there is no C to check."""
+    prebuilt = _installed_package(kernel_library, tmp_path / "site")
+    res = _load_installed(tmp_path / "site", tmp_path / "cache")
+    assert Path(res["package"]).parent == tmp_path / "site" / "mmbc_casadi"
+    assert Path(res["library"]).parent == prebuilt
+    assert res["imported"] == [] and res["threads"] == ["MainThread"]
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").rglob("*.so"))
