@@ -13,6 +13,7 @@ import hashlib
 import json
 import os
 import shutil
+import stat
 import subprocess
 import sys
 import tempfile
@@ -359,17 +360,53 @@ def check_source(params: ArmParams, source: bytes) -> None:
     _GENERATED_HERE.add(hashlib.sha256(source).hexdigest())
 
 
+def _private_folder_problem(folder: Path) -> str | None:
+    """Why ``folder`` may not hold this user's kernels (a symlink, not a folder, another user's, writable by
+    others), or None: the checks of :func:`tempfile.mkdtemp`'s folders, for a folder at a predictable name."""
+    try:
+        st = folder.lstat()
+    except OSError as exc:
+        return f"cannot be read ({exc.strerror})"
+    if stat.S_ISLNK(st.st_mode) or not stat.S_ISDIR(st.st_mode):
+        return "not a folder" + (" (a symlink)" if stat.S_ISLNK(st.st_mode) else "")
+    if st.st_uid != os.getuid():
+        return f"owned by uid {st.st_uid}, not by you (uid {os.getuid()})"
+    if st.st_mode & 0o022:
+        return f"writable by others (mode {stat.S_IMODE(st.st_mode):o})"
+    return None
+
+
+def _fallback_folder(name: str) -> tuple[Path, str]:
+    """This user's folder ``name`` in the temporary folder, and what the warning adds about it.
+
+    ``$TMPDIR/mmbc_casadi-<uid>`` is created with mode 0700; one already there is used only when it is this
+    user's own folder that no one else can write (:func:`_private_folder_problem`), else a new private
+    folder (:func:`tempfile.mkdtemp`) is used, and the warning says why.
+    """
+    base = Path(tempfile.gettempdir()) / f"mmbc_casadi-{os.getuid()}"
+    try:
+        base.mkdir(mode=0o700)
+    except FileExistsError:
+        pass
+    except OSError as exc:
+        return Path(tempfile.mkdtemp(prefix=f"{base.name}-")) / name, f" ({base}: {exc.strerror})"
+    problem = _private_folder_problem(base)
+    if problem is not None:
+        return Path(tempfile.mkdtemp(prefix=f"{base.name}-")) / name, f" ({base} is refused: {problem})"
+    return base / name, ""
+
+
 def _writable(folder: Path) -> Path:
-    """``folder`` if it can be written, else a private temporary folder (with a warning)."""
+    """``folder`` if it can be written, else a private temporary folder (with a warning: :func:`_fallback_folder`)."""
     try:
         folder.mkdir(parents=True, exist_ok=True)
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe-"):
             return folder
     except OSError as exc:
-        alt = Path(tempfile.gettempdir()) / f"mmbc_casadi-{os.getuid()}" / folder.name
-        warnings.warn(f"kernel cache {folder} is not writable ({exc.strerror}); using {alt}",
+        alt, why = _fallback_folder(folder.name)
+        warnings.warn(f"kernel cache {folder} is not writable ({exc.strerror}); using {alt}{why}",
                       KernelBackendWarning, stacklevel=3)
-        alt.mkdir(parents=True, exist_ok=True)
+        alt.mkdir(mode=0o700, parents=True, exist_ok=True)
         return alt
 
 

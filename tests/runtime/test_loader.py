@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import stat
 import subprocess
 import sys
 import tempfile
@@ -141,6 +142,75 @@ def test_cache_path_that_cannot_be_created_is_bypassed(reference, tmp_path, seed
     assert res["backend"] == "compiled" and any("not writable" in w for w in res["warnings"])
     np.testing.assert_allclose(res["tau"], reference[0], rtol=0, atol=0)
     assert res["library"] == str(lib)
+
+
+def _plant(folder: Path, how: str) -> None:
+    """Make ``folder`` what another user on the machine could leave at the fallback's predictable name."""
+    if how == "another user's":
+        if os.geteuid() != 0:
+            pytest.skip("giving a folder to another user needs root")
+        os.chown(folder, 65534, 65534)
+        folder.chmod(0o755)
+    elif how == "writable by all":
+        folder.chmod(0o777)
+    else:  # a symlink to a folder of the user's own
+        real = folder.with_name("elsewhere")
+        folder.rename(real)
+        folder.symlink_to(real)
+
+
+PLANTED = {"another user's": "owned by uid 65534", "writable by all": "writable by others (mode 777)",
+           "a symlink": "not a folder (a symlink)"}
+
+
+@pytest.mark.parametrize("how", list(PLANTED))
+def test_a_planted_fallback_folder_is_refused(tmp_path, monkeypatch, how):
+    """Issue 32: ``$TMPDIR/mmbc_casadi-<uid>`` has a predictable name; one the user does not own alone is refused
+    for a new private folder, and the warning says why."""
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    base = tmp_path / f"mmbc_casadi-{os.getuid()}"
+    base.mkdir()
+    _plant(base, how)
+    alt, why = runtime._fallback_folder("lib")
+    assert PLANTED[how] in why and str(base) in why
+    assert alt.name == "lib" and alt.parent.parent == tmp_path and alt.parent.name.startswith(f"{base.name}-")
+    assert stat.S_IMODE(alt.parent.stat().st_mode) == 0o700 and alt.parent.stat().st_uid == os.getuid()
+
+
+def test_the_fallback_folder_is_created_private(tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    old = os.umask(0)
+    try:
+        alt, why = runtime._fallback_folder("lib")
+    finally:
+        os.umask(old)
+    assert alt == tmp_path / f"mmbc_casadi-{os.getuid()}" / "lib" and why == ""
+    assert stat.S_IMODE(alt.parent.stat().st_mode) == 0o700
+    assert runtime._fallback_folder("lib") == (alt, "")  # the user's own private folder: used again
+
+
+@pytest.mark.cold
+@pytest.mark.skipif(os.geteuid() != 0, reason="giving a folder to another user needs root")
+def test_a_library_planted_in_the_fallback_folder_is_never_loaded(reference, tmp_path, seed_cache, kernel_cc,
+                                                                   rendered_file):
+    """Another user's fallback folder, writable by all, with an intact library where this user's build would
+    be: the loader builds its own in a new private folder (with the cold tests' compiler) and never loads it."""
+    builds = tmp_path / "builds"
+    cc = kernel_cc.command(builds)
+    env, _ = fallback_env(tmp_path, seed_cache)
+    base = tmp_path / "tmpdir" / f"mmbc_casadi-{os.getuid()}"
+    planted = seed_cache(base, FAST_CFLAGS, cc)
+    os.chown(base, 65534, 65534)
+    base.chmod(0o777)
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    res = run_probe({**env, "MMBC_CACHE_DIR": str(blocker / "cache"), "MMBC_CFLAGS": FAST_CFLAGS, "MMBC_CC": cc,
+                     "PROBE_RENDERED": str(rendered_file)})
+    assert res["backend"] == "compiled" and kernel_cc.builds(builds) == 1
+    assert not res["library"].startswith(f"{base}/") and res["library"] != str(planted)
+    assert Path(res["library"]).parent.parent.parent.name.startswith(f"{base.name}-")
+    assert [w for w in res["warnings"] if "not writable" in w and "owned by uid 65534" in w]
+    np.testing.assert_allclose(res["tau"], reference[0], rtol=0, atol=0)
 
 
 @pytest.mark.cold
