@@ -73,10 +73,6 @@ def _list(args: argparse.Namespace) -> int:
     return 0
 
 
-RUN_FILES = ("metrics.json", "timeseries.csv")
-"""What ``mmbc simulate`` writes into its folder."""
-
-
 def check_run_folder(out: Path, force: bool) -> Path:
     """Refuse, before running, an ``--out`` that cannot take a run's files, or would lose other results.
 
@@ -85,7 +81,7 @@ def check_run_folder(out: Path, force: bool) -> Path:
     out : Path
         The run's folder.
     force : bool
-        Allow replacing a previous run's folder (one holding only :data:`RUN_FILES`).
+        Allow replacing a previous run's folder (one holding only a run's files, ``results.RUN_FILES``).
 
     Returns
     -------
@@ -95,26 +91,12 @@ def check_run_folder(out: Path, force: bool) -> Path:
     Raises
     ------
     ValidationError
-        ``--out`` is a file, a device, under a file or unwritable; or it is not empty and
-        ``force`` is not given; or, with ``force``, it holds anything a run does not write.
+        As :func:`mmbc_casadi.files.check_replaceable_folder`, the check :meth:`Result.write` makes too.
     """
-    from mmbc_casadi.files import PARTIAL, check_output_folder
+    from mmbc_casadi.files import check_replaceable_folder
+    from mmbc_casadi.loop.results import RUN_FILES
 
-    check_output_folder(out, "--out")
-    if not out.is_dir():
-        return out
-    entries = sorted(p for p in out.iterdir() if PARTIAL not in p.name)
-    if not entries:
-        return out
-    names = ", ".join(p.name for p in entries[:3]) + (", ..." if len(entries) > 3 else "")
-    if not force:
-        raise ValidationError("--out", f"{out} is not empty ({names}); give --force to replace a previous run's "
-                              "results, or choose another folder")
-    foreign = [p.name for p in entries if p.name not in RUN_FILES or p.is_symlink() or not p.is_file()]
-    if foreign:
-        raise ValidationError("--out", f"{out} holds what a run does not write ({', '.join(foreign[:3])}); --force "
-                              "replaces only a previous run's folder: choose another folder")
-    return out
+    return check_replaceable_folder(out, RUN_FILES, force, "--out", "--force")
 
 
 def _simulate(args: argparse.Namespace) -> int:

@@ -93,7 +93,8 @@ def read_input(path: str | Path, limit: int = MAX_INPUT_BYTES) -> bytes:
 
 def _kind(mode: int) -> str:
     """A file type's name for messages."""
-    for test, name in ((stat.S_ISDIR, "folder"), (stat.S_ISFIFO, "FIFO"), (stat.S_ISCHR, "character device"),
+    for test, name in ((stat.S_ISDIR, "folder"), (stat.S_ISLNK, "symlink"), (stat.S_ISFIFO, "FIFO"),
+                       (stat.S_ISCHR, "character device"),
                        (stat.S_ISBLK, "block device"), (stat.S_ISSOCK, "socket")):
         if test(mode):
             return name
@@ -170,11 +171,12 @@ def check_output_file(path: str | Path, field: str) -> Path:
     Raises
     ------
     ValidationError
-        ``path`` is a folder or a device, or its folder is a file or cannot be written.
+        ``path`` is a folder, a device, a FIFO or a symlink (whatever it points to: the write would replace the
+        link), or its folder is a file or cannot be written.
     """
     path = Path(path)
     try:
-        st = path.stat()
+        st = path.lstat()
     except (FileNotFoundError, NotADirectoryError):  # a missing file; under a file is found below
         st = None
     except OSError as exc:
@@ -183,6 +185,54 @@ def check_output_file(path: str | Path, field: str) -> Path:
         raise ValidationError(field, f"{path} is a {_kind(st.st_mode)}, not a file")
     _probe_writable(_existing_ancestor(path.parent, field), field, path)
     return path
+
+
+def check_replaceable_folder(out: str | Path, names: tuple[str, ...], replace: bool, field: str,
+                             option: str) -> Path:
+    """Refuse, before any work, a folder ``out`` that cannot take a set of files, or would lose other files.
+
+    Parameters
+    ----------
+    out : str or Path
+        The folder (it need not exist).
+    names : tuple of str
+        The files the tool writes there: a folder holding only these, as regular files, may be replaced.
+    replace : bool
+        Allow replacing such a folder.
+    field : str
+        What the message names (``--out``, ``out``).
+    option : str
+        What allows replacing, for the message (``--force``, ``replace=True``).
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    ValidationError
+        ``out`` is a symlink, a file, a device, under a file or unwritable (:func:`check_output_folder`); or it
+        is not empty and ``replace`` is False; or, with ``replace``, it holds anything but ``names``.
+    """
+    out = Path(out)
+    if out.is_symlink():
+        raise ValidationError(field, f"{out} is a symlink, not a folder; give the folder itself")
+    check_output_folder(out, field)
+    if not out.is_dir():
+        return out
+    entries = sorted(p for p in out.iterdir() if PARTIAL not in p.name)
+    if not entries:
+        return out
+    listed = ", ".join(p.name for p in entries[:3]) + (", ..." if len(entries) > 3 else "")
+    if not replace:
+        raise ValidationError(field, f"{out} is not empty ({listed}); give {option} to replace a previous run's "
+                              "results, or choose another folder")
+    foreign = [p.name for p in entries if p.name not in names or p.is_symlink() or not p.is_file()]
+    if foreign:
+        raise ValidationError(field, f"{out} holds what a run does not write ({', '.join(foreign[:3])}); {option} "
+                              "replaces only a previous run's folder: choose another folder")
+    return out
 
 
 PARTIAL = ".partial-"

@@ -15,8 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from mmbc_casadi.files import write_folder_atomic
+from mmbc_casadi.files import check_output_file, check_replaceable_folder, write_folder_atomic
 from mmbc_casadi.sim.controller import Gains
+
+RUN_FILES = ("metrics.json", "timeseries.csv", "plot.png")
+"""What a run's folder holds: :meth:`Result.write`'s files, and the figure ``mmbc simulate --plot`` adds."""
 
 LOCK_TOLERANCE_KG = 0.3
 """An estimate within this of the true payload counts as locked (the paper's figure-2 claim)."""
@@ -252,7 +255,7 @@ class Result:
         Parameters
         ----------
         path : str or Path, optional
-            Also write the figure here (PNG, SVG or PDF, from the suffix).
+            Also write the figure here (PNG, SVG or PDF, from the suffix), replacing a file there.
 
         Returns
         -------
@@ -260,9 +263,17 @@ class Result:
             Rows: each joint's tracking error (deg) and torque (N m); every controller's payload
             estimate over the true payload (kg); the hypothesis probabilities of every controller
             that has them.  One colour and line style per controller, as in every figure of the package.
+
+        Raises
+        ------
+        ValidationError
+            Before drawing: ``path`` is a folder, a device, a FIFO or a symlink, or its folder is a file or
+            cannot be written (:func:`mmbc_casadi.files.check_output_file`, as the CLI checks its outputs).
         """
         from mmbc_casadi.loop.plotting import run_figure, save_figure
 
+        if path is not None:
+            check_output_file(path, "path")
         fig = run_figure(self)
         if path is not None:
             save_figure(fig, Path(path))
@@ -280,7 +291,8 @@ class Result:
         out : Path
             The run's folder (created; its parents too).
         replace : bool
-            Replace an existing, non-empty ``out`` as a whole; else it must be missing or empty.
+            Replace an existing, non-empty ``out`` as a whole, when it holds only a run's files
+            (:data:`RUN_FILES`); else it must be missing or empty.
 
         Returns
         -------
@@ -289,9 +301,12 @@ class Result:
 
         Raises
         ------
-        FileExistsError
-            ``out`` is not empty and ``replace`` is False.
+        ValidationError
+            Before writing, as the CLI's ``--out`` (:func:`mmbc_casadi.files.check_replaceable_folder`): ``out``
+            is a symlink, a file, a device, under a file or unwritable; or it is not empty and ``replace`` is
+            False; or it holds anything but a run's regular files.
         """
+        check_replaceable_folder(out, RUN_FILES, replace, "out", "replace=True")
         files = {"metrics.json": (json.dumps(self.metrics(), indent=2) + "\n").encode(),
                  "timeseries.csv": self.timeseries_csv().encode()}
         return write_folder_atomic(Path(out), files, replace=replace)

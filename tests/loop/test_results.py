@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import re
 import sys
 
 import numpy as np
@@ -107,3 +108,88 @@ def test_public_names():
     from mmbc_casadi.loop.results import Result
 
     assert mmbc_casadi.Result is Result and mmbc_casadi.ValidationError is ValidationError
+
+
+@pytest.fixture(scope="module")
+def short(model):
+    """A one-second run of one controller: what the output checks are tried on."""
+    return mmbc_casadi.simulate("fig2", model=model, controller__controllers=["smbc"], simulation__duration_s=1.0,
+                                trajectory__duration_s=0.9)
+
+
+def _special(tmp_path, kind: str):
+    """Something at ``tmp_path / kind`` that an output must never replace; None where it cannot be made here."""
+    import os
+    import stat
+
+    path = tmp_path / kind
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "device":  # a /dev/null of its own: the machine's is never touched
+        try:
+            os.mknod(path, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+        except PermissionError:
+            return None
+    elif kind == "symlink":
+        (tmp_path / "target.png").write_bytes(b"mine")
+        path.symlink_to(tmp_path / "target.png")
+    elif kind == "symlink to a device":
+        path.symlink_to("/dev/null")
+    else:  # a folder
+        path.mkdir()
+    return path
+
+
+SPECIAL = ["fifo", "device", "symlink", "symlink to a device", "folder"]
+
+
+@pytest.mark.parametrize("kind", SPECIAL)
+def test_plot_refuses_to_replace_anything_but_a_file(short, tmp_path, kind):
+    """Issue 32: ``Result.plot(path)`` makes the CLI's output checks before drawing: it replaces no device,
+    FIFO, symlink or folder (as root, ``plot("/dev/null")`` once replaced the machine's /dev/null)."""
+    import os
+
+    path = _special(tmp_path, kind)
+    if path is None:
+        pytest.skip("making a device node needs root")
+    before = os.lstat(path)
+    with pytest.raises(mmbc_casadi.ValidationError, match=f"^path: {re.escape(str(path))} is a ") as err:
+        short.plot(path)
+    assert "\n" not in str(err.value)
+    after = os.lstat(path)
+    assert (after.st_ino, after.st_mode) == (before.st_ino, before.st_mode)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary file left
+
+
+@pytest.mark.parametrize("kind", SPECIAL[:4])
+def test_write_refuses_a_folder_that_is_not_a_runs(short, tmp_path, kind):
+    """``Result.write(out)`` checks ``out`` as the CLI checks ``--out``: a device, a FIFO or a symlink (to a
+    folder too) is refused, and ``replace=True`` replaces only a folder holding a run's regular files."""
+    import os
+
+    path = _special(tmp_path, kind)
+    if path is None:
+        pytest.skip("making a device node needs root")
+    with pytest.raises(mmbc_casadi.ValidationError, match=f"^out: {re.escape(str(path))}") as err:
+        short.write(path, replace=True)
+    assert "\n" not in str(err.value) and os.path.lexists(path)
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    (tmp_path / "link").symlink_to(folder, target_is_directory=True)
+    with pytest.raises(mmbc_casadi.ValidationError, match="is a symlink, not a folder"):
+        short.write(tmp_path / "link")
+    assert (tmp_path / "link").is_symlink()
+
+
+def test_write_replaces_only_a_runs_own_files(short, tmp_path):
+    run = tmp_path / "run"
+    short.write(run)
+    with pytest.raises(mmbc_casadi.ValidationError, match=r"is not empty .*replace=True"):
+        short.write(run)
+    (run / "plot.png").write_bytes(b"png")  # mmbc simulate --plot's figure is a run's file
+    assert sorted(p.name for p in short.write(run, replace=True)) == ["metrics.json", "timeseries.csv"]
+    (run / "timeseries.csv").unlink()
+    (run / "timeseries.csv").symlink_to(tmp_path / "elsewhere.csv")
+    with pytest.raises(mmbc_casadi.ValidationError, match=r"holds what a run does not write \(timeseries.csv\)"):
+        short.write(run, replace=True)
+    assert (run / "timeseries.csv").is_symlink()
