@@ -249,12 +249,25 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def remove_stale_partials(parent: Path, name: str) -> None:
-    """Remove the temporary folders of ``parent/name`` left by writers that died (SIGKILL, power loss)."""
-    for p in parent.glob(f".{name}{PARTIAL}*"):
-        pid = p.name[len(f".{name}{PARTIAL}"):].split("-", 1)[0]
+def remove_dead_writers(parent: Path, prefix: str) -> None:
+    """Remove the folders ``parent/<prefix><pid>-...`` whose writer, process ``pid``, is gone (SIGKILL, power loss).
+
+    Parameters
+    ----------
+    parent : Path
+        Where the temporary folders are.
+    prefix : str
+        Their names' start, before the writer's process id.
+    """
+    for p in parent.glob(f"{prefix}*"):
+        pid = p.name[len(prefix):].split("-", 1)[0]
         if pid.isdigit() and not _pid_alive(int(pid)):
             shutil.rmtree(p, ignore_errors=True)
+
+
+def remove_stale_partials(parent: Path, name: str) -> None:
+    """Remove the temporary folders of ``parent/name`` left by writers that died (:func:`remove_dead_writers`)."""
+    remove_dead_writers(parent, f".{name}{PARTIAL}")
 
 
 def write_folder_atomic(out: str | Path, files: dict[str, bytes], replace: bool = False) -> list[Path]:

@@ -31,6 +31,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from mmbc_casadi.errors import ValidationError
+from mmbc_casadi.files import remove_dead_writers
 
 DEFAULT_FLAGS = ("-O1", "-fPIC", "-shared")
 """-O1: the fastest to compile for kernels about as fast as -O3 (`mmbc bench startup` measures both)."""
@@ -195,6 +196,14 @@ class CompileError(RuntimeError):
     pass
 
 
+class CacheWriteError(CompileError):
+    """The cache folder could not take a new library (a full disk, a quota): another folder may."""
+
+
+BUILD_PREFIX = ".build-"
+"""Start of a build's temporary folder in the cache, ``.build-<pid>-...``: one whose process is gone is removed."""
+
+
 def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -305,6 +314,8 @@ def compile_library(source: bytes, stem: str, cc: str, folder: Path,
 
     Raises
     ------
+    CacheWriteError
+        ``folder`` could not be written (no space left on its disk, say).
     CompileError
         The compiler failed, or its output failed ``verify``.
     """
@@ -312,8 +323,19 @@ def compile_library(source: bytes, stem: str, cc: str, folder: Path,
     target = library_path(source, cc, flags, stem, folder)
     if is_intact(target):
         return target
+    try:
+        return _build_into(source, stem, cc, flags, folder, target, verify, on_build)
+    except OSError as exc:  # writing the source, the checksum, the folder: the compiler's own are CompileErrors
+        raise CacheWriteError(f"kernel cache {folder} cannot be written ({exc.strerror or exc})") from exc
+
+
+def _build_into(source: bytes, stem: str, cc: str, flags: tuple[str, ...], folder: Path, target: Path,
+                verify: Callable[[Path], str | None] | None, on_build: Callable[[], None] | None) -> Path:
+    """:func:`compile_library`'s build of ``target``, in a temporary folder of the process's beside it (the
+    folders of builds whose process is gone, SIGKILLed say, are removed first)."""
     folder.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=folder, prefix=".build-"))
+    remove_dead_writers(folder, BUILD_PREFIX)
+    tmp = Path(tempfile.mkdtemp(dir=folder, prefix=f"{BUILD_PREFIX}{os.getpid()}-"))
     try:
         src = tmp / f"{stem}.c"
         src.write_bytes(source)

@@ -403,11 +403,18 @@ def _writable(folder: Path) -> Path:
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".probe-"):
             return folder
     except OSError as exc:
-        alt, why = _fallback_folder(folder.name)
-        warnings.warn(f"kernel cache {folder} is not writable ({exc.strerror}); using {alt}{why}",
-                      KernelBackendWarning, stacklevel=3)
-        alt.mkdir(mode=0o700, parents=True, exist_ok=True)
-        return alt
+        return _fall_back(folder, f"kernel cache {folder} is not writable ({exc.strerror})") or folder
+
+
+def _fall_back(folder: Path, reason: str) -> Path | None:
+    """The fallback folder for the cache's ``folder`` (:func:`_fallback_folder`), made, after one warning:
+    ``reason``, and where; None when ``folder`` is that folder already."""
+    alt, why = _fallback_folder(folder.name)
+    if alt == folder:
+        return None
+    warnings.warn(f"{reason}; using {alt}{why}", KernelBackendWarning, stacklevel=4)
+    alt.mkdir(mode=0o700, parents=True, exist_ok=True)
+    return alt
 
 
 def library_problem(library: Path, prefix: str = "") -> str | None:
@@ -426,7 +433,8 @@ def library_problem(library: Path, prefix: str = "") -> str | None:
 
 def _source_check(params: ArmParams, source: bytes, prefix: str) -> tuple[Any, Any]:
     """``(start, verify)`` for :func:`compiler.compile_library`: ``start()`` begins :func:`check_source` in a
-    thread, beside the compile; ``verify(library)`` awaits it (raising its error) and then :func:`verify_library`.
+    thread, beside the compile (the first call; later ones do nothing); ``verify(library)`` awaits it (raising its
+    error) and then :func:`verify_library`.
     """
     import threading
 
@@ -447,12 +455,20 @@ def _source_check(params: ArmParams, source: bytes, prefix: str) -> tuple[Any, A
             raise verdict[0]
         return verify_library(lib, params.dof, prefix)
 
-    return thread.start, verify
+    def start() -> None:  # once: a build retried in another folder awaits the same check
+        if thread.ident is None:
+            thread.start()
+
+    return start, verify
 
 
 def _cached_library(params: ArmParams, source: bytes, cc: str, prefix: str) -> Path:
     """The cache's library of ``source``: the one there, unless it is broken, else built (its C checked
-    against the model while it compiles: :func:`check_source`)."""
+    against the model while it compiles: :func:`check_source`).
+
+    A cache that cannot take the build (a full disk) is given up for the fallback folder, as an unwritable one
+    is (:func:`_fallback_folder`, one warning).
+    """
     folder = _writable(compiler.cache_dir() / "lib")
     stem = c_basename(params)
     target = compiler.library_path(source, cc, compiler.compiler_flags(), stem, folder)
@@ -461,7 +477,13 @@ def _cached_library(params: ArmParams, source: bytes, cc: str, prefix: str) -> P
         warnings.warn(f"cached kernel library {target} {problem}; rebuilding", KernelBackendWarning, stacklevel=4)
         compiler.discard(target)
     start, verify = _source_check(params, source, prefix)
-    return compiler.compile_library(source, stem, cc, folder, verify=verify, on_build=start)
+    try:
+        return compiler.compile_library(source, stem, cc, folder, verify=verify, on_build=start)
+    except compiler.CacheWriteError as exc:
+        alt = _fall_back(folder, str(exc))
+        if alt is None:  # the fallback folder is full too
+            raise
+        return compiler.compile_library(source, stem, cc, alt, verify=verify, on_build=start)
 
 
 def _installed(params: ArmParams, source: bytes, prefix: str) -> Path | None:

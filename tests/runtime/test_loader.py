@@ -213,6 +213,45 @@ def test_a_library_planted_in_the_fallback_folder_is_never_loaded(reference, tmp
     np.testing.assert_allclose(res["tau"], reference[0], rtol=0, atol=0)
 
 
+@pytest.fixture
+def full_disk(tmp_path) -> Path:
+    """A folder on a 256 KiB tmpfs of its own: too small for the kernels' C (root only: it is mounted)."""
+    folder = tmp_path / "small"
+    folder.mkdir()
+    mount = ["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(folder)]
+    if os.geteuid() != 0 or not shutil.which("mount") or subprocess.run(mount, capture_output=True).returncode:
+        pytest.skip("mounting a small tmpfs needs root")
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", str(folder)], check=True)
+
+
+def test_a_full_cache_disk_falls_back_with_one_warning(reference, tmp_path, seed_cache, full_disk):
+    """Issue 32 item 11: a cache whose disk is full (the C does not fit) is given up for the fallback folder, as
+    an unwritable one is, with one warning; not a bare ``OSError: No space left on device``."""
+    env, lib = fallback_env(tmp_path, seed_cache)
+    res = run_probe({**env, "MMBC_CACHE_DIR": str(full_disk / "cache")})
+    assert res["backend"] == "compiled" and res["library"] == str(lib)
+    assert len(res["warnings"]) == 1 and "No space left on device" in res["warnings"][0], res["warnings"]
+    assert f"using {lib.parent.parent}" in res["warnings"][0]
+    assert not [p for p in (full_disk / "cache" / "lib").iterdir()]  # no build folder left on the full disk
+
+
+def test_a_killed_builds_folder_is_removed_by_the_next_build(tmp_path):
+    """A build killed by SIGKILL leaves its ``.build-<pid>-...`` folder: the next build in that cache removes
+    it (its process is gone), and keeps a live build's."""
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    stale = tmp_path / f"{compiler.BUILD_PREFIX}{dead.stdout.strip()}-abc"
+    live = tmp_path / f"{compiler.BUILD_PREFIX}{os.getpid()}-def"
+    for folder in (stale, live):
+        folder.mkdir()
+        (folder / "mmbc_puma560.part1.o").write_bytes(b"x" * 1000)
+    with pytest.raises(compiler.CompileError, match="failed"):  # a compiler that fails at once: the build's start
+        compiler.compile_library(b"int x;\n", "mmbc_x", shutil.which("false"), tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [live.name]
+
+
 @pytest.mark.cold
 def test_two_cold_processes_share_one_library(reference, tmp_path, kernel_cc, rendered_file):
     """Both build into an empty cache at once; one library is renamed into place.
