@@ -68,7 +68,8 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Scenario, gains
         except SimulationError as exc:
             raise SimulationError(f"{estimator.name}: {exc}") from None
         logs.record(k, plant.x, ctrl)
-        logs.saturated += plant.actuate(tau)
+        plant.actuate(tau)  # the torque is saturated already: the plant adds its noise
+        logs.saturated += ctrl.saturated
         logs.tau[k] = plant.applied
         if k == steps:
             break

@@ -191,6 +191,7 @@ def test_a_run_saturated_most_of_the_time_is_a_failed_run(model, monkeypatch):
     kw = {"controller__natural_frequency_rad_s": 99.0, "controller__controllers": ["smbc"]}  # near the pole limit
     sat = mmbc_casadi.simulate(model=model, **kw).runs["smbc"].saturated
     assert 0.2 * 285 < sat < 0.5 * 285  # saturated in a third of the samples: still a result
+    assert mmbc_casadi.simulate(model=model, engine="python", **kw).runs["smbc"].saturated == sat  # both engines
     monkeypatch.setattr(closed_loop, "MAX_SATURATED_SHARE", 0.2)
     with pytest.raises(SimulationError, match=rf"^smbc: the torque saturated in {sat} of 285 samples \(more than "
                        r"20%\), the first at t = [\d.]+ s \(joint \d\)"):
