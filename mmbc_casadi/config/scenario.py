@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import itertools
 import math
 import tomllib
 from collections.abc import Mapping
@@ -46,7 +47,7 @@ from mmbc_casadi.estimators.delta_mmae import (
 from mmbc_casadi.files import read_input
 from mmbc_casadi.kernels.declaration import WINDOWS
 from mmbc_casadi.sim.controller import check_sampled_loop
-from mmbc_casadi.sim.trajectory import PROFILES, RestToRest, Trajectory
+from mmbc_casadi.sim.trajectory import PROFILES, Trajectory
 from mmbc_casadi.validate import boolean, integer, items, number, numbers, one_of
 
 # The controllers the paper compares: the default of ``controller.controllers``.
@@ -67,17 +68,22 @@ def allowed_controllers() -> tuple[str, ...]:
     return registered()
 
 
-def _doc(text: str) -> dict[str, str]:
-    """A field's metadata: its documentation (the README's scenario reference)."""
-    return {"doc": text}
+def _doc(text: str, optional: bool = False) -> dict[str, Any]:
+    """A field's metadata: its documentation (the README's scenario reference); ``optional``: left out of the
+    recorded scenario while at its default (:func:`_plain`)."""
+    return {"doc": text, "optional": optional}
 
 
-def _plain(value: Any) -> Any:
-    """Dataclasses as dicts (in field order), tuples as lists: the scenario as plain data."""
+def _plain(value: Any, recorded: bool = False) -> Any:
+    """Dataclasses as dicts (in field order), tuples as lists: the scenario as plain data.
+
+    ``recorded``: the form ``metrics.json`` records, without the optional fields at their defaults
+    (``metadata["optional"]``: a field added later leaves the record of a scenario without it unchanged)."""
     if is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _plain(getattr(value, f.name)) for f in fields(value)}
+        return {f.name: _plain(getattr(value, f.name), recorded) for f in fields(value)
+                if not (recorded and f.metadata.get("optional") and getattr(value, f.name) == f.default)}
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [_plain(v, recorded) for v in value]
     return value
 
 
@@ -182,27 +188,46 @@ class TrajectorySpec:
         default=(0.0, -135.0, 135.0), metadata=_doc("start pose, paper angles (deg); the paper's trajectory 1"))
     end_deg: tuple[float, ...] = field(default=(90.0, -90.0, 45.0), metadata=_doc("end pose, paper angles (deg)"))
     duration_s: float = field(default=1.5, metadata=_doc("move time (s); the arm holds the end pose afterwards"))
-    profile: str = field(default="quintic", metadata=_doc(f"one of {', '.join(PROFILES)}"))
+    profile: str = field(default="quintic", metadata=_doc(f"one of {', '.join(PROFILES)} (a move without via points)"))
+    via_deg: tuple[tuple[float, ...], ...] = field(
+        default=(), metadata=_doc("poses to pass through between start and end, paper angles (deg), one list per pose; "
+                                  "the motion is then a smooth spline through them, at rest at both ends",
+                                  optional=True))
+    via_times_s: tuple[float, ...] = field(
+        default=(), metadata=_doc("the time of each via pose (s), increasing, within (0, duration_s)", optional=True))
 
     def _checked(self, arm: _Arm, sim: Simulation) -> TrajectorySpec:
-        """Validated: poses within the joint limits (deg), a move no longer than the run (s)."""
-        return TrajectorySpec(
-            start_deg=self._pose("start_deg", arm), end_deg=self._pose("end_deg", arm),
-            duration_s=number("trajectory.duration_s", self.duration_s, 0.0, sim.duration_s, open_low=True, unit="s"),
-            profile=one_of("trajectory.profile", self.profile, PROFILES),
-        )
+        """Validated: poses within the joint limits (deg), a move no longer than the run (s), via poses at increasing
+        times inside it."""
+        duration = number("trajectory.duration_s", self.duration_s, 0.0, sim.duration_s, open_low=True, unit="s")
+        profile = one_of("trajectory.profile", self.profile, PROFILES)
+        poses = items("trajectory.via_deg", self.via_deg)
+        via = tuple(self._pose(f"via_deg[{j}]", arm, pose) for j, pose in enumerate(poses))
+        times = tuple(numbers("trajectory.via_times_s", self.via_times_s, len(via), low=0.0, high=duration,
+                              open_low=True, open_high=True, unit="s"))
+        if any(b <= a for a, b in itertools.pairwise(times)):
+            raise ValidationError("trajectory.via_times_s", f"must increase, got {list(times)}")
+        if via and profile != "quintic":
+            raise ValidationError("trajectory.profile", f"{profile!r} applies to a move without via points; a move "
+                                  "through via points is a spline at rest at both ends: remove profile")
+        return TrajectorySpec(start_deg=self._pose("start_deg", arm), end_deg=self._pose("end_deg", arm),
+                              duration_s=duration, profile=profile, via_deg=via, via_times_s=times)
 
-    def _pose(self, key: str, arm: _Arm) -> tuple[float, ...]:
-        """``start_deg`` or ``end_deg``: one angle per joint (deg), each within its joint's limits."""
-        pose = numbers(f"trajectory.{key}", getattr(self, key), arm.n)
+    def _pose(self, key: str, arm: _Arm, value: object = None) -> tuple[float, ...]:
+        """``start_deg``, ``end_deg`` or a via pose: one angle per joint (deg), each within its joint's limits."""
+        pose = numbers(f"trajectory.{key}", getattr(self, key) if value is None else value, arm.n)
         for i, (v, (lo, hi)) in enumerate(zip(pose, arm.limits_deg)):
             if not lo <= v <= hi:
                 raise ValidationError(f"trajectory.{key}[{i}]", f"joint {i + 1} at {v:g} deg is outside its limits "
                                       f"[{lo:g}, {hi:g}] deg")
         return tuple(pose)
 
-    def motion(self) -> RestToRest:
-        """The move as a :class:`~mmbc_casadi.sim.trajectory.Trajectory` (radians)."""
+    def motion(self) -> Trajectory:
+        """The move as a :class:`~mmbc_casadi.sim.trajectory.Trajectory` (radians): rest to rest, or through the
+        via poses."""
+        if self.via_deg:
+            return Trajectory.via_points(np.array([0.0, *self.via_times_s, self.duration_s]),
+                                         np.radians([self.start_deg, *self.via_deg, self.end_deg]))
         return Trajectory.rest_to_rest(np.radians(self.start_deg), np.radians(self.end_deg), self.duration_s,
                                        self.profile)
 
@@ -539,9 +564,10 @@ class Scenario:
         Returns
         -------
         dict
-            Dicts and lists of every table and field: what ``metrics.json`` records.
+            Dicts and lists of every table and field: what ``metrics.json`` records (the optional fields only
+            where they are set).
         """
-        return _plain(self)
+        return _plain(self, recorded=True)
 
     def with_overrides(self, dotted: Mapping[str, Any]) -> Scenario:
         """A validated copy with fields replaced by dotted name.

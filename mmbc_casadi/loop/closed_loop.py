@@ -23,7 +23,6 @@ from mmbc_casadi.loop.results import LOCK_TOLERANCE_KG, Result, Run
 from mmbc_casadi.model import Model, load_model
 from mmbc_casadi.sim.controller import design_gains, desired_terms
 from mmbc_casadi.sim.plant import draw_torque_noise, payload_schedule
-from mmbc_casadi.sim.trajectory import Trajectory
 
 __all__ = ["ENGINES", "LOCK_TOLERANCE_KG", "Result", "Run", "check_diverged", "check_saturation",
            "check_torque_feasible", "simulate"]
@@ -110,8 +109,7 @@ def desired_motion(sc: Scenario) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarr
     acceleration (rad/s^2) at each, every array one row per sample."""
     sim, tr = sc.simulation, sc.trajectory
     t = np.arange(round(sim.duration_s * sim.sample_rate_hz) + 1) * (1.0 / sim.sample_rate_hz)
-    traj = Trajectory.rest_to_rest(np.radians(tr.start_deg), np.radians(tr.end_deg), tr.duration_s, tr.profile)
-    return t, traj.table(t)
+    return t, tr.motion().table(t)
 
 
 def check_torque_feasible(model: Model, scenario: Scenario, t: np.ndarray, q: np.ndarray, qd: np.ndarray,

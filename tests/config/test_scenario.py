@@ -294,3 +294,39 @@ def test_to_dict_is_the_resolved_dict_of_before(name):
     assert json.dumps(sc.to_dict(), indent=2) == expected  # metrics.json's "scenario", byte for byte
     assert json.dumps(load_scenario(source), indent=2) == expected
     assert Scenario.from_mapping(sc.to_dict()) == sc and parse_scenario(sc) == sc
+
+
+def test_a_move_through_via_points():
+    """Via poses between start and end: the desired motion passes through each at its time, at rest at both ends."""
+    import numpy as np
+
+    from mmbc_casadi.loop.closed_loop import desired_motion
+
+    via = {"trajectory.via_deg": [[30.0, -120.0, 110.0], [60.0, -100.0, 70.0]], "trajectory.via_times_s": [0.5, 1.0]}
+    sc = parse_scenario(overrides=via)
+    t, (q, qd, _) = desired_motion(sc)
+    for pose, time in zip(via["trajectory.via_deg"], via["trajectory.via_times_s"]):
+        k = int(np.argmin(np.abs(t - time)))
+        np.testing.assert_allclose(np.degrees(sc.trajectory.motion().sample(time)[0]), pose, atol=1e-9)
+        assert abs(t[k] - time) <= 0.5 / 142.0
+    np.testing.assert_allclose(np.degrees(q[-1]), sc.trajectory.end_deg, atol=1e-9)
+    assert np.abs(qd[0]).max() == 0.0 and np.abs(qd[-1]).max() == 0.0
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    ({"trajectory.via_deg": [[30.0, -120.0, 110.0]], "trajectory.via_times_s": []},
+     r"^trajectory\.via_times_s: expected 1 values, got 0"),
+    ({"trajectory.via_deg": [[30.0, -120.0, 110.0]], "trajectory.via_times_s": [1.5]},
+     r"^trajectory\.via_times_s\[0\]: must be in \(0, 1\.5\) s"),
+    ({"trajectory.via_deg": [[30.0, -120.0]], "trajectory.via_times_s": [0.5]},
+     r"^trajectory\.via_deg\[0\]: expected 3 values, got 2"),
+    ({"trajectory.via_deg": [[30.0, -400.0, 110.0]], "trajectory.via_times_s": [0.5]},
+     r"^trajectory\.via_deg\[0\]\[1\]: joint 2 at -400 deg is outside its limits"),
+    ({"trajectory.via_deg": [[30.0, -120.0, 110.0], [40.0, -120.0, 110.0]], "trajectory.via_times_s": [0.9, 0.5]},
+     r"^trajectory\.via_times_s: must increase"),
+    ({"trajectory.via_deg": [[30.0, -120.0, 110.0]], "trajectory.via_times_s": [0.5], "trajectory.profile": "cubic"},
+     r"^trajectory\.profile: 'cubic' applies to a move without via points"),
+])
+def test_bad_via_points_are_named(overrides, message):
+    with pytest.raises(ValidationError, match=message):
+        parse_scenario(overrides=overrides)
