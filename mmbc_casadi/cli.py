@@ -105,8 +105,14 @@ def _simulate(args: argparse.Namespace) -> int:
 
     check_run_folder(args.out, args.force)
     scenario = load_scenario(_resolve(args.scenario, "scenario"), overrides=parse_sets(args.set))
+    if args.log is not None and args.log not in scenario["controller"]["controllers"]:
+        raise ValidationError("--log", f"{args.log!r} is not one of the scenario's controllers "
+                              f"{scenario['controller']['controllers']}")
     result = simulate(scenario, engine=args.engine)
+    log = None if args.log is None else result.log(args.log)
     written = result.write(args.out, replace=args.force)
+    if log is not None:
+        written.append(log.write(args.out / "log.csv"))
     if args.plot:
         import matplotlib.pyplot as plt
 
@@ -114,6 +120,40 @@ def _simulate(args: argparse.Namespace) -> int:
         written.append(args.out / "plot.png")
     print(summary_table(result.metrics()))
     print(f"wrote {', '.join(str(p) for p in written)}")
+    return 0
+
+
+def _estimate(args: argparse.Namespace) -> int:
+    from mmbc_casadi.files import write_folder_atomic
+    from mmbc_casadi.loop.replay import Log, estimate_log
+    from mmbc_casadi.model import load_model
+
+    check_run_folder(args.out, args.force)
+    options: dict[str, dict] = {}
+    for key, value in parse_sets(args.set).items():
+        table, _, name = key.partition(".")
+        if not name or "." in name:
+            raise ValidationError("--set", f"{key!r}: expected TABLE.FIELD, e.g. estimator.bank_kg=[0, 1, 2, 3]")
+        options.setdefault(table, {})[name] = value
+    model = load_model(args.arm)
+    log = Log.read(args.log, model.n)
+    estimates = estimate_log(model, log, estimator=args.estimator, options=options, friction=not args.no_friction)
+    files = {"estimate.csv": estimates.csv().encode()}
+    if args.plot:
+        import io
+
+        import matplotlib.pyplot as plt
+
+        from mmbc_casadi.loop.plotting import DPI, estimate_figure
+
+        fig = estimate_figure(estimates, args.estimator)
+        png = io.BytesIO()
+        fig.savefig(png, format="png", dpi=DPI, bbox_inches="tight")
+        plt.close(fig)
+        files["estimate.png"] = png.getvalue()
+    written = write_folder_atomic(args.out, files, replace=args.force)
+    print(f"final estimate {estimates.payload_estimate[-1]:.3f} kg over {log.t[-1]:.3f} s; "
+          f"wrote {', '.join(str(p) for p in written)}")
     return 0
 
 
@@ -399,7 +439,21 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--engine", default="auto", choices=["auto", "python", "fused"],
                    help="auto (default): one compiled call per sample where the estimator allows, else python")
     s.add_argument("--force", action="store_true", help="replace the results of a previous run in --out")
+    s.add_argument("--log", default=None, metavar="CONTROLLER",
+                   help="also write DIR/log.csv: that controller's run as a recorded run (mmbc estimate reads it)")
     s.set_defaults(run=_simulate)
+    e = sub.add_parser("estimate", help="run the payload estimator over a recorded run (a log of a real arm)")
+    e.add_argument("log", type=Path, help="CSV: t_s, q_meas<j>_deg, tau<j>_nm, q_des<j>_deg, qd_des<j>_deg_s, "
+                                          "qdd_des<j>_deg_s2 (mmbc simulate --log writes one)")
+    e.add_argument("--arm", required=True, help="the arm: a built-in name (puma560, ur5, panda) or a parameter file")
+    e.add_argument("--out", type=Path, required=True, help="output folder: estimate.csv (and estimate.png)")
+    e.add_argument("--estimator", default="mmbc", help="a registered estimator (default mmbc) or file.py:Class")
+    e.add_argument("--set", action="append", default=[], metavar="TABLE.FIELD=VALUE",
+                   help="an option, as in a scenario: --set estimator.bank_kg=[0,1,2,3] (repeatable)")
+    e.add_argument("--no-friction", action="store_true", help="the controller's model had no friction compensation")
+    e.add_argument("--plot", action="store_true", help="also write DIR/estimate.png")
+    e.add_argument("--force", action="store_true", help="replace the results of a previous run in --out")
+    e.set_defaults(run=_estimate)
     r = sub.add_parser("reproduce", help="reproduce the paper's studies (figures 2-4, trajectory dependence)")
     r.add_argument("study", nargs="?", default="all",
                    choices=[*STUDIES, "all"])

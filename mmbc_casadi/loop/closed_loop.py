@@ -100,7 +100,8 @@ def simulate(scenario: Scenario | Mapping[str, Any] | str | Path | None = None, 
         check_diverged(name, t, logs.x, desired[0])
         check_saturation(name, t, logs.tau, model.params.array("torque_limit_nm"))
         result.runs[name] = Run(name, t, logs.x[:, :model.n], desired[0], logs.tau, truth, logs.a_hat, logs.p,
-                                logs.saturated, logs.offset)
+                                logs.saturated, logs.offset, q_measured=logs.q_meas, qd_des=desired[1],
+                                qdd_des=desired[2])
     return result
 
 

@@ -196,6 +196,8 @@ class Controller:
                               qdd_des=np.zeros(n), q_des=np.zeros(n), qd_des=np.zeros(n), yp_des=np.zeros(n),
                               tau_des0=np.zeros(n), yp_des_next=np.zeros(n), tau_des0_next=np.zeros(n))
         self.sample = 0
+        self._held = 0  # samples whose estimator update a missed measurement withholds
+        self._predicted = np.zeros(n)
         self.estimate = float(self.estimator.estimate)
         self.offset_estimate = float(self.estimator.offset_estimate)
         self.saturated = False
@@ -216,13 +218,41 @@ class Controller:
         k = min(self.sample, self.samples - 1)
         return self._q_des[k], self._qd_des[k], self._qdd_des[k]
 
-    def step(self, q_meas: np.ndarray) -> np.ndarray:
+    def skip(self) -> np.ndarray:
+        """A sample whose measurement is missing: predict it, and hold the estimate.
+
+        The position is predicted from the last sample's by its velocity estimate,
+        ``q_prev + dt * qd_prev``; eq. (18) runs on that prediction (the velocity estimate is then
+        the last one), and the estimator is not updated at this sample nor at the next one (whose
+        history is this prediction): the estimate and probabilities hold, and the estimator resumes
+        from its last state with the second real measurement after the gap.
+
+        Returns
+        -------
+        ndarray, shape (n,)
+            The torque (N m), saturated, as :meth:`step` returns it.
+
+        Raises
+        ------
+        SimulationError
+            At the first sample (there is nothing to predict from), or past the last sample.
+        """
+        if self.sample == 0:
+            raise SimulationError("sample 0 (t = 0.0000 s): the first measurement cannot be skipped (nothing to "
+                                  "predict it from)")
+        np.multiply(self._qd, self.dt, out=self._predicted)
+        self._predicted += self._q_prev
+        self._held = 2
+        return self.step(self._predicted)
+
+    def step(self, q_meas: np.ndarray | None) -> np.ndarray:
         """One control sample: the torque to hold until the next one.
 
         Parameters
         ----------
-        q_meas : ndarray, shape (n,)
-            The measured joint positions at this sample (rad, the model's joint coordinates).
+        q_meas : ndarray, shape (n,), or None
+            The measured joint positions at this sample (rad, the model's joint coordinates); None
+            for a missed measurement (:meth:`skip`).
 
         Returns
         -------
@@ -237,6 +267,57 @@ class Controller:
         SimulationError
             A non-finite measurement, or a step past the last sample, naming the sample.
         """
+        if q_meas is None:
+            return self.skip()
+        k = self._observe(q_meas)
+        q, qd, est = self._q, self._qd, self.estimator
+        q_des, qd_des, qdd_des = self._q_des[k], self._qd_des[k], self._qdd_des[k]
+        tau = est.torque(q, qd, q_des, qd_des, qdd_des)
+        if tau is None:
+            tau = self._law(q, qd, q_des, qd_des, qdd_des, est.estimate, est.offset_estimate)
+        self._tau_cmd[:] = tau
+        self._actuate()
+        self.saturated = bool(self._actuate.out["saturated"][0])
+        self._remember(k, self.torque)
+        return self.torque
+
+    def observe(self, q_meas: np.ndarray, tau_applied: np.ndarray) -> float:
+        """One sample of a recorded run: update the estimator as :meth:`step` would, with the torque the log says
+        was applied over the next period instead of eq. (18)'s.
+
+        Parameters
+        ----------
+        q_meas : ndarray, shape (n,)
+            The measured joint positions at this sample (rad).
+        tau_applied : ndarray, shape (n,)
+            The torque applied from this sample to the next (N m, after saturation).
+
+        Returns
+        -------
+        float
+            The estimate at this sample (kg), as :attr:`estimate`.
+
+        Raises
+        ------
+        ValidationError
+            An estimator with a torque law of its own (Slotine-Li: its estimate adapts in its law), or bad shapes.
+        SimulationError
+            A non-finite value, or a sample past the last, naming it.
+        """
+        if type(self.estimator).torque is not Estimator.torque:
+            raise ValidationError("estimator", f"{self.estimator.name!r} adapts inside its own torque law: it cannot "
+                                  "be run on a recorded run")
+        k = self._observe(q_meas)
+        try:
+            self._tau_cmd[:] = tau_applied
+        except (ValueError, TypeError):
+            raise ValidationError("tau_applied", f"expected {self.model.n} joint torques (N m), got "
+                                  f"{np.shape(tau_applied)}") from None
+        self._remember(k, self._tau_cmd)
+        return self.estimate
+
+    def _observe(self, q_meas: np.ndarray) -> int:
+        """This sample's measurement, velocity estimate and estimator update; returns the sample's index."""
         k = self.sample
         if k >= self.samples:
             raise SimulationError(f"sample {k} (t = {k * self.dt:.4f} s) is past the controller's last, "
@@ -250,30 +331,27 @@ class Controller:
         total = float(q.sum())
         if total - total != 0.0:  # NaN or inf, without allocating
             raise SimulationError(f"sample {k} (t = {k * self.dt:.4f} s): the measurement is not finite: {q_meas}")
-        q_des, qd_des, qdd_des = self._q_des[k], self._qd_des[k], self._qdd_des[k]
         self._velocity()
         est = self.estimator
-        if k > 0:
+        if self._held:
+            self._held -= 1
+        elif k > 0:
             sample.t = k * self.dt
-            np.subtract(q, q_des, out=sample.z)
+            np.subtract(q, self._q_des[k], out=sample.z)
             est.update(sample)
         self.estimate, self.offset_estimate = est.estimate, est.offset_estimate  # what eq. 18 uses now
-        tau = est.torque(q, self._qd, q_des, qd_des, qdd_des)
-        if tau is None:
-            tau = self._law(q, self._qd, q_des, qd_des, qdd_des, est.estimate, est.offset_estimate)
-        self._tau_cmd[:] = tau
-        self._actuate()
-        self.saturated = bool(self._actuate.out["saturated"][0])
-        # this sample is the next one's history
-        nxt = min(k + 1, self.samples - 1)
-        self._q_prev[:] = q
+        return k
+
+    def _remember(self, k: int, tau_applied: np.ndarray) -> None:
+        """Sample ``k`` becomes the next one's history: its measurement, velocity, applied torque and desired motion."""
+        sample, nxt = self._sample, min(k + 1, self.samples - 1)
+        self._q_prev[:] = self._q
         self._first[0] = 0.0
-        sample.q[:], sample.qd[:], sample.tau[:], sample.qdd_des[:] = q, self._qd, self.torque, qdd_des
-        sample.q_des[:], sample.qd_des[:] = q_des, qd_des
+        sample.q[:], sample.qd[:], sample.tau[:], sample.qdd_des[:] = self._q, self._qd, tau_applied, self._qdd_des[k]
+        sample.q_des[:], sample.qd_des[:] = self._q_des[k], self._qd_des[k]
         sample.yp_des[:], sample.tau_des0[:] = self._yp_des[k], self._tau_des0[k]  # type: ignore[index]
         sample.yp_des_next[:], sample.tau_des0_next[:] = self._yp_des[nxt], self._tau_des0[nxt]  # type: ignore[index]
         self.sample = k + 1
-        return self.torque
 
 
 def _estimator_class(estimator: object) -> type[Estimator]:

@@ -121,7 +121,8 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Mapping[str, An
               "friction_scale": np.array([1.0 if sim.friction else 0.0]), "quantum": model.params.quantum.copy(),
               "quantize": np.array([1.0 if sim.quantization else 0.0]),
               "limit": model.params.array("torque_limit_nm")}
-    logs = Logs(x=x, a_hat=a_hat, tau=tau, offset=np.zeros(steps + 1) if estimator.uses_offset else None)
+    logs = Logs(x=x, a_hat=a_hat, tau=tau, offset=np.zeros(steps + 1) if estimator.uses_offset else None,
+                q_meas=q_meas)
 
     if kind != "mmbc":
         if kind == "smbc-informed":

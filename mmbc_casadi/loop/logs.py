@@ -31,6 +31,8 @@ class Logs:
         The offset estimate eq. (18) used (m), for controllers that use one.
     saturated : int
         Samples with a saturated joint torque.
+    q_meas : ndarray, shape (samples, n), or None
+        The encoders' reading at each sample (rad).
     """
 
     x: np.ndarray
@@ -39,13 +41,14 @@ class Logs:
     p: np.ndarray | None = None
     offset: np.ndarray | None = None
     saturated: int = 0
+    q_meas: np.ndarray | None = None
 
     @classmethod
     def allocate(cls, samples: int, n: int, probabilities: np.ndarray | None, uses_offset: bool) -> Logs:
         """Zeroed logs for ``samples`` samples of an ``n``-joint arm."""
         return cls(x=np.zeros((samples, 2 * n)), a_hat=np.zeros(samples), tau=np.zeros((samples, n)),
                    p=None if probabilities is None else np.zeros((samples, len(probabilities))),
-                   offset=np.zeros(samples) if uses_offset else None)
+                   offset=np.zeros(samples) if uses_offset else None, q_meas=np.zeros((samples, n)))
 
     def record(self, k: int, x: np.ndarray, est: Estimator | Controller) -> None:
         """Log sample ``k``'s state and what eq. (18) used (a controller's) or an estimator's current outputs."""

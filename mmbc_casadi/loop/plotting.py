@@ -189,3 +189,41 @@ def run_figure(result: Result) -> Figure:
     fig.legend(handles, texts, loc="outside upper center", ncol=min(4, len(texts)), fontsize=8, frameon=False,
                title=f"{sc.description or 'scenario'} (seed {sc.simulation.seed})", title_fontsize=11)
     return fig
+
+
+def estimate_figure(estimates: Any, estimator: str) -> Figure:
+    """The estimate and the hypothesis probabilities over a recorded run (``mmbc estimate``).
+
+    Parameters
+    ----------
+    estimates : Estimates
+        :func:`mmbc_casadi.loop.replay.estimate_log`'s result.
+    estimator : str
+        The estimator's name (its style and legend).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib.pyplot as plt
+
+    rows = 1 if estimates.probabilities is None else 2
+    fig, axes = plt.subplots(rows, 1, figsize=(7.0, 2.6 * rows), sharex=True, squeeze=False)
+    ax = axes[0, 0]
+    ax.plot(estimates.t, estimates.payload_estimate, label=NAMES.get(estimator, estimator), **style(estimator))
+    ax.set_ylabel("payload estimate (kg)")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
+    if estimates.probabilities is not None:
+        ax = axes[1, 0]
+        k = estimates.probabilities.shape[1]
+        colours = plt.get_cmap("viridis")(np.linspace(0.0, 0.9, k))
+        for j in range(k):
+            bank = estimates.bank_kg
+            name = f"p({bank[j]:g} kg)" if bank is not None else f"p{j + 1}"
+            ax.plot(estimates.t, estimates.probabilities[:, j], color=colours[j], linewidth=1.2, label=name)
+        ax.set_ylabel("probability")
+        ax.set_ylim(-0.03, 1.03)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small")
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.suptitle("payload estimate over a recorded run", fontsize="medium")
+    return fig

@@ -63,8 +63,10 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Scenario, gains
                   sc.payload.offset_m)
     logs = Logs.allocate(steps + 1, model.n, ctrl.probabilities, ctrl.estimator.uses_offset)
     for k in range(steps + 1):
+        q_meas = logs.q_meas[k]  # type: ignore[index]
+        q_meas[:] = plant.measure(q_des[k])
         try:
-            tau = ctrl.step(plant.measure(q_des[k]))
+            tau = ctrl.step(q_meas)
         except SimulationError as exc:
             raise SimulationError(f"{estimator.name}: {exc}") from None
         logs.record(k, plant.x, ctrl)

@@ -11,15 +11,20 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mmbc_casadi.errors import ValidationError
 from mmbc_casadi.files import check_output_file, check_replaceable_folder, write_folder_atomic
 from mmbc_casadi.sim.controller import Gains
 
-RUN_FILES = ("metrics.json", "timeseries.csv", "plot.png")
-"""What a run's folder holds: :meth:`Result.write`'s files, and the figure ``mmbc simulate --plot`` adds."""
+if TYPE_CHECKING:
+    from mmbc_casadi.loop.replay import Log
+
+RUN_FILES = ("metrics.json", "timeseries.csv", "plot.png", "log.csv", "estimate.csv", "estimate.png")
+"""What a run's folder holds: :meth:`Result.write`'s files, the figure ``mmbc simulate --plot`` adds, the log
+``--log`` adds, and what ``mmbc estimate`` writes."""
 
 LOCK_TOLERANCE_KG = 0.3
 """An estimate within this of the true payload counts as locked (the paper's figure-2 claim)."""
@@ -47,6 +52,10 @@ class Run:
         Samples with a saturated joint torque.
     offset_estimate : ndarray, shape (samples,), or None
         The centre-of-mass offset eq. (18) used (m), for controllers that use one.
+    q_measured : ndarray, shape (samples, n), or None
+        The encoders' reading the controller got (rad).
+    qd_des, qdd_des : ndarray, shape (samples, n), or None
+        Desired joint velocities (rad/s) and accelerations (rad/s^2).
     """
 
     controller: str
@@ -59,6 +68,9 @@ class Run:
     probabilities: np.ndarray | None = None  # (samples, K), MMBC only
     saturated: int = 0  # samples with a saturated joint torque
     offset_estimate: np.ndarray | None = None  # m, the centre-of-mass offset the controller used
+    q_measured: np.ndarray | None = None  # rad, the encoders' reading
+    qd_des: np.ndarray | None = None  # rad/s
+    qdd_des: np.ndarray | None = None  # rad/s^2
 
     @property
     def error(self) -> np.ndarray:
@@ -248,6 +260,29 @@ class Result:
         df = pd.concat(frames, ignore_index=True)
         df["controller"] = pd.Categorical(df["controller"], categories=list(self.runs))
         return df
+
+    def log(self, controller: str) -> Log:
+        """One controller's run as a recorded run: what a real arm's log holds (:mod:`mmbc_casadi.loop.replay`).
+
+        Parameters
+        ----------
+        controller : str
+            One of :attr:`runs`.
+
+        Returns
+        -------
+        Log
+            The encoders' readings, the applied torques and the desired motion at every sample;
+            ``Log.write(path)`` writes it as CSV, ``mmbc estimate`` reads it.
+        """
+        from mmbc_casadi.loop.replay import Log
+
+        if controller not in self.runs:
+            raise ValidationError("controller", f"{controller!r} is not one of the run's {list(self.runs)}")
+        run = self.runs[controller]
+        if run.q_measured is None or run.qd_des is None or run.qdd_des is None:
+            raise ValidationError("controller", f"the run of {controller!r} has no encoder readings")
+        return Log(run.t, run.q_measured, run.tau, run.q_des, run.qd_des, run.qdd_des)
 
     def plot(self, path: str | Path | None = None) -> Any:
         """A figure of every controller of the run: errors, torques, payload estimates, probabilities.

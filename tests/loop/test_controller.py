@@ -156,3 +156,22 @@ def test_a_sampled_trajectory_that_ends_moving_is_not_run_past_its_end(model):
         Controller(model, Trajectory.from_arrays(t, q), duration_s=1.0)
     ctrl = Controller(model, Trajectory.from_arrays(t, q), estimator="smbc")
     assert ctrl.samples == round(0.5 * 142.0) + 1
+
+
+def test_a_missed_measurement_is_predicted_and_holds_the_estimate(model, move):
+    """skip() (or step(None)): eq. 18 on q_prev + dt qd_prev, the estimate held for that sample and the next."""
+    ctrl = Controller(model, move)
+    ctrl.step(ctrl.desired[0])
+    with pytest.raises(SimulationError, match=r"first measurement cannot be skipped"):
+        Controller(model, move).skip()
+    for _ in range(40):
+        ctrl.step(ctrl.desired[0] + 1e-3)  # a steady offset: the bank moves
+    before, p_before = ctrl.estimate, ctrl.probabilities.copy()
+    q_prev, qd_prev = ctrl._q_prev.copy(), ctrl._qd.copy()
+    tau = ctrl.step(None).copy()
+    np.testing.assert_array_equal(ctrl._q_prev, q_prev + ctrl.dt * qd_prev)  # the prediction was this sample's q
+    assert ctrl.estimate == before and np.array_equal(ctrl.probabilities, p_before)
+    ctrl.step(ctrl.desired[0] + 1e-3)
+    assert ctrl.estimate == before  # the next sample's history is the prediction: still held
+    ctrl.step(ctrl.desired[0] + 1e-3)
+    assert np.all(np.isfinite(tau)) and ctrl.sample == 44
