@@ -175,3 +175,16 @@ def test_a_missed_measurement_is_predicted_and_holds_the_estimate(model, move):
     assert ctrl.estimate == before  # the next sample's history is the prediction: still held
     ctrl.step(ctrl.desired[0] + 1e-3)
     assert np.all(np.isfinite(tau)) and ctrl.sample == 44
+
+
+def test_the_readmes_own_loop_example_finds_the_payload(capsys):
+    """The README's own-loop block, executed as written: its crude arm carries 2.3 kg, and the estimate finds it."""
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text("utf-8")
+    block = readme.split("### In your own loop")[1].split("```python\n")[1].split("```")[0]
+    namespace: dict = {}
+    exec(compile(block, "README.md", "exec"), namespace)
+    assert abs(namespace["ctrl"].estimate - 2.3) < 0.3
+    assert namespace["ctrl"].sample == namespace["ctrl"].samples
+    assert "payload estimate" in capsys.readouterr().out
