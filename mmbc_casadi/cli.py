@@ -484,7 +484,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.set_defaults(run=_sweep)
     b = sub.add_parser("bench", help="print kernel and loop timings")
     b.add_argument("what", nargs="?", default="all",
-                   choices=["kernels", "steps", "runs", "startup", "scaling", "sweep", "estimators", "all",
+                   choices=["kernels", "steps", "controller", "runs", "startup", "scaling", "sweep", "estimators",
+                            "all",
                             "linearization"])
     b.add_argument("--json", type=Path, default=None, help="also write the figures to this JSON file")
     b.add_argument("--figure", type=Path, default=None, metavar="PNG",

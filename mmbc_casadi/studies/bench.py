@@ -45,7 +45,7 @@ from mmbc_casadi.model import Model, load_model
 from mmbc_casadi.runtime import compiler
 from mmbc_casadi.sim.controller import ControlLaw, design_gains, desired_terms
 
-WHAT = ("kernels", "steps", "runs", "startup", "scaling", "sweep", "estimators", "all")
+WHAT = ("kernels", "steps", "controller", "runs", "startup", "scaling", "sweep", "estimators", "all")
 BANK_SIZES = (1, 3, 5, 9, 17)
 SUBSTEPS = (1, 5, 10, 20, 50)
 
@@ -560,6 +560,11 @@ def run(what: str, as_json: Path | None) -> int:
         print("\nC closed-loop example (figure 2, no torque noise): final a_hat "
               f"{example['payload_estimate_final']:.4f} kg, lock {example['lock_time_s']:.3f} s, "
               f"joint-2 RMS {example['rms_e2_deg']:.4f} deg\n")
+    if what in ("controller", "all"):
+        from mmbc_casadi.studies.bench_controller import controller_figures, format_controller_table
+
+        res["controller_step_us"] = controller_figures()
+        print(format_controller_table(res["controller_step_us"]) + "\n")
     if what in ("runs", "all"):
         runs = run_figures(model, vm_model)
         res["run_ms"] = runs

@@ -78,3 +78,14 @@ def test_the_kernel_bench_times_each_input_set_and_refuses_a_partial_one(model, 
     with pytest.raises(KernelError, match=r"^bench_kernels: mmbc_puma560_mass_matrix.bin: not whole sets of the "
                        r"kernel's inputs \(or the path is too long\)$"):
         bench.c_kernel_times(1e-4, "-O0", inputs={"mass_matrix": [*sets, [np.zeros(model.n)]]})
+
+
+def test_the_controller_step_figures():
+    """mmbc bench controller: every step of a replayed run is timed (a distribution, no timed assertion)."""
+    from mmbc_casadi.studies.bench_controller import controller_figures, format_controller_table
+
+    figures = controller_figures({"puma560": "fig2"}, repeats=1)
+    f = figures["puma560"]
+    assert f["steps"] == 285 and f["K"] == 3
+    assert 0 < f["median_us"] <= f["p99_us"] <= f["max_us"]
+    assert "| puma560 | 3 |" in format_controller_table(figures)
