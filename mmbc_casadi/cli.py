@@ -129,15 +129,18 @@ def _estimate(args: argparse.Namespace) -> int:
     from mmbc_casadi.model import load_model
 
     check_run_folder(args.out, args.force)
-    options: dict[str, dict] = {}
+    tables: dict[str, dict] = {}
     for key, value in parse_sets(args.set).items():
         table, _, name = key.partition(".")
         if not name or "." in name:
-            raise ValidationError("--set", f"{key!r}: expected TABLE.FIELD, e.g. estimator.bank_kg=[0, 1, 2, 3]")
-        options.setdefault(table, {})[name] = value
+            raise ValidationError("--set", f"{key!r}: expected TABLE.FIELD, e.g. estimator.bank_kg=[0, 1, 2, 3], or "
+                                  "options.FIELD for the estimator's own options")
+        tables.setdefault(table, {})[name] = value
+    options = tables.pop("options", None)
     model = load_model(args.arm)
     log = Log.read(args.log, model.n)
-    estimates = estimate_log(model, log, estimator=args.estimator, options=options, friction=not args.no_friction)
+    estimates = estimate_log(model, log, estimator=args.estimator, settings=tables, options=options,
+                             friction=not args.no_friction)
     files = {"estimate.csv": estimates.csv().encode()}
     if args.plot:
         import io
@@ -449,7 +452,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", type=Path, required=True, help="output folder: estimate.csv (and estimate.png)")
     e.add_argument("--estimator", default="mmbc", help="a registered estimator (default mmbc) or file.py:Class")
     e.add_argument("--set", action="append", default=[], metavar="TABLE.FIELD=VALUE",
-                   help="an option, as in a scenario: --set estimator.bank_kg=[0,1,2,3] (repeatable)")
+                   help="a setting, as in a scenario: --set estimator.bank_kg=[0,1,2,3], or the estimator's own "
+                        "option: --set options.gain=2 (repeatable)")
     e.add_argument("--no-friction", action="store_true", help="the controller's model had no friction compensation")
     e.add_argument("--plot", action="store_true", help="also write DIR/estimate.png")
     e.add_argument("--force", action="store_true", help="replace the results of a previous run in --out")

@@ -29,7 +29,7 @@ import numpy as np
 from mmbc_casadi.arm.params import BUILTIN_MODELS, ArmParams, load_params
 from mmbc_casadi.errors import ValidationError, did_you_mean, reject_unknown
 from mmbc_casadi.estimators import delta_mmae as dm
-from mmbc_casadi.estimators.base import lookup, registered
+from mmbc_casadi.estimators.base import estimator_options, lookup, registered
 from mmbc_casadi.estimators.delta_mmae import (
     DIRECTIONS,
     ESTIMATES,
@@ -81,10 +81,15 @@ def _plain(value: Any, recorded: bool = False) -> Any:
     (``metadata["optional"]``: a field added later leaves the record of a scenario without it unchanged)."""
     if is_dataclass(value) and not isinstance(value, type):
         return {f.name: _plain(getattr(value, f.name), recorded) for f in fields(value)
-                if not (recorded and f.metadata.get("optional") and getattr(value, f.name) == f.default)}
+                if not (recorded and f.metadata.get("optional") and getattr(value, f.name) == _default(f))}
     if isinstance(value, (list, tuple)):
         return [_plain(v, recorded) for v in value]
     return value
+
+
+def _default(f: Any) -> Any:
+    """A dataclass field's default value (its factory's product for a mutable one)."""
+    return f.default_factory() if f.default is MISSING else f.default
 
 
 def _hypotheses(name: str, value: object, low: float, high: float, unit: str) -> tuple[float, ...]:
@@ -495,6 +500,9 @@ class Scenario:
         The Delta-MMAE bank.
     comparators : Comparators
         Options of the comparison schemes.
+    estimators : dict
+        ``[estimators.<name>]``: the own options of the listed estimators that have an ``Options`` class,
+        by controller name (validated by it; recorded only where given).
     """
 
     model: str = field(default="puma560", metadata=_doc("arm model: built-in name or parameter file"))
@@ -506,6 +514,10 @@ class Scenario:
         default_factory=Controller, metadata=_doc("PD design, initial estimates, which controllers run"))
     estimator: EstimatorSpec = field(default_factory=EstimatorSpec, metadata=_doc("the Delta-MMAE bank"))
     comparators: Comparators = field(default_factory=Comparators, metadata=_doc("options of the comparison schemes"))
+    estimators: dict[str, dict[str, Any]] = field(
+        default_factory=dict, hash=False,
+        metadata={**_doc("[estimators.<name>]: the options of an estimator of the scenario's controllers that has "
+                         "its own (its Options class)", optional=True), "free": True})
 
     def __post_init__(self) -> None:
         model = self.model
@@ -526,6 +538,38 @@ class Scenario:
                    "estimator": self.estimator._checked(arm, controller.controllers)}
         for name, table in checked.items():
             object.__setattr__(self, name, table)
+        object.__setattr__(self, "estimators", self._checked_estimators(controller.controllers))
+
+    def _checked_estimators(self, controllers: tuple[str, ...]) -> dict[str, dict[str, Any]]:
+        """Validated ``[estimators.<name>]`` tables: each of a listed controller whose Options accepts it."""
+        given = self.estimators
+        if not isinstance(given, Mapping):
+            raise ValidationError("estimators", f"expected a table of tables, got {type(given).__name__}")
+        out: dict[str, dict[str, Any]] = {}
+        for name, table in given.items():
+            if name not in controllers:
+                raise ValidationError(f"estimators.{name}", f"is not one of controller.controllers {list(controllers)}")
+            if not isinstance(table, Mapping):
+                raise ValidationError(f"estimators.{name}", f"expected a table, got {type(table).__name__}")
+            estimator_options(lookup(name), table, f"estimators.{name}")
+            out[name] = copy.deepcopy(dict(table))
+        return out
+
+    def options_of(self, name: str) -> Any:
+        """The options of one of the scenario's controllers.
+
+        Parameters
+        ----------
+        name : str
+            One of ``controller.controllers``.
+
+        Returns
+        -------
+        object or None
+            Its ``Options`` built from ``[estimators.<name>]`` (the defaults where the table is missing),
+            or None for an estimator without options.
+        """
+        return estimator_options(lookup(name), self.estimators.get(name), f"estimators.{name}")
 
     @classmethod
     def from_mapping(cls, raw: Mapping[str, Any], *, source: str | Path | None = None) -> Scenario:
@@ -556,7 +600,8 @@ class Scenario:
     @classmethod
     def _from_resolved(cls, s: Mapping[str, Any]) -> Scenario:
         """From a mapping that has every table and key (:func:`merge` over :func:`defaults`)."""
-        return cls(model=s["model"], description=s["description"], **{k: t(**s[k]) for k, t in TABLES.items()})
+        return cls(model=s["model"], description=s["description"], estimators=s.get("estimators", {}),
+                   **{k: t(**s[k]) for k, t in TABLES.items()})
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved scenario as plain data.
@@ -591,7 +636,11 @@ class Scenario:
 
 
 TABLES: dict[str, type] = {f.name: f.default_factory for f in fields(Scenario)  # type: ignore[misc]
-                           if f.default_factory is not MISSING}
+                           if f.default_factory is not MISSING and not f.metadata.get("free")}
+"""The typed tables of a scenario (``[estimators.<name>]``, whose keys are the estimators' own, is not one)."""
+
+FREE_TABLES = tuple(f.name for f in fields(Scenario) if f.metadata.get("free"))
+"""Tables whose keys are not the schema's: ``estimators`` (checked by each estimator's Options)."""
 
 
 def defaults() -> dict[str, Any]:
@@ -615,7 +664,16 @@ def merge(base: dict[str, Any], update: Mapping[str, Any], where: str = "") -> d
         name = f"{where}{key}"
         if key not in base:
             raise ValidationError(name, f"unknown key{did_you_mean(key, base)}; allowed: {', '.join(sorted(base))}")
-        if isinstance(base[key], dict):
+        if not where and key in FREE_TABLES:
+            if not isinstance(value, Mapping):
+                raise ValidationError(name, f"expected a table, got {type(value).__name__}")
+            merged = copy.deepcopy(base[key])
+            for sub, table in value.items():  # one estimator's table merged key by key, as a typed table is
+                old = merged.get(sub)
+                both = isinstance(old, dict) and isinstance(table, Mapping)
+                merged[sub] = {**old, **copy.deepcopy(dict(table))} if both else copy.deepcopy(table)
+            given[key] = merged
+        elif isinstance(base[key], dict):
             if not isinstance(value, Mapping):
                 raise ValidationError(name, f"expected a table, got {type(value).__name__}")
             given[key] = merge(base[key], value, f"{name}.")
@@ -668,16 +726,19 @@ def _model_relative_to(raw: Mapping[str, Any], source: str | Path) -> Mapping[st
     model = raw.get("model")
     if isinstance(model, str) and model.endswith((".toml", ".urdf")) and not Path(model).is_absolute():
         raw = {**raw, "model": str(folder / model)}
+    def rooted(c: object) -> object:
+        if not (isinstance(c, str) and ".py:" in c):
+            return c
+        path, _, cls = c.rpartition(":")
+        return c if Path(path).is_absolute() else f"{folder / path}:{cls}"
+
     ctl = raw.get("controller")
     names = ctl.get("controllers") if isinstance(ctl, Mapping) else None
     if isinstance(names, list) and any(isinstance(c, str) and ".py:" in c for c in names):
-        def rooted(c: object) -> object:
-            if not (isinstance(c, str) and ".py:" in c):
-                return c
-            path, _, cls = c.rpartition(":")
-            return c if Path(path).is_absolute() else f"{folder / path}:{cls}"
-
         raw = {**raw, "controller": {**ctl, "controllers": [rooted(c) for c in names]}}
+    options = raw.get("estimators")
+    if isinstance(options, Mapping):  # [estimators."file.py:Class"] names the controller as the list does
+        raw = {**raw, "estimators": {rooted(name): table for name, table in options.items()}}
     return raw
 
 

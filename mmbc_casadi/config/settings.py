@@ -27,7 +27,7 @@ from mmbc_casadi.config.scenario import (
 from mmbc_casadi.errors import ValidationError
 
 OPTION_TABLES = ("controller", "estimator", "comparators")
-"""The scenario tables a controller's ``options`` may give (the same keys as in a scenario file)."""
+"""The scenario tables a controller's ``settings`` may give (the same keys as in a scenario file)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -68,7 +68,7 @@ class ControlSettings:
 
     @classmethod
     def build(cls, params: ArmParams, estimator: str, *, rate_hz: float = 142.0, friction: bool = True,
-              options: Mapping[str, Any] | None = None) -> ControlSettings:
+              tables: Mapping[str, Any] | None = None) -> ControlSettings:
         """Validate one estimator's settings for the arm ``params``, as a scenario file's tables are.
 
         Parameters
@@ -81,7 +81,7 @@ class ControlSettings:
             Control rate (Hz), in [1, 10000].
         friction : bool
             Compensate the arm's friction.
-        options : Mapping, optional
+        tables : Mapping, optional
             Tables of scenario fields, any of :data:`OPTION_TABLES`, e.g.
             ``{"estimator": {"bank_kg": [0, 1, 2, 3]}, "controller": {"initial_estimate_kg": 1.0}}``;
             a missing field takes its default.
@@ -96,15 +96,15 @@ class ControlSettings:
         ValidationError
             A bad rate, estimator name or option, named as in a scenario file (``estimator.bank_kg``, ...).
         """
-        given = {} if options is None else options
+        given = {} if tables is None else tables
         if not isinstance(given, Mapping):
-            raise ValidationError("options", f"expected a mapping of tables ({', '.join(OPTION_TABLES)}), "
+            raise ValidationError("settings", f"expected a mapping of tables ({', '.join(OPTION_TABLES)}), "
                                   f"got {type(given).__name__}")
         for table in given:
             if table not in OPTION_TABLES:
-                raise ValidationError(f"options.{table}", f"unknown table; allowed: {', '.join(OPTION_TABLES)}")
+                raise ValidationError(f"settings.{table}", f"unknown table; allowed: {', '.join(OPTION_TABLES)}")
         if isinstance(given.get("controller"), Mapping) and "controllers" in given["controller"]:
-            raise ValidationError("options.controller.controllers", "name the estimator with estimator=..., not here")
+            raise ValidationError("settings.controller.controllers", "name the estimator with estimator=..., not here")
         tables = merge({k: _defaults()[k] for k in OPTION_TABLES}, given)
         tables["controller"]["controllers"] = [estimator]
         checked = Simulation(sample_rate_hz=rate_hz, friction=friction)._checked()

@@ -33,7 +33,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
@@ -109,6 +109,9 @@ class Setup:
         controller that is told the truth); None elsewhere.
     true_offset_m : float
         The true payload's centre-of-mass offset (m), with ``true_payload_kg``.
+    options : object or None
+        The estimator's own options: an instance of its ``Options`` class (validated by
+        :func:`estimator_options`), or None for an estimator without one.
     """
 
     model: Model
@@ -117,6 +120,7 @@ class Setup:
     settings: Any
     true_payload_kg: np.ndarray | None = None
     true_offset_m: float = 0.0
+    options: Any = None
 
     @property
     def scenario(self) -> Any:
@@ -137,6 +141,11 @@ class Estimator(ABC):
         The payload's centre-of-mass offset estimate (m); 0 for estimators of the mass alone.
     probabilities : ndarray, shape (K,), or None
         Hypothesis probabilities of a multiple-model estimator, else None.
+    Options : type or None
+        Class attribute: the estimator's own options, a dataclass whose fields have defaults (its
+        ``__post_init__`` may check them, raising ValueError or ValidationError); given in a scenario
+        as the table ``[estimators.<name>]`` and to ``Controller(options=...)``, and handed to
+        :meth:`from_setup` as ``setup.options``.  None: no options of its own.
     uses_offset : bool
         Class attribute: eq. (18) is evaluated with ``offset_estimate`` (``control_law_offset``).
     fused_kernel : str or None
@@ -147,6 +156,7 @@ class Estimator(ABC):
     """
 
     name: ClassVar[str] = ""
+    Options: ClassVar[type | None] = None
     uses_offset: ClassVar[bool] = False
     fused_kernel: ClassVar[str | None] = None
     estimate: float = 0.0
@@ -225,6 +235,56 @@ def fused_family(cls: type[Estimator]) -> str | None:
         ``"mmbc"``, ``"smbc"``, ``"smbc-informed"``, or None (the Python engine only).
     """
     return cls.__dict__.get("fused_kernel")
+
+
+def estimator_options(cls: type[Estimator], given: object, field: str) -> Any:
+    """The validated options of ``cls``: its ``Options`` built from ``given``.
+
+    Parameters
+    ----------
+    cls : type of Estimator
+        The estimator.
+    given : Options instance, Mapping, or None
+        The options, or a mapping of their fields (a scenario's ``[estimators.<name>]`` table); None or
+        an empty mapping: the defaults.
+    field : str
+        The name errors carry (``estimators.<name>``, ``options``).
+
+    Returns
+    -------
+    object or None
+        An instance of ``cls.Options``; None for an estimator without options.
+
+    Raises
+    ------
+    ValidationError
+        Options for an estimator that takes none, an unknown key (with the allowed ones), or a value its
+        ``Options`` refuses.
+    """
+    import dataclasses
+
+    options = cls.Options
+    if options is None:
+        if given:
+            raise ValidationError(field, f"{cls.name or cls.__qualname__!r} takes no options of its own (its settings "
+                                  "are the scenario's [controller], [estimator] and [comparators] tables)")
+        return None
+    if isinstance(given, options):
+        return given
+    if given is not None and not isinstance(given, Mapping):
+        raise ValidationError(field, f"expected a table of options, got {type(given).__name__}")
+    table = dict(given or {})
+    names = [f.name for f in dataclasses.fields(options)] if dataclasses.is_dataclass(options) else []
+    for key in table:
+        if key not in names:
+            raise ValidationError(f"{field}.{key}", f"unknown option{did_you_mean(key, names)}; allowed: "
+                                  f"{', '.join(names)}")
+    try:
+        return options(**table)
+    except ValidationError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(field, str(exc)) from None
 
 
 _REGISTRY: dict[str, type[Estimator]] = {}

@@ -27,7 +27,7 @@ import numpy as np
 from mmbc_casadi.config.scenario import Scenario
 from mmbc_casadi.config.settings import ControlSettings
 from mmbc_casadi.errors import SimulationError, ValidationError
-from mmbc_casadi.estimators.base import Estimator, Sample, Setup, lookup, register
+from mmbc_casadi.estimators.base import Estimator, Sample, Setup, estimator_options, lookup, register
 from mmbc_casadi.model import Model
 from mmbc_casadi.sim.controller import ControlLaw, Gains, design_gains, desired_terms
 from mmbc_casadi.sim.plant import payload_schedule
@@ -48,10 +48,13 @@ class Controller:
         ``"file.py:Class"``, or the class itself.
     rate_hz : float
         Control rate (Hz): :meth:`step` is called every 1 / rate_hz s.
-    options : Mapping, optional
-        Scenario tables for the estimator and the design, validated as in a scenario file:
+    settings : Mapping, optional
+        Scenario tables for the built-in estimators and the design, validated as in a scenario file:
         ``{"estimator": {"bank_kg": [0, 1, 2, 3]}, "controller": {"initial_estimate_kg": 1.0}}``
         (tables ``controller``, ``estimator``, ``comparators``).
+    options : Options instance or Mapping, optional
+        The estimator's own options (its ``Options`` class, as a scenario's ``[estimators.<name>]``
+        table gives them), e.g. a user's estimator's gain; an estimator without an ``Options`` takes none.
     gains : Gains, optional
         The PD gains; by default designed as in a scenario (``controller.natural_frequency_rad_s``,
         ``controller.damping_ratio`` at the smallest inertia along the trajectory), with the
@@ -74,7 +77,9 @@ class Controller:
     gains : Gains
         The PD gains (read-only arrays).
     settings : ControlSettings
-        The validated options.
+        The validated scenario tables.
+    options : object or None
+        The estimator's validated own options (``setup.options`` in its ``from_setup``).
     dt : float
         Control period (s).
     samples : int
@@ -87,7 +92,8 @@ class Controller:
     """
 
     def __init__(self, model: Model, trajectory: Trajectory, *, estimator: str | type[Estimator] = "mmbc",
-                 rate_hz: float = 142.0, options: Mapping[str, Any] | None = None, gains: Gains | None = None,
+                 rate_hz: float = 142.0, settings: Mapping[str, Any] | None = None, options: Any = None,
+                 gains: Gains | None = None,
                  friction: bool = True, duration_s: float | None = None,
                  true_payload_kg: float | np.ndarray | None = None, true_offset_m: float = 0.0) -> None:
         if not isinstance(model, Model):
@@ -98,13 +104,13 @@ class Controller:
         if trajectory.n != model.n:
             raise ValidationError("trajectory", f"has {trajectory.n} joints, the arm {model.params.name!r} {model.n}")
         cls = _estimator_class(estimator)
-        settings = ControlSettings.build(model.params, cls.name,
-                                         rate_hz=rate_hz, friction=friction, options=options)
+        control = ControlSettings.build(model.params, cls.name, rate_hz=rate_hz, friction=friction, tables=settings)
+        own = estimator_options(cls, options, "options")
         until = trajectory.duration if duration_s is None else duration_s
         if not isinstance(until, (int, float)) or not math.isfinite(until) or until < 0:
             raise ValidationError("duration_s", f"expected a time of at least 0 s, got {until!r}")
-        t = np.arange(round(until * settings.sample_rate_hz) + 1) * settings.dt
-        self._setup(model, cls, settings, t, trajectory.table(t), gains, None, true_payload_kg, true_offset_m)
+        t = np.arange(round(until * control.sample_rate_hz) + 1) * control.dt
+        self._setup(model, cls, control, own, t, trajectory.table(t), gains, None, true_payload_kg, true_offset_m)
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, model: Model | None = None, estimator: str | None = None,
@@ -148,18 +154,18 @@ class Controller:
                  terms: tuple[np.ndarray, np.ndarray] | None, truth: np.ndarray) -> Controller:
         """A scenario's controller from what a simulation computed once for all its controllers."""
         self = cls.__new__(cls)
-        self._setup(model, estimator, ControlSettings.from_scenario(scenario), t, desired, gains, terms, truth,
-                    scenario.payload.offset_m)
+        self._setup(model, estimator, ControlSettings.from_scenario(scenario), scenario.options_of(estimator.name), t,
+                    desired, gains, terms, truth, scenario.payload.offset_m)
         return self
 
-    def _setup(self, model: Model, cls: type[Estimator], settings: ControlSettings, t: np.ndarray,
+    def _setup(self, model: Model, cls: type[Estimator], settings: ControlSettings, options: Any, t: np.ndarray,
                desired: tuple[np.ndarray, np.ndarray, np.ndarray], gains: Gains | None,
                terms: tuple[np.ndarray, np.ndarray] | None, true_payload_kg: float | np.ndarray | None,
                true_offset_m: float) -> None:
         """Everything that depends on the desired motion alone, once (unless given); then :meth:`reset`."""
         ctl = settings.controller
         self.model, self.settings, self.dt = model, settings, settings.dt
-        self._cls = cls
+        self._cls, self.options = cls, options
         self._t = t
         self._q_des, self._qd_des, self._qdd_des = desired
         self.samples = len(t)
@@ -182,7 +188,8 @@ class Controller:
         """Start again at sample 0: a fresh estimator at its initial estimate, no history."""
         model, n = self.model, self.model.n
         self.estimator = self._cls.from_setup(Setup(model=model, gains=self.gains, dt=self.dt, settings=self.settings,
-                                                    true_payload_kg=self._truth, true_offset_m=self._offset_true))
+                                                    true_payload_kg=self._truth, true_offset_m=self._offset_true,
+                                                    options=self.options))
         self._law = ControlLaw(model, self.gains, self.settings.friction, with_offset=self.estimator.uses_offset)
         self._velocity = model.kernels.fresh("velocity_estimate", dt=np.array([self.dt]), first=np.ones(1))
         self._actuate = model.kernels.fresh("actuate", limit=self._limit, noise=np.zeros(n))

@@ -161,8 +161,8 @@ class Estimates:
         return out.getvalue()
 
 
-def estimate_log(model: Model, log: Log, *, estimator: str = "mmbc", options: dict[str, Any] | None = None,
-                 gains: Gains | None = None, friction: bool = True) -> Estimates:
+def estimate_log(model: Model, log: Log, *, estimator: str = "mmbc", settings: dict[str, Any] | None = None,
+                 options: Any = None, gains: Gains | None = None, friction: bool = True) -> Estimates:
     """Run an estimator over a recorded run, as it would have run in the loop.
 
     Parameters
@@ -171,7 +171,7 @@ def estimate_log(model: Model, log: Log, *, estimator: str = "mmbc", options: di
         The arm.
     log : Log
         The recorded run (:meth:`Log.read`).
-    estimator, options, gains, friction
+    estimator, settings, options, gains, friction
         As for :class:`~.controller.Controller`; the rate is the log's.
 
     Returns
@@ -181,8 +181,8 @@ def estimate_log(model: Model, log: Log, *, estimator: str = "mmbc", options: di
     """
     rate = (len(log.t) - 1) / float(log.t[-1])
     motion = Trajectory.from_arrays(log.t, log.q_des, log.qd_des, log.qdd_des)
-    ctrl = Controller(model, motion, estimator=estimator, rate_hz=rate, options=options, gains=gains,
-                      friction=friction)
+    ctrl = Controller(model, motion, estimator=estimator, rate_hz=rate, settings=settings, options=options,
+                      gains=gains, friction=friction)
     estimate = np.zeros(len(log.t))
     probabilities = None if ctrl.probabilities is None else np.zeros((len(log.t), len(ctrl.probabilities)))
     for k in range(len(log.t)):

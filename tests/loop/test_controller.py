@@ -102,7 +102,7 @@ def move():
 
 def test_a_controller_needs_no_scenario(model, move):
     """Built from the arm and a trajectory alone; its state is readable; reset starts again."""
-    ctrl = Controller(model, move, options={"estimator": {"bank_kg": [0.0, 1.0, 2.0, 3.0, 4.0]}})
+    ctrl = Controller(model, move, settings={"estimator": {"bank_kg": [0.0, 1.0, 2.0, 3.0, 4.0]}})
     assert ctrl.samples == round(1.5 * 142.0) + 1 and ctrl.dt == pytest.approx(1 / 142.0)
     q0 = ctrl.desired[0].copy()
     tau = ctrl.step(q0)
@@ -134,11 +134,11 @@ def test_bad_use_is_named(model, move):
     with pytest.raises(SimulationError, match=r"^sample 4 \(t = 0\.0282 s\) is past the controller's last, 3"):
         short.step(short.desired[0])
     with pytest.raises(ValidationError, match=r"^estimator\.bank_kg\[1\]: must be in"):
-        Controller(model, move, options={"estimator": {"bank_kg": [0.0, 99.0]}})
-    with pytest.raises(ValidationError, match=r"^options\.estimater: unknown table"):
-        Controller(model, move, options={"estimater": {}})
+        Controller(model, move, settings={"estimator": {"bank_kg": [0.0, 99.0]}})
+    with pytest.raises(ValidationError, match=r"^settings\.estimater: unknown table"):
+        Controller(model, move, settings={"estimater": {}})
     with pytest.raises(ValidationError, match=r"^estimator\.bank_kgs: unknown key \(did you mean"):
-        Controller(model, move, options={"estimator": {"bank_kgs": [0, 1]}})
+        Controller(model, move, settings={"estimator": {"bank_kgs": [0, 1]}})
     with pytest.raises(ValidationError, match=r"^true_payload_kg: the informed SMBC needs the true payload"):
         Controller(model, move, estimator="smbc-informed")
     with pytest.raises(ValidationError, match=r"^trajectory: has 2 joints, the arm 'puma560' 3"):
