@@ -28,6 +28,8 @@ MALFORMED = [
     (S, b"[simulation]\nsample_rate_hz = 0\n", "simulation.sample_rate_hz"),
     (S, b"[simulation]\nsample_rate_hz = 1e7\n", "simulation.sample_rate_hz"),
     (S, b"[simulation]\nsubsteps = 0\n", "simulation.substeps"),
+    (S, b"[simulation]\nplant = \"mujoco\"\n", "simulation.plant: 'mujoco' needs a URDF arm"),
+    (S, b"model = \"ur5\"\n[simulation]\nmujoco_friction = \"stiction\"\n", "simulation.mujoco_friction"),
     (S, b"[simulation]\nduration_s = -1.0\n", "simulation.duration_s"),
     (S, b"[simulation]\nseed = -4\n", "simulation.seed"),
     (S, b"[simulation]\nquantization = 1\n", "simulation.quantization"),

@@ -46,7 +46,11 @@ from mmbc_casadi.estimators.delta_mmae import (
 )
 from mmbc_casadi.files import read_input
 from mmbc_casadi.kernels.declaration import WINDOWS
+from mmbc_casadi.sim import mujoco_plant
 from mmbc_casadi.sim.controller import check_sampled_loop
+from mmbc_casadi.sim.mujoco_plant import DEFAULT_TIMESTEP_S as MUJOCO_TIMESTEP_S
+from mmbc_casadi.sim.mujoco_plant import FRICTIONS as MUJOCO_FRICTIONS
+from mmbc_casadi.sim.mujoco_plant import INTEGRATORS as MUJOCO_INTEGRATORS
 from mmbc_casadi.sim.trajectory import PROFILES, Trajectory
 from mmbc_casadi.validate import boolean, integer, items, number, numbers, one_of
 
@@ -61,6 +65,8 @@ MAX_SAMPLES = 500_000
 """The most control periods a run may have (e.g. 50 s at 10 kHz): its logs and time series are held in memory."""
 MAX_OFFSET_M = 0.5
 NOISE = "N^2 m^2 s"  # the unit of a torque noise strength
+PLANTS = ("package", "mujoco")
+"""``simulation.plant``: the package's own model, or MuJoCo (:mod:`mmbc_casadi.sim.mujoco_plant`)."""
 
 
 def allowed_controllers() -> tuple[str, ...]:
@@ -107,11 +113,13 @@ class _Arm:
     n: int
     max_kg: float
     limits_deg: tuple[tuple[float, float], ...]
+    name: str = ""
+    urdf: bool = False  # a URDF arm (MuJoCo can simulate it)
 
     @classmethod
     def of(cls, params: ArmParams) -> _Arm:
         lim = tuple((math.degrees(lo), math.degrees(hi)) for lo, hi in params.joint_limits)
-        return cls(params.dof, params.payload_max_kg, lim)
+        return cls(params.dof, params.payload_max_kg, lim, params.name, params.tip is not None)
 
 
 _ARMS: dict[tuple, _Arm] = {}
@@ -136,6 +144,15 @@ def _arm_of(model: str) -> _Arm:
     return _ARMS[key]
 
 
+def _check_mujoco_plant(arm: _Arm) -> None:
+    """Raise a ValidationError (``simulation.plant``) unless MuJoCo can simulate ``arm``: a URDF arm, and the
+    ``mujoco`` package installed (found without importing it)."""
+    if not arm.urdf:
+        raise ValidationError("simulation.plant", mujoco_plant.not_urdf(arm.name))
+    if not mujoco_plant.installed():
+        raise ValidationError("simulation.plant", mujoco_plant.MISSING)
+
+
 # --- the tables ------------------------------------------------------------------------------
 # A table's ``_checked`` returns it validated, with canonical types (floats, tuples,
 # PayloadEvent), or raises ValidationError naming the first bad field.  Some bounds depend on
@@ -149,13 +166,23 @@ class Simulation:
 
     duration_s: float = field(default=2.0, metadata=_doc("simulated time (s)"))
     sample_rate_hz: float = field(default=142.0, metadata=_doc("controller, estimator and measurement rate (Hz)"))
-    substeps: int = field(default=10, metadata=_doc("RK4 sub-steps per control period"))
+    substeps: int = field(default=10, metadata=_doc("RK4 sub-steps per control period (plant 'package')"))
     seed: int = field(default=0, metadata=_doc("seed of the torque noise; the same for every controller"))
     torque_noise: float = field(
         default=0.01, metadata=_doc("strength Q of the white torque noise added to the plant (N^2 m^2 s)"))
     quantization: bool = field(default=True, metadata=_doc("quantize measured positions to the encoder resolution"))
     friction: bool = field(
         default=True, metadata=_doc("viscous + Coulomb friction in the plant (and its compensation)"))
+    plant: str = field(default="package", metadata=_doc(
+        "the simulated arm: 'package' (the package's own model, RK4) or 'mujoco' (MuJoCo built from the arm's "
+        "URDF, URDF arms only, the python engine; pip install 'mmbc-casadi[mujoco]')"))
+    mujoco_friction: str = field(default="package", metadata=_doc(
+        f"plant 'mujoco': its joint friction, one of {', '.join(MUJOCO_FRICTIONS)} (the package's smooth law, or "
+        "MuJoCo's dry friction, frictionloss, which can hold a joint still)"))
+    mujoco_integrator: str = field(
+        default="RK4", metadata=_doc(f"plant 'mujoco': MuJoCo's integrator, one of {', '.join(MUJOCO_INTEGRATORS)}"))
+    mujoco_timestep_s: float = field(default=MUJOCO_TIMESTEP_S, metadata=_doc(
+        "plant 'mujoco': MuJoCo's step (s), rounded to divide the control period evenly (at most the period)"))
 
     def _checked(self) -> Simulation:
         """Validated: duration in (0, 600] s, from one to MAX_SAMPLES periods, rate in [1, 10000] Hz, 1-1000
@@ -169,6 +196,11 @@ class Simulation:
             torque_noise=number("simulation.torque_noise", self.torque_noise, 0.0, 1e6, unit=NOISE),
             quantization=boolean("simulation.quantization", self.quantization),
             friction=boolean("simulation.friction", self.friction),
+            plant=one_of("simulation.plant", self.plant, PLANTS),
+            mujoco_friction=one_of("simulation.mujoco_friction", self.mujoco_friction, MUJOCO_FRICTIONS),
+            mujoco_integrator=one_of("simulation.mujoco_integrator", self.mujoco_integrator, MUJOCO_INTEGRATORS),
+            mujoco_timestep_s=number("simulation.mujoco_timestep_s", self.mujoco_timestep_s, 0.0, 1.0,
+                                     open_low=True, unit="s"),
         )
         if sim.samples > MAX_SAMPLES:
             raise ValidationError("simulation", f"{sim.duration_s:g} s at {sim.sample_rate_hz:g} Hz is {sim.samples} "
@@ -531,6 +563,8 @@ class Scenario:
                 raise ValidationError(name, f"expected a {cls.__name__}, got {type(getattr(self, name)).__name__}")
         arm = _arm_of(model)
         sim = self.simulation._checked()
+        if sim.plant == "mujoco":
+            _check_mujoco_plant(arm)
         controller = self.controller._checked(arm, sim)
         checked = {"simulation": sim, "trajectory": self.trajectory._checked(arm, sim),
                    "payload": self.payload._checked(arm, sim), "controller": controller,

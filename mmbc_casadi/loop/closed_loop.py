@@ -40,7 +40,7 @@ ENGINES = ("auto", "python", "fused")
 
 
 def simulate(scenario: Scenario | Mapping[str, Any] | str | Path | None = None, model: Model | None = None,
-             engine: str = "auto", **overrides: Any) -> Result:
+             engine: str = "auto", plant: str | None = None, **overrides: Any) -> Result:
     """Run every controller of a scenario.
 
     Parameters
@@ -53,7 +53,11 @@ def simulate(scenario: Scenario | Mapping[str, Any] | str | Path | None = None, 
     engine : {"auto", "python", "fused"}
         ``"python"``: a kernel per part, the bank's filters one by one, any estimator.
         ``"fused"``: each whole control sample one compiled call (the default estimator
-        configuration and 10 RK4 sub-steps; the same numbers).  ``"auto"``: fused where it applies.
+        configuration, 10 RK4 sub-steps and the package's plant; the same numbers).  ``"auto"``: fused
+        where it applies.
+    plant : {"package", "mujoco"}, optional
+        The simulated arm, overriding the scenario's ``simulation.plant``: the package's own model, or
+        MuJoCo built from the arm's URDF (URDF arms only, the python engine).
     **overrides
         Dotted-name overrides with ``__`` for the dot, e.g. ``payload__mass_kg=3.0``.
 
@@ -78,6 +82,8 @@ def simulate(scenario: Scenario | Mapping[str, Any] | str | Path | None = None, 
     if model is not None and not isinstance(model, Model):
         raise ValidationError("model", f"expected a Model (load_model(...)) or None, got {type(model).__name__}")
     dotted = {k.replace("__", "."): v for k, v in overrides.items()}
+    if plant is not None:
+        dotted["simulation.plant"] = plant
     sc = scenario if isinstance(scenario, Scenario) and not dotted else parse_scenario(scenario, dotted)
     model = model or load_model(sc.model)
     sim, ctl = sc.simulation, sc.controller

@@ -47,6 +47,8 @@ def unsupported(scenario: Mapping[str, Any], estimators: Mapping[str, type[Estim
         The first reason, naming the field.
     """
     est = scenario.estimator
+    if scenario.simulation.plant != "package":
+        return "simulation.plant must be 'package'"
     if scenario.simulation.substeps != PLANT_SUBSTEPS:
         return f"simulation.substeps must be {PLANT_SUBSTEPS}"
     if scenario.payload.offset_m:

@@ -1,4 +1,7 @@
-"""The Python engine: the public :class:`~mmbc_casadi.loop.controller.Controller` against the package's plant.
+"""The Python engine: the public :class:`~mmbc_casadi.loop.controller.Controller` against the plant.
+
+The plant is the package's own (:class:`~mmbc_casadi.sim.plant.Plant`) or, with
+``simulation.plant = "mujoco"``, MuJoCo (:class:`~mmbc_casadi.sim.mujoco_plant.MujocoPlant`).
 
 Per sample k: the plant's encoders (``measure``), then :meth:`Controller.step` (the velocity
 estimate, the estimator's update from k = 1 on, eq. (18) or the estimator's own law, and the
@@ -19,6 +22,7 @@ from mmbc_casadi.loop.controller import Controller
 from mmbc_casadi.loop.logs import Logs
 from mmbc_casadi.model import Model
 from mmbc_casadi.sim.controller import Gains
+from mmbc_casadi.sim.mujoco_plant import MujocoPlant
 from mmbc_casadi.sim.plant import Plant
 
 
@@ -54,13 +58,11 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Scenario, gains
     Logs
         The run's state, estimate, torque, probabilities, offset estimate and saturation count.
     """
-    sim = sc.simulation
     q_des = desired[0]
     steps = len(q_des) - 1
     t = np.arange(steps + 1) * dt
     ctrl = Controller._for_run(model, estimator, sc, t, desired, gains, terms, truth)
-    plant = Plant(model, q_des[0], dt, sim.substeps, sim.friction, sim.quantization, noise,
-                  sc.payload.offset_m)
+    plant = make_plant(model, sc, q_des[0], noise, dt)
     logs = Logs.allocate(steps + 1, model.n, ctrl.probabilities, ctrl.estimator.uses_offset)
     for k in range(steps + 1):
         q_meas = logs.q_meas[k]  # type: ignore[index]
@@ -77,3 +79,31 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Scenario, gains
             break
         plant.integrate(truth[k])
     return logs
+
+
+def make_plant(model: Model, sc: Scenario, q0: np.ndarray, noise: np.ndarray, dt: float) -> Plant:
+    """The scenario's plant (``simulation.plant``): the package's own, or MuJoCo's, at rest at ``q0`` (rad).
+
+    Parameters
+    ----------
+    model : Model
+        The arm and its kernels.
+    sc : Scenario
+        The resolved scenario.
+    q0 : ndarray, shape (n,)
+        Initial position (rad).
+    noise : ndarray, shape (samples - 1, n)
+        Torque noise of each period (N m).
+    dt : float
+        Control period (s).
+
+    Returns
+    -------
+    Plant
+        :class:`~mmbc_casadi.sim.plant.Plant` or :class:`~mmbc_casadi.sim.mujoco_plant.MujocoPlant`.
+    """
+    sim = sc.simulation
+    if sim.plant == "mujoco":
+        return MujocoPlant(model, q0, dt, sim.friction, sim.quantization, noise, sc.payload.offset_m,
+                           sim.mujoco_friction, sim.mujoco_integrator, sim.mujoco_timestep_s)
+    return Plant(model, q0, dt, sim.substeps, sim.friction, sim.quantization, noise, sc.payload.offset_m)

@@ -100,14 +100,8 @@ class Plant:
 
     def __init__(self, model: Model, q0: np.ndarray, dt: float, substeps: int, friction: bool, quantization: bool,
                  noise: np.ndarray, payload_offset: float = 0.0) -> None:
-        n = self.n = model.n
+        self._init_encoders_and_actuators(model, q0, quantization, noise)
         ks = model.kernels
-        self.x = np.concatenate([np.asarray(q0, dtype=float), np.zeros(n)])
-        self._noise = np.vstack([np.asarray(noise, dtype=float).reshape(-1, n), np.zeros((1, n))])
-        self._measure = ks.fresh("measure", x=self.x, quantum=model.params.quantum.copy(),
-                                 quantize=np.array([1.0 if quantization else 0.0]))
-        self._actuate = ks.fresh("actuate", limit=model.params.array("torque_limit_nm"), noise=self._noise[0])
-        self.applied = self._actuate.out["tau_applied"]
         name = "plant_step" if substeps == PLANT_SUBSTEPS else "rk4_substep"
         if payload_offset:
             name += "_offset"
@@ -118,6 +112,30 @@ class Plant:
         self._repeat = 1 if fused else substeps  # sub-steps called from here
         self._k.inp["dt" if fused else "h"][:] = dt if fused else dt / substeps
         self._k.inp["friction_scale"][:] = 1.0 if friction else 0.0
+
+    def _init_encoders_and_actuators(self, model: Model, q0: np.ndarray, quantization: bool,
+                                     noise: np.ndarray) -> None:
+        """The state at rest at ``q0`` (rad), the encoders and the actuators: what every plant shares.
+
+        Parameters
+        ----------
+        model : Model
+            The arm and its kernels.
+        q0 : ndarray, shape (n,)
+            Initial position (rad).
+        quantization : bool
+            Measure whole encoder counts (else the exact position).
+        noise : ndarray, shape (steps, n)
+            Torque noise of each period (N m).
+        """
+        n = self.n = model.n
+        ks = model.kernels
+        self.x = np.concatenate([np.asarray(q0, dtype=float), np.zeros(n)])
+        self._noise = np.vstack([np.asarray(noise, dtype=float).reshape(-1, n), np.zeros((1, n))])
+        self._measure = ks.fresh("measure", x=self.x, quantum=model.params.quantum.copy(),
+                                 quantize=np.array([1.0 if quantization else 0.0]))
+        self._actuate = ks.fresh("actuate", limit=model.params.array("torque_limit_nm"), noise=self._noise[0])
+        self.applied = self._actuate.out["tau_applied"]
         self._period = 0
 
     @property
