@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 import tomllib
 from dataclasses import dataclass
 from importlib import resources
@@ -18,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from mmbc_casadi.errors import ValidationError, reject_unknown
+from mmbc_casadi.files import read_input
 from mmbc_casadi.validate import integer, number, numbers
 
 _JOINT_KEYS = {
@@ -27,6 +29,15 @@ _JOINT_KEYS = {
     "torque_limit_nm": "positive", "encoder_counts_per_deg": "positive",
     "limits_deg": "vec2", "paper_sign": "sign", "paper_offset_deg": "float",
 }
+MAX_NAME_CHARS = 64
+"""The longest arm name (characters): it names the generated files (``mmbc_<name>.c``), the cache's model folder
+and every C symbol, and a file name has at most 255 bytes."""
+
+MAX_JOINTS = 12
+"""The most moving joints an arm may have.  Generating an arm's kernels grows about as n^2.5: ``generate.render`` of
+a chain of n revolute joints took 7 s (n = 3), 13 s (6), 30 s (9) and 33 s (12, 13.7 MB of C) on this 2-core host,
+and 84 s (24 MB of C) at n = 16, before the C compiler's own time; every arm shipped has at most 7."""
+
 _TOP_KEYS = {"name", "description", "gravity_m_s2", "coulomb_smoothing_rad_s", "payload", "joints"}
 _PAYLOAD_KEYS = {"link", "offset_m", "max_kg"}
 
@@ -177,6 +188,68 @@ def _joint(i: int, raw: object) -> Joint:
     )
 
 
+def arm_name(field: str, value: object, hint: str = "") -> str:
+    """An arm's name: an identifier (letters, digits, ``_``) of at most :data:`MAX_NAME_CHARS` characters.
+
+    Parameters
+    ----------
+    field : str
+        The name the message starts with.
+    value : object
+        The name.
+    hint : str
+        What to do instead, appended to the message of a name too long.
+
+    Raises
+    ------
+    ValidationError
+        Naming ``field``: not a string, not an identifier, or too long.
+    """
+    if not isinstance(value, str) or not value.isidentifier():
+        raise ValidationError(field, "must be an identifier (letters, digits, _)")
+    if len(value) > MAX_NAME_CHARS:
+        raise ValidationError(field, f"{len(value)} characters is longer than the {MAX_NAME_CHARS} allowed (the name "
+                                     f"names the generated files){'; ' + hint if hint else ''}")
+    return value
+
+
+def check_joint_count(field: str, count: int, what: str) -> None:
+    """Refuse an arm of more than :data:`MAX_JOINTS` moving joints before any work.
+
+    Parameters
+    ----------
+    field : str
+        The name the message starts with.
+    count : int
+        The arm's moving joints.
+    what : str
+        What was counted, for the message (``"moving joints between the root and 'tool'"``).
+
+    Raises
+    ------
+    ValidationError
+        ``count`` is above :data:`MAX_JOINTS`.
+    """
+    if count > MAX_JOINTS:
+        raise ValidationError(field, f"{count} {what}: at most {MAX_JOINTS} are supported (generating the kernels "
+                                     "grows about as n^2.5 with the joint count n)")
+
+
+def read_text(path: Path) -> str:
+    """The UTF-8 text of an arm file, read as :func:`mmbc_casadi.files.read_input` reads (a regular file of at most
+    1 MiB).
+
+    Raises
+    ------
+    ValidationError
+        Naming the path: it cannot be read, is not a regular file, is too large or is not UTF-8.
+    """
+    try:
+        return read_input(path).decode("utf-8")
+    except UnicodeDecodeError:
+        raise ValidationError(str(path), "not UTF-8 text") from None
+
+
 @functools.lru_cache(maxsize=64)
 def parse_params(text: str, origin: str = "<string>") -> ArmParams:
     """Parse and check the TOML text of a parameter file (one parse per text and origin in a process: the
@@ -189,11 +262,11 @@ def parse_params(text: str, origin: str = "<string>") -> ArmParams:
     for key in ("name", "joints", "payload", "gravity_m_s2"):
         if key not in raw:
             raise ValidationError(key, "missing")
-    if not isinstance(raw["name"], str) or not raw["name"].isidentifier():
-        raise ValidationError("name", "must be an identifier (letters, digits, _)")
+    arm_name("name", raw["name"])
     joints_raw = raw["joints"]
     if not isinstance(joints_raw, list) or not joints_raw:
         raise ValidationError("joints", "expected at least one [[joints]] table")
+    check_joint_count("joints", len(joints_raw), f"[[joints]] tables in {origin}")
     joints = tuple(_joint(i, j) for i, j in enumerate(joints_raw))
     pay = raw["payload"]
     if not isinstance(pay, dict):
@@ -242,15 +315,12 @@ def load_params(name_or_path: str | Path = "puma560", *, tip: str | None = None)
         path = _data_folder() / f"{name_or_path}.toml"
     else:
         path = Path(name_or_path)
-        if path.suffix not in (".toml", ".urdf") or not path.is_file():
+        if path.suffix not in (".toml", ".urdf") or not os.path.lexists(path):
             raise ValidationError(
                 "name", f"unknown model {str(name_or_path)!r}; built-in models: {', '.join(BUILTIN_MODELS)}, "
                 "or the path of a .toml parameter file or a .urdf"
             )
-    try:
-        text = path.read_text("utf-8")
-    except UnicodeDecodeError:
-        raise ValidationError(str(path), "not UTF-8 text") from None
+    text = read_text(path)
     if path.suffix == ".urdf" or _references_urdf(text):
         from mmbc_casadi.arm import urdf  # the URDF reader: only for URDF arms
 
