@@ -17,7 +17,15 @@ friction of the real arm) comes from a small TOML *sidecar* beside it (``data/ur
     coulomb_nm = 0.0                   # link side, symmetric; default: <dynamics friction>, else 0
     encoder_counts_per_deg = 2912.7    # default DEFAULT_ENCODER_COUNTS_PER_DEG, with a warning
     torque_limit_nm = 150.0            # default: <limit effort>
-    limits_deg = [-360.0, 360.0]       # default: <limit lower upper>
+    limits_deg = [-360.0, 360.0]       # default: <limit lower upper>; lower = upper = 0 reads as no limit
+
+What the URDF gives is checked under its own names (``arm.urdf: joint 'j2' <limit effort>: must be > 0 ...``), what
+the sidecar gives under the sidecar's (``joints.j2.torque_limit_nm``).  Every number of a joint's ``<origin>``,
+``<axis>``, ``<limit>`` and ``<dynamics>`` and of a link's ``<inertial>`` must be finite; link and joint names must
+be unique; a ``<mimic>`` joint cannot be in the chain; an inertia must be positive semi-definite (a massless frame,
+or a point mass, has zero inertia); a chain has at most :data:`~mmbc_casadi.arm.params.MAX_JOINTS` moving joints.
+A ``<limit lower="0" upper="0">`` (what URDF exporters write for "none", and the URDF default when ``lower`` and
+``upper`` are absent) reads as no limit, :data:`CONTINUOUS_LIMITS_RAD`, as for a ``continuous`` joint.
 
 Conventions: the joint angles are the URDF's own; fixed joints are merged into the moving body
 before them (their links' inertials added, whether inside the chain, off it or between the last
@@ -35,6 +43,7 @@ the last moving body; the centroid estimator's offset moves it along the tip fra
 from __future__ import annotations
 
 import math
+import os
 import re
 import tomllib
 import warnings
@@ -44,7 +53,15 @@ from typing import Any
 
 import numpy as np
 
-from mmbc_casadi.arm.params import ArmParams, Joint, OriginPlacement, urdf_source_text
+from mmbc_casadi.arm.params import (
+    ArmParams,
+    Joint,
+    OriginPlacement,
+    arm_name,
+    check_joint_count,
+    read_text,
+    urdf_source_text,
+)
 from mmbc_casadi.errors import ValidationError, did_you_mean, reject_unknown
 from mmbc_casadi.validate import number, numbers
 
@@ -57,6 +74,9 @@ CONTINUOUS_LIMITS_RAD = (-2 * math.pi, 2 * math.pi)
 SNAP = 1e-9
 """Rotation entries within this of 0 or +-1 are snapped to it: URDFs write pi/2 as 1.57079632679,
 whose cosine (5e-12) would otherwise fill the symbolic expressions with vanishing terms."""
+
+PSD_TOLERANCE = 1e-9
+"""An inertia's smallest eigenvalue may be this much of its largest below zero (the rounding of the URDF's digits)."""
 
 _SIDECAR_KEYS = {"name", "description", "urdf", "tip", "gravity_m_s2", "coulomb_smoothing_rad_s", "below_tip_kg",
                  "payload", "joints"}
@@ -85,8 +105,8 @@ def parse_sidecar(text: str, origin: str) -> Sidecar:
     except tomllib.TOMLDecodeError as exc:
         raise ValidationError(origin, f"not valid TOML: {exc}") from None
     reject_unknown("", raw, _SIDECAR_KEYS)
-    if "name" in raw and (not isinstance(raw["name"], str) or not raw["name"].isidentifier()):
-        raise ValidationError("name", "must be an identifier (letters, digits, _)")
+    if "name" in raw:
+        arm_name("name", raw["name"])
     for key in ("urdf", "tip", "description"):
         if key in raw and not isinstance(raw[key], str):
             raise ValidationError(key, f"expected a string, got {raw[key]!r}")
@@ -131,6 +151,7 @@ class _Joint:
     axis: tuple[float, float, float] | None
     limit: Any  # lower, upper, effort (None where absent)
     dynamics: Any  # damping, friction (None where absent)
+    mimic: str | None = None  # the joint a <mimic> joint follows
 
 
 @dataclass(frozen=True)
@@ -180,6 +201,7 @@ def _read(urdf_text: str, origin: str) -> _Robot:
         raise ValidationError(origin, f"not a valid URDF: {message}") from None
     finally:
         core.on_error = quiet
+    _check_numbers(robot, origin)
     inertials: dict[str, _Inertial | None] = {}
     for link in robot.links:
         i = link.inertial
@@ -187,9 +209,55 @@ def _read(urdf_text: str, origin: str) -> _Robot:
             None if i.mass is None else float(i.mass), _pose(i.origin),
             np.zeros((3, 3)) if i.inertia is None else np.array(i.inertia.to_matrix(), dtype=float))
     joints = [_Joint(j.name, j.type, j.parent, j.child, _pose(j.origin),
-                     None if j.axis is None else tuple(float(v) for v in j.axis), j.limit, j.dynamics)
+                     None if j.axis is None else tuple(float(v) for v in j.axis), j.limit, j.dynamics,
+                     None if j.mimic is None else str(j.mimic.joint))
               for j in robot.joints]
     return _Robot(robot.name or "", [link.name for link in robot.links], inertials, joints)
+
+
+def _unique(origin: str, kind: str, names: list[str]) -> None:
+    """Refuse a name given to two links (or two joints): the second would silently replace the first."""
+    seen: set[str] = set()
+    for name in names:
+        if name in seen:
+            raise ValidationError(f"{origin}: {kind} {name!r}", f"is defined twice; {kind} names must be unique")
+        seen.add(name)
+
+
+def _finite(field: str, values: Any) -> None:
+    """Refuse a URDF attribute holding NaN or inf (``values``: a number, a list of them, or None where absent)."""
+    if values is None:
+        return
+    listed = list(values) if isinstance(values, (list, tuple)) else [values]
+    if not all(math.isfinite(float(v)) for v in listed):
+        raise ValidationError(field, f"must be finite, got {listed if len(listed) > 1 else listed[0]}")
+
+
+def _check_numbers(robot: Any, origin: str) -> None:
+    """Every name unique, every number the model reads finite: each joint's ``<origin>``, ``<axis>``, ``<limit>``
+    and ``<dynamics>``, each link's ``<inertial>`` (``robot``: urdf-parser-py's robot)."""
+    _unique(origin, "link", [link.name for link in robot.links])
+    _unique(origin, "joint", [joint.name for joint in robot.joints])
+    for joint in robot.joints:
+        where = f"{origin}: joint {joint.name!r}"
+        if joint.origin is not None:
+            _finite(f"{where} <origin xyz>", joint.origin.xyz)
+            _finite(f"{where} <origin rpy>", joint.origin.rpy)
+        _finite(f"{where} <axis xyz>", joint.axis)
+        for element, attrs in (("limit", ("lower", "upper", "effort", "velocity")),
+                               ("dynamics", ("damping", "friction"))):
+            for attr in attrs:
+                _finite(f"{where} <{element} {attr}>", getattr(getattr(joint, element), attr, None))
+    for link in robot.links:
+        inertial, where = link.inertial, f"{origin}: link {link.name!r} <inertial>"
+        if inertial is None:
+            continue
+        if inertial.origin is not None:
+            _finite(f"{where}<origin xyz>", inertial.origin.xyz)
+            _finite(f"{where}<origin rpy>", inertial.origin.rpy)
+        _finite(f"{where}<mass value>", inertial.mass)
+        for attr in ("ixx", "iyy", "izz", "ixy", "iyz", "ixz"):
+            _finite(f"{where}<inertia {attr}>", getattr(inertial.inertia, attr, None))
 
 
 def _chain(robot: _Robot, origin: str, tip: str) -> tuple[str, list[Any]]:
@@ -220,6 +288,10 @@ def _chain(robot: _Robot, origin: str, tip: str) -> tuple[str, list[Any]]:
             raise ValidationError(f"{origin}: joint {joint.name!r}",
                                   f"is {joint.type}; only revolute, continuous and fixed joints are supported "
                                   "in the chain")
+        if joint.mimic is not None and joint.type in _MOVING:
+            raise ValidationError(f"{origin}: joint {joint.name!r} <mimic joint={joint.mimic!r}>",
+                                  "a mimic joint is not supported in the chain (it would move as an independent "
+                                  "joint); end the chain above it (tip) or remove its <mimic>")
     if not any(j.type in _MOVING for j in path):
         raise ValidationError("tip", f"link {tip!r} is not downstream of a moving joint of {origin}: there is no arm "
                                      f"between it and the root {link!r}")
@@ -296,14 +368,14 @@ def _inertial(robot: _Robot, origin: str, links: list[tuple[str, np.ndarray]]) -
         if inertial is None or inertial.mass is None or inertial.mass == 0.0:
             continue
         field = f"{origin}: link {name!r}"
-        mass = number(f"{field} mass", float(inertial.mass), 0.0)
+        mass = number(f"{field} <inertial><mass value>", float(inertial.mass), 0.0)
         inertia = np.array(inertial.inertia, dtype=float)
         if not np.all(np.isfinite(inertia)) or not np.allclose(inertia, inertia.T):
             raise ValidationError(field, "inertia must be a finite symmetric matrix")
         eig = np.linalg.eigvalsh(inertia)
-        if eig[0] <= 0.0:
-            raise ValidationError(field, f"inertia is not positive definite (eigenvalues {np.round(eig, 9).tolist()} "
-                                         "kg m^2)")
+        if eig[0] < -PSD_TOLERANCE * eig[2]:  # zero inertia (a massless frame, a point mass) is a rigid body's
+            raise ValidationError(field, f"inertia is not positive semi-definite (eigenvalues "
+                                         f"{np.round(eig, 9).tolist()} kg m^2)")
         if eig[2] > eig[0] + eig[1] + 1e-12 * eig[2]:
             raise ValidationError(field, f"inertia violates the triangle inequality (eigenvalues "
                                          f"{np.round(eig, 9).tolist()} kg m^2): no rigid body has it")
@@ -323,11 +395,13 @@ def _inertial(robot: _Robot, origin: str, links: list[tuple[str, np.ndarray]]) -
     return total, com, inertia
 
 
-def _name(robot: _Robot, sidecar: Sidecar | None) -> str:
+def _name(robot: _Robot, origin: str, sidecar: Sidecar | None) -> str:
+    """The sidecar's ``name`` (checked), else an identifier made of the URDF's ``<robot name>``."""
     if sidecar is not None and "name" in sidecar.raw:
         return sidecar.raw["name"]
     name = re.sub(r"\W", "_", robot.name or "urdf_arm")
-    return name if name.isidentifier() else f"arm_{name}"
+    return arm_name(f"{origin}: <robot name>", name if name.isidentifier() else f"arm_{name}",
+                    hint="give a shorter one as name = ... in a sidecar")
 
 
 def build_params(urdf_text: str, urdf_origin: str, tip: str | None, sidecar: Sidecar | None) -> ArmParams:
@@ -349,8 +423,11 @@ def build_params(urdf_text: str, urdf_origin: str, tip: str | None, sidecar: Sid
     ------
     ValidationError
         A malformed URDF, a loop, a missing or unreachable tip, a prismatic or floating joint in the
-        chain, a moving joint branching off it, an inertia that is not positive definite, a moving body
-        with no mass, a sidecar key or joint name that is unknown: one line naming the element.
+        chain, a moving joint branching off it, a ``<mimic>`` joint in it, more than
+        :data:`~mmbc_casadi.arm.params.MAX_JOINTS` moving joints, two links or joints of one name, NaN or inf
+        in an origin, axis, limit, dynamics or inertial, a negative effort or friction, an inertia that is not
+        positive semi-definite, a moving body with no mass, a name too long, a sidecar key or joint name that
+        is unknown: one line naming the element (as the URDF writes it, or as the sidecar does).
 
     Warns
     -----
@@ -364,6 +441,7 @@ def build_params(urdf_text: str, urdf_origin: str, tip: str | None, sidecar: Sid
     robot = _read(urdf_text, urdf_origin)
     _, path = _chain(robot, urdf_origin, tip)
     moving = [j for j in path if j.type in _MOVING]
+    check_joint_count("tip", len(moving), f"moving joints between the root of {urdf_origin} and {tip!r}")
     if sidecar is not None:
         names = [j.name for j in moving]
         for name in sidecar.raw.get("joints", {}):
@@ -398,7 +476,7 @@ def build_params(urdf_text: str, urdf_origin: str, tip: str | None, sidecar: Sid
     offset = np.array(numbers("payload.offset_m", payload.get("offset_m", [0.0, 0.0, 0.0]), 3))
     rot_tip = _rotation_of(tip_t)
     return ArmParams(
-        name=_name(robot, sidecar),
+        name=_name(robot, urdf_origin, sidecar),
         description=str(raw.get("description", f"{urdf_origin}, root to {tip}")),
         gravity_m_s2=number("gravity_m_s2", raw.get("gravity_m_s2", 9.81), 0.0),
         coulomb_smoothing_rad_s=number("coulomb_smoothing_rad_s", raw.get("coulomb_smoothing_rad_s", 0.05), 0.0),
@@ -412,26 +490,63 @@ def build_params(urdf_text: str, urdf_origin: str, tip: str | None, sidecar: Sid
     )
 
 
+def _sidecar_or_urdf(extra: dict[str, Any], key: str, table: str, urdf_value: float | None, element: str,
+                     **bounds: Any) -> float:
+    """The sidecar's ``key`` if given, checked under its name (``joints.<joint>.<key>``); else the URDF's value,
+    checked under the element's name (``arm.urdf: joint 'j2' <dynamics damping>``); else 0.
+
+    ``bounds`` are :func:`mmbc_casadi.validate.number`'s.
+    """
+    if key in extra:
+        return number(f"{table}.{key}", extra[key], **bounds)
+    return 0.0 if urdf_value is None else number(element, float(urdf_value), **bounds)
+
+
+def _limits(joint: Any, origin: str, extra: dict[str, Any]) -> tuple[float, float]:
+    """(lower, upper) in rad: the sidecar's ``limits_deg``, else the URDF's ``<limit lower upper>``, else (and for
+    ``continuous`` or lower = upper = 0) :data:`CONTINUOUS_LIMITS_RAD`."""
+    limit = joint.limit
+    if "limits_deg" in extra:
+        field = f"joints.{joint.name}.limits_deg"
+        lo_deg, hi_deg = numbers(field, extra["limits_deg"], 2)
+        if not lo_deg < hi_deg:
+            raise ValidationError(field, f"lower limit must be below upper, got {[lo_deg, hi_deg]} deg")
+        return math.radians(lo_deg), math.radians(hi_deg)
+    if (joint.type == "continuous" or limit is None or limit.lower is None or limit.upper is None
+            or limit.lower == limit.upper == 0.0):
+        return CONTINUOUS_LIMITS_RAD
+    lo, hi = float(limit.lower), float(limit.upper)
+    if not lo < hi:
+        raise ValidationError(f"{origin}: joint {joint.name!r} <limit lower upper>",
+                              f"lower must be below upper, got {[lo, hi]} rad (lower = upper = 0 reads as no limit)")
+    return lo, hi
+
+
+def _effort(joint: Any, origin: str, extra: dict[str, Any]) -> float:
+    """The torque limit (N m): the sidecar's ``torque_limit_nm``, else the URDF's ``<limit effort>``."""
+    table = f"joints.{joint.name}"
+    if "torque_limit_nm" in extra:
+        return number(f"{table}.torque_limit_nm", extra["torque_limit_nm"], 0.0, open_low=True)
+    instead = f"give torque_limit_nm under [{table}] in the sidecar"
+    if joint.limit is None or joint.limit.effort is None:
+        raise ValidationError(f"{origin}: joint {joint.name!r}", f"has no effort limit (<limit effort>); {instead}")
+    effort = float(joint.limit.effort)
+    if not effort > 0.0:
+        raise ValidationError(f"{origin}: joint {joint.name!r} <limit effort>", f"must be > 0 N m, got {effort:g}; "
+                                                                              f"or {instead}")
+    return effort
+
+
 def _joint(joint: Any, origin: str, t: np.ndarray, axis: np.ndarray, mass: float, com: np.ndarray,
            inertia: np.ndarray, extra: dict[str, Any], has_sidecar: bool) -> Joint:
     """One moving joint: the URDF's placement, limits and dynamics, with the sidecar's values over them."""
-    field = f"joints.{joint.name}"
-    limit, dynamics = joint.limit, joint.dynamics
-    if "limits_deg" in extra:
-        lo, hi = (math.radians(v) for v in numbers(f"{field}.limits_deg", extra["limits_deg"], 2))
-    elif joint.type == "continuous" or limit is None or limit.lower is None or limit.upper is None:
-        lo, hi = CONTINUOUS_LIMITS_RAD
-    else:
-        lo, hi = float(limit.lower), float(limit.upper)
-    if not lo < hi:
-        raise ValidationError(f"{origin}: joint {joint.name!r}", f"lower limit must be below upper, got {[lo, hi]} rad")
-    effort = extra.get("torque_limit_nm", None if limit is None else limit.effort)
-    if effort is None:
-        raise ValidationError(f"{origin}: joint {joint.name!r}", "has no effort limit (<limit effort>) and the sidecar "
-                                                                 "gives no torque_limit_nm")
-    damping = float(dynamics.damping) if dynamics is not None and dynamics.damping is not None else 0.0
-    friction = float(dynamics.friction) if dynamics is not None and dynamics.friction is not None else 0.0
-    coulomb = number(f"{field}.coulomb_nm", extra.get("coulomb_nm", friction), 0.0)
+    field, where, dynamics = f"joints.{joint.name}", f"{origin}: joint {joint.name!r}", joint.dynamics
+    lo, hi = _limits(joint, origin, extra)
+    effort = _effort(joint, origin, extra)
+    damping = None if dynamics is None else dynamics.damping
+    friction = None if dynamics is None else dynamics.friction
+    coulomb = _sidecar_or_urdf(extra, "coulomb_nm", field, friction, f"{where} <dynamics friction>", low=0.0)
+    viscous = _sidecar_or_urdf(extra, "viscous_nm_s_rad", field, damping, f"{where} <dynamics damping>", low=0.0)
     if "encoder_counts_per_deg" not in extra:
         warnings.warn(f"{origin}: no encoder_counts_per_deg for joint {joint.name!r} "
                       f"{'in its sidecar' if has_sidecar else '(no sidecar TOML beside it)'}: assuming "
@@ -444,10 +559,9 @@ def _joint(joint: Any, origin: str, t: np.ndarray, axis: np.ndarray, mass: float
                                   axis=tuple(float(v) for v in axis)),  # type: ignore[arg-type]
         mass_kg=mass, com_m=tuple(float(v) for v in com), inertia_kg_m2=_inertia_tuple(inertia),  # type: ignore[arg-type]
         reflected_inertia=number(f"{field}.rotor_inertia_kg_m2", extra.get("rotor_inertia_kg_m2", 0.0), 0.0),
-        viscous_link=number(f"{field}.viscous_nm_s_rad", extra.get("viscous_nm_s_rad", damping), 0.0),
+        viscous_link=viscous,
         coulomb_link=(coulomb, -coulomb),
-        torque_limit_nm=number(f"{field}.torque_limit_nm", float(effort) if not isinstance(effort, bool) else effort,
-                               0.0, open_low=True),
+        torque_limit_nm=effort,
         encoder_counts_per_deg=number(f"{field}.encoder_counts_per_deg",
                                       extra.get("encoder_counts_per_deg", DEFAULT_ENCODER_COUNTS_PER_DEG), 0.0,
                                       open_low=True),
@@ -460,23 +574,14 @@ def _joint(joint: Any, origin: str, t: np.ndarray, axis: np.ndarray, mass: float
 def load(path: Path, tip: str | None = None) -> ArmParams:
     """An arm from a ``.urdf`` file (its sidecar ``<stem>.toml`` beside it, if any) or a sidecar ``.toml``."""
     if path.suffix == ".toml":
-        sidecar = parse_sidecar(_text(path), str(path))
+        sidecar = parse_sidecar(read_text(path), str(path))
         if "urdf" not in sidecar.raw:
             raise ValidationError(f"{path}: urdf", "missing: the URDF file this sidecar describes")
         urdf_path = path.parent / sidecar.raw["urdf"]
     else:
         beside = path.with_suffix(".toml")
-        sidecar = parse_sidecar(_text(beside), str(beside)) if beside.is_file() else None
+        sidecar = parse_sidecar(read_text(beside), str(beside)) if os.path.lexists(beside) else None
         urdf_path = path
-    if not urdf_path.is_file():
+    if not os.path.lexists(urdf_path):
         raise ValidationError("urdf", f"no file {urdf_path}")
-    return build_params(_text(urdf_path), urdf_path.name, tip, sidecar)
-
-
-def _text(path: Path) -> str:
-    try:
-        return path.read_text("utf-8")
-    except UnicodeDecodeError:
-        raise ValidationError(str(path), "not UTF-8 text") from None
-    except OSError as exc:
-        raise ValidationError(str(path), f"cannot be read: {exc.strerror}") from None
+    return build_params(read_text(urdf_path), urdf_path.name, tip, sidecar)
