@@ -217,13 +217,15 @@ class BankPosterior:
         self.window, self.restarted = np.zeros(1), np.zeros(1)
         n2 = 2 * model.n
         xhat, xhat_new = states if states is not None else (np.zeros((n2, k), order="F"), np.zeros((n2, k), order="F"))
-        if k == 1:  # a (2n, 1) port is a vector: views of the same memory
-            xhat, xhat_new = xhat.reshape(n2), xhat_new.reshape(n2)
+        self._states = xhat, xhat_new
         self._bindings = [model.kernels.fresh(
             f"bank_update_k{k}", **const, loglik=self.loglik, mahalanobis=self.mahalanobis,
             probabilities=self.probabilities, payload_new=self._estimate, mean=self._mean, valid=self._valid,
-            window=self.window, bank_xhat=xhat, bank_xhat_new=xhat_new, restarted=self.restarted,
+            window=self.window, restarted=self.restarted,
             **self._state[side], **{f"{p}_new": v for p, v in self._state[1 - side].items()}) for side in (0, 1)]
+        self._restart = None if k < 3 else model.kernels.fresh(
+            "bank_restart", x_first=xhat[:, 0], x_last=xhat[:, k - 1], payload=self._estimate,
+            payload_first=const["bank_kg"][:1].copy(), payload_last=const["bank_kg"][k - 1:].copy())
         self._side = 0
 
     @property
@@ -255,7 +257,18 @@ class BankPosterior:
             raise SimulationError(f"t = {t:.4f} s: filter {bad} ({self.names[bad]}) gave a non-finite likelihood "
                                   "(a non-finite measurement, or its covariance lost positive definiteness)")
         self._side = 1 - self._side
+        self._move_states()
         return float(self._estimate[0]), float(self._mean[0])
+
+    def _move_states(self) -> None:
+        """The filters' states into the ones the update writes: moved to the state at the new estimate where it
+        restarted (``bank_restart``), else as they are."""
+        xhat, xhat_new = self._states
+        if self.restarted[0] == 1.0 and self._restart is not None:
+            self._restart()
+            xhat_new[...] = self._restart.out["x_restart"][:, None]
+        else:
+            xhat_new[...] = xhat
 
 
 @register("mmbc")

@@ -23,7 +23,12 @@ WINDOWS = 5
 """Memories of the windowed estimate (the ``W`` of the bank kernels' shapes)."""
 
 BANK_SIZES = tuple(range(1, MAX_BANK_SIZE + 1))
-"""Bank sizes K for which ``bank_update_k<K>`` (probabilities and estimate) is generated."""
+"""Bank sizes K for which ``bank_update_k<K>`` (probabilities and estimate) exists."""
+
+SHIPPED_BANK_SIZES = FUSED_BANK_SIZES
+"""Bank sizes whose ``bank_update_k<K>`` is in each arm's generated C (the fused steps call them anyway); the
+others are generated and compiled on first use into the kernel cache (``runtime.loader``), once for every arm:
+the bank update does not depend on the arm."""
 
 # Every input port, its shape and meaning.  Shapes: "n" joints, "2n" state, "1" scalar.
 INPUTS: dict[str, tuple[str, str, str]] = {
@@ -84,6 +89,10 @@ INPUTS: dict[str, tuple[str, str, str]] = {
     "tau_prev": ("n", "1", "torque applied over the last period (N m)"),
     "qdd_des_prev": ("n", "1", "desired acceleration at the previous sample (rad/s^2)"),
     "bank_xhat": ("2n", "K", "the K filter states, one per column"),
+    "x_first": ("2n", "1", "the state of the filter of the bank's first hypothesis"),
+    "x_last": ("2n", "1", "the state of the filter of the bank's last hypothesis"),
+    "payload_first": ("1", "1", "the bank's first hypothesis (kg)"),
+    "payload_last": ("1", "1", "the bank's last hypothesis (kg), not payload_first"),
     "log_p": ("K", "1", "log hypothesis probabilities"),
     "support": ("K", "1", "the interpolated estimate's log-likelihood sums"),
     "best": ("1", "1", "index of the most probable hypothesis at the previous sample (-1: none yet)"),
@@ -117,6 +126,31 @@ class Kernel:
     inputs: tuple[str, ...]
     outputs: tuple[tuple[str, str, str], ...]
     bank_size: int | None = None  # K, for the ports whose shapes say "K"
+
+
+def _bank_update(k: int) -> Kernel:
+    """The kernel ``bank_update_k<k>``."""
+    return Kernel(
+        f"bank_update_k{k}",
+        f"the bank's probabilities and estimate, K = {k}: eq. 14 in logarithms (log-sum-exp), floor and"
+        " renormalisation; the interpolated estimate (vertex of the quadratic through the decaying"
+        " log-likelihood sums, restarted when the most probable hypothesis changes), the windowed estimate"
+        " (the same vertex for W memories, the longest whose confidence interval meets all shorter ones'"
+        " chosen, the longer ones restarted from it; a change detected with one of the restart shortest windows"
+        " chosen restarts the whole estimate: every window cleared, and restarted = 1, upon which the filters'"
+        " states are moved to the state at the new estimate, bank_restart) or the"
+        " eq.-15 mean; valid = 0 where a likelihood is not finite",
+        ("log_p", "loglik", "mahalanobis", "support", "best", "windows", "bank_kg", "fit", "floor", "memory",
+         "window_memories", "window_gamma", "interpolate", "restart"),
+        (("log_p_new", "K", "1"), ("probabilities", "K", "1"), ("support_new", "K", "1"), ("best_new", "1", "1"),
+         ("windows_new", "K", "W"), ("window", "1", "1"),
+         ("payload_new", "1", "1"), ("mean", "1", "1"), ("valid", "1", "1"), ("restarted", "1", "1")),
+        bank_size=k,
+    )
+
+
+BANK_KERNELS: dict[int, Kernel] = {k: _bank_update(k) for k in BANK_SIZES}
+"""``bank_update_k<K>`` for every K: no port depends on the arm."""
 
 
 KERNELS: tuple[Kernel, ...] = (
@@ -211,24 +245,11 @@ KERNELS: tuple[Kernel, ...] = (
            ("q_meas", "q_prev", "dt", "first"), (("qd_est", "n", "1"),)),
     Kernel("actuate", "saturation at the torque limits, then the period's torque noise: the torque the plant sees",
            ("tau", "noise", "limit"), (("tau_applied", "n", "1"), ("tau_plant", "n", "1"), ("saturated", "1", "1"))),
-    *(Kernel(
-        f"bank_update_k{k}",
-        f"the bank's probabilities and estimate, K = {k}: eq. 14 in logarithms (log-sum-exp), floor and"
-        " renormalisation; the interpolated estimate (vertex of the quadratic through the decaying"
-        " log-likelihood sums, restarted when the most probable hypothesis changes), the windowed estimate"
-        " (the same vertex for W memories, the longest whose confidence interval meets all shorter ones'"
-        " chosen, the longer ones restarted from it; a change detected with one of the restart shortest windows"
-        " chosen restarts the whole estimate: every window cleared, the filters' states moved to the state at"
-        " the new estimate) or the"
-        " eq.-15 mean; valid = 0 where a likelihood is not finite",
-        ("log_p", "loglik", "mahalanobis", "support", "best", "windows", "bank_kg", "fit", "floor", "memory",
-         "window_memories", "window_gamma", "interpolate", "bank_xhat", "restart"),
-        (("log_p_new", "K", "1"), ("probabilities", "K", "1"), ("support_new", "K", "1"), ("best_new", "1", "1"),
-         ("windows_new", "K", "W"), ("window", "1", "1"),
-         ("payload_new", "1", "1"), ("mean", "1", "1"), ("valid", "1", "1"), ("bank_xhat_new", "2n", "K"),
-         ("restarted", "1", "1")),
-        bank_size=k,
-    ) for k in BANK_SIZES),
+    Kernel("bank_restart", "the state at the new estimate of filters whose states are affine in the hypothesis (F and"
+           " G at a_hat): x_first + (payload - payload_first) / (payload_last - payload_first) (x_last - x_first),"
+           " where bank_update_k<K> restarted",
+           ("x_first", "x_last", "payload_first", "payload_last", "payload"), (("x_restart", "2n", "1"),)),
+    *(BANK_KERNELS[k] for k in SHIPPED_BANK_SIZES),
     *(Kernel(
         f"mmbc_step_k{k}",
         f"the controller's side of one MMBC sample after the first, K = {k}: velocity_estimate, the bank"
@@ -274,7 +295,14 @@ KERNELS: tuple[Kernel, ...] = (
     ) for k in FUSED_BANK_SIZES),
 )
 
-KERNELS_BY_NAME: dict[str, Kernel] = {k.name: k for k in KERNELS}
+
+ON_DEMAND_PREFIX = "mmbc_common_"
+"""The exported symbols' prefix of the on-demand kernels' C (one library per kernel, the same for every arm)."""
+
+ON_DEMAND: tuple[Kernel, ...] = tuple(BANK_KERNELS[k] for k in BANK_SIZES if k not in SHIPPED_BANK_SIZES)
+"""Kernels outside the arms' generated C, generated and compiled when first used (the loader)."""
+
+KERNELS_BY_NAME: dict[str, Kernel] = {k.name: k for k in (*KERNELS, *ON_DEMAND)}
 
 
 def dim(expr: str, n: int, bank_size: int | None = None) -> int:

@@ -139,6 +139,16 @@ def linearization(arm: SymbolicArm, kp: ca.SX, kv: ca.SX, qw: ca.SX, dt: ca.SX, 
     return {"G": g_noise, "Fp": f_prime, "F": f_closed, "Phi": phi, "Qd": q_d, "Gamma": gamma}
 
 
+def arm_free_function(name: str) -> ca.Function:
+    """A kernel that depends on no arm (``bank_update_k<K>``: no port's shape has ``n``) as a CasADi Function,
+    built without a symbolic model: the same Function :meth:`KernelBuilder.function` gives for any arm."""
+    kernel = KERNELS_BY_NAME[name]
+    if kernel.bank_size is None or not name.startswith("bank_update_k"):
+        raise KeyError(f"kernel {name!r} depends on the arm")
+    k = kernel.bank_size
+    return _function(name, *_ports(name, 0, k, lambda s: _bank_update(s, k)), 0)
+
+
 class KernelBuilder:
     """Every kernel of one arm as a CasADi Function, each built when first asked for (with what it calls).
 
@@ -246,7 +256,8 @@ class KernelBuilder:
         if name in ("plant_step", "plant_step_offset"):
             offset = name == "plant_step_offset"
             return _plant_step(self.function("rk4_substep_offset" if offset else "rk4_substep"), n, offset=offset)
-        builders = {"measure": _measure, "velocity_estimate": _velocity_estimate, "actuate": _actuate}
+        builders = {"measure": _measure, "velocity_estimate": _velocity_estimate, "actuate": _actuate,
+                    "bank_restart": _bank_restart}
         if name in builders:
             return _ports(name, n, None, builders[name])
         if name == "filter_step":
@@ -429,15 +440,28 @@ def _bank_update(s: dict, k: int) -> list:
         # a change detected down to one of the `restart` shortest windows restarts the estimate
         restarted = ca.logic_and(mode > 1.5, chosen < s["restart"])
         windows_new = ca.if_else(restarted, ca.SX.zeros(windows_new.shape), windows_new)
-        xs = s["bank_xhat"]  # x_j = x_0 + (a_j - a_0) slope: the state at the new estimate is on that line
-        at_estimate = xs[:, 0] + (estimate - bank[0]) / (bank[k - 1] - bank[0]) * (xs[:, k - 1] - xs[:, 0])
-        xs_new = ca.if_else(restarted, ca.repmat(at_estimate, 1, k), xs)
     else:
         estimate, support_new, best_new, windows_new, chosen = mean, s["support"], s["best"], s["windows"], -1
-        restarted, xs_new = ca.SX(0), s["bank_xhat"]
+        restarted = ca.SX(0)
     valid = _is_finite(ca.sum1(s["loglik"]))
-    return [ca.log(p), p, support_new, best_new, windows_new, chosen,
-            estimate, mean, valid, xs_new, restarted]
+    return [ca.log(p), p, support_new, best_new, windows_new, chosen, estimate, mean, valid, restarted]
+
+
+def _bank_restart(s: dict) -> list:
+    """The state at the new estimate: x_j = x_first + (a_j - a_first) slope when the states are affine in the
+    hypothesis, so the state at the estimate is on the line through the first and last filters' states."""
+    slope = (s["payload"] - s["payload_first"]) / (s["payload_last"] - s["payload_first"])
+    return [s["x_first"] + slope * (s["x_last"] - s["x_first"])]
+
+
+def restart_states(restart: ca.Function, xs: ca.MX, bank_kg: ca.MX, estimate: ca.MX, restarted: ca.MX,
+                   k: int) -> ca.MX:
+    """The bank's states after bank_update_k<K>: every filter moved to ``restart``'s state at the estimate where
+    it ``restarted`` (K >= 3), else ``xs`` as they are."""
+    if k < 3:
+        return xs
+    at_estimate = restart(xs[:, 0], xs[:, k - 1], bank_kg[0], bank_kg[k - 1], estimate)
+    return ca.if_else(restarted, ca.repmat(at_estimate, 1, k), xs)
 
 
 def _windowed(s: dict, mean: ca.SX, lo: ca.SX, hi: ca.SX) -> tuple:
@@ -579,10 +603,10 @@ def _mmbc_step(s: dict, k: int, f: dict[str, ca.Function]) -> list:
     xs, mahas, lls = f[f"bank_means_k{k}"](phi, gamma, s["bank_xhat"], z, gain_factor, a_factor, s["closed_loop"],
                                            s["tau_prev"], s["tau_des0_prev"], a_hat, yp, s["forcing"], s["bank_kg"],
                                            ramp_0, ramp_p)
-    log_p, prob, support, best, windows, _, estimate, _, valid, xs_new, _ = f[f"bank_update_k{k}"](
+    log_p, prob, support, best, windows, _, estimate, _, valid, restarted = f[f"bank_update_k{k}"](
         s["log_p"], lls, mahas, s["support"], s["best"], s["windows"], s["bank_kg"],
-        s["fit"], s["floor"], s["memory"], s["window_memories"], s["window_gamma"], s["interpolate"], xs,
-        s["restart"])
+        s["fit"], s["floor"], s["memory"], s["window_memories"], s["window_gamma"], s["interpolate"], s["restart"])
+    xs_new = restart_states(f["bank_restart"], xs, s["bank_kg"], estimate, restarted, k)
     tau = f["control_law"](s["q_meas"], qd_est, s["q_des"], s["qd_des"], s["qdd_des"], estimate, s["friction_scale"],
                            s["kp"], s["kv"])
     return [xs_new, p_post, log_p, support, windows, best, estimate, prob, qd_est, tau, valid]

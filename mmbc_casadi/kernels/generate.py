@@ -83,17 +83,7 @@ def render(params: ArmParams, builder: KernelBuilder | None = None) -> dict[str,
     builder = KernelBuilder(build(params)) if builder is None else builder
     funcs = {k.name: builder.function(k.name) for k in kernels_mod.KERNELS}
     base = c_basename(params)
-    with tempfile.TemporaryDirectory() as tmp:
-        gen = ca.CodeGenerator(f"{base}.c", CODEGEN_OPTIONS)
-        for k in kernels_mod.KERNELS:
-            gen.add(funcs[k.name])
-        gen.generate(tmp + os.sep)
-        names, prefix = [k.name for k in kernels_mod.KERNELS], symbol_prefix(params)
-        c_text = partition.partition(prefix_symbols(Path(tmp, f"{base}.c").read_text("utf-8"), names, prefix),
-                                     names, prefix)
-        head, sep, rest = c_text.partition("*/\n")  # after CasADi's banner comment
-        files = {f"{base}.c": (head + sep + UNUSED_PARAMETER_PRAGMA + partition.HEADER + rest).encode(),
-                 f"{base}.h": prefix_symbols(Path(tmp, f"{base}.h").read_text("utf-8"), names, prefix).encode()}
+    files = c_files(list(funcs.values()), base, symbol_prefix(params))
     model_hash = hashlib.sha256()
     for k in kernels_mod.KERNELS:
         model_hash.update(funcs[k.name].serialize().encode())
@@ -122,6 +112,35 @@ def render(params: ArmParams, builder: KernelBuilder | None = None) -> dict[str,
     files[manifest_name(params)] = (json.dumps(manifest, indent=2) + "\n").encode()
     files["__init__.py"] = GENERATED_INIT.encode()
     return files
+
+
+def c_files(funcs: list[ca.Function], base: str, prefix: str, parts: bool = True) -> dict[str, bytes]:
+    """``{base}.c`` and ``{base}.h`` of CasADi's code for ``funcs``, every exported symbol prefixed with ``prefix``
+    (:func:`prefix_symbols`), ``-Wunused-parameter`` silenced and, when ``parts``, its functions grouped into
+    parts (:mod:`mmbc_casadi.kernels.partition`)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = ca.CodeGenerator(f"{base}.c", CODEGEN_OPTIONS)
+        for f in funcs:
+            gen.add(f)
+        gen.generate(tmp + os.sep)
+        names = [f.name() for f in funcs]
+        c_text = prefix_symbols(Path(tmp, f"{base}.c").read_text("utf-8"), names, prefix)
+        if parts:
+            c_text = partition.partition(c_text, names, prefix)
+        head, sep, rest = c_text.partition("*/\n")  # after CasADi's banner comment
+        return {f"{base}.c": (head + sep + UNUSED_PARAMETER_PRAGMA + (partition.HEADER if parts else "")
+                              + rest).encode(),
+                f"{base}.h": prefix_symbols(Path(tmp, f"{base}.h").read_text("utf-8"), names, prefix).encode()}
+
+
+def render_on_demand(name: str) -> bytes:
+    """The C of one kernel of :data:`~mmbc_casadi.kernels.declaration.ON_DEMAND` (a bank update outside the
+    shipped sizes), generated without any arm: the same for every arm, its symbols prefixed
+    :data:`~mmbc_casadi.kernels.declaration.ON_DEMAND_PREFIX`, compiled whole (it is small)."""
+    from mmbc_casadi.kernels.expressions import arm_free_function
+
+    prefix = kernels_mod.ON_DEMAND_PREFIX
+    return c_files([arm_free_function(name)], f"{prefix}{name}", prefix, parts=False)[f"{prefix}{name}.c"]
 
 
 def write(files: dict[str, bytes], out: Path) -> list[str]:

@@ -28,7 +28,15 @@ import numpy as np
 from mmbc_casadi.arm.params import BUILTIN_MODELS, ArmParams, builtin_source_text
 from mmbc_casadi.errors import KernelError
 from mmbc_casadi.files import shipped
-from mmbc_casadi.kernels.declaration import KERNELS, KERNELS_BY_NAME, Kernel, dim, input_shape
+from mmbc_casadi.kernels.declaration import (
+    KERNELS,
+    KERNELS_BY_NAME,
+    ON_DEMAND,
+    ON_DEMAND_PREFIX,
+    Kernel,
+    dim,
+    input_shape,
+)
 from mmbc_casadi.kernels.fingerprint import c_basename, inputs_hash
 from mmbc_casadi.runtime import compiler
 
@@ -189,11 +197,19 @@ class KernelSet:
     _lib: ctypes.CDLL | None = None
 
     def __getitem__(self, name: str) -> CompiledKernel | VMKernel:
+        if name not in self.kernels and name in _ON_DEMAND_NAMES and self.backend == "compiled":
+            self.kernels[name] = self.fresh(name)  # type: ignore[index]
         return self.kernels[name]
 
     def fresh(self, name: str, **given: np.ndarray) -> CompiledKernel | VMKernel:
-        """Another binding of one kernel: its own buffers, except the ports given as arrays."""
+        """Another binding of one kernel: its own buffers, except the ports given as arrays.
+
+        A kernel of :data:`~mmbc_casadi.kernels.declaration.ON_DEMAND` (compiled backend) is generated and
+        compiled into the cache when first used (:func:`on_demand_library`)."""
         if self.backend == "compiled":
+            if name in _ON_DEMAND_NAMES:
+                return CompiledKernel(on_demand_library(name), KERNELS_BY_NAME[name], self.params.dof, given,
+                                      ON_DEMAND_PREFIX)
             if self._lib is None:
                 self._lib = ctypes.CDLL(str(self.library))
             return CompiledKernel(self._lib, KERNELS_BY_NAME[name], self.params.dof, given,
@@ -262,10 +278,52 @@ def _generated_files(params: ArmParams) -> tuple[bytes, dict]:
     return _read_generated(folder, base, str(folder))
 
 
-def expected_symbols(prefix: str = "") -> set[str]:
+def expected_symbols(prefix: str = "", kernels: tuple[Kernel, ...] = KERNELS) -> set[str]:
     """The names the loader looks up in a kernel library: each kernel's function and its ``_work`` sizes,
-    exported with the manifest's ``symbol_prefix`` (``mmbc_<arm>_``)."""
-    return {f"{prefix}{name}" for k in KERNELS for name in (k.name, f"{k.name}_work")}
+    exported with the manifest's ``symbol_prefix`` (``mmbc_<arm>_``); ``kernels``: the library's (default: an
+    arm's)."""
+    return {f"{prefix}{name}" for k in kernels for name in (k.name, f"{k.name}_work")}
+
+
+_ON_DEMAND_NAMES = {k.name for k in ON_DEMAND}
+_ON_DEMAND_LIBS: dict[tuple[str, str, tuple[str, ...]], ctypes.CDLL] = {}
+
+
+def on_demand_library(name: str) -> ctypes.CDLL:
+    """The loaded library of one on-demand kernel (a bank update outside the shipped sizes), the same for every
+    arm: its C generated in this process (CasADi, no arm: ``generate.render_on_demand``, a tenth of a second) and
+    compiled into the cache's ``lib/`` on the first use anywhere (a second or two), found there afterwards.
+
+    Raises
+    ------
+    KernelError
+        No C compiler, or the compile failed.
+    """
+    cc = compiler.find_compiler()
+    if cc is None:
+        raise KernelError(f"{name}: no C compiler found to compile it (set MMBC_CC, or install gcc)")
+    key = (name, cc, compiler.compiler_flags())
+    if key not in _ON_DEMAND_LIBS:
+        from mmbc_casadi.kernels import generate
+
+        source = generate.render_on_demand(name)
+        kernels = (KERNELS_BY_NAME[name],)
+        folder = _writable(compiler.cache_dir() / "lib")
+
+        def verify(lib: Path) -> str | None:
+            names = compiler.elf_symbols(lib)
+            missing = [] if names is None else sorted(expected_symbols(ON_DEMAND_PREFIX, kernels) - names)
+            return f"{len(missing)} kernel symbols missing, e.g. {missing[0]}" if missing else None
+
+        try:
+            path = compiler.compile_library(source, f"{ON_DEMAND_PREFIX}{name}", cc, folder, verify=verify)
+        except compiler.CompileError as exc:
+            raise KernelError(f"{name}: {exc}") from None
+        problem = library_problem(path, ON_DEMAND_PREFIX, kernels)
+        if problem is not None:
+            raise KernelError(f"kernel library {path} {problem}")
+        _ON_DEMAND_LIBS[key] = ctypes.CDLL(str(path))
+    return _ON_DEMAND_LIBS[key]
 
 
 def probe(library: str, dof: int, prefix: str = "") -> str | None:
@@ -417,7 +475,7 @@ def _fall_back(folder: Path, reason: str) -> Path | None:
     return alt
 
 
-def library_problem(library: Path, prefix: str = "") -> str | None:
+def library_problem(library: Path, prefix: str = "", kernels: tuple[Kernel, ...] = KERNELS) -> str | None:
     """Why ``library`` must not be loaded, or None: it fails its checksum (:func:`compiler.is_intact`) or does
     not define the kernels (its symbols, read without loading it: :func:`expected_symbols`).
 
@@ -426,7 +484,7 @@ def library_problem(library: Path, prefix: str = "") -> str | None:
     if not compiler.is_intact(library):
         return "is corrupt (checksum mismatch)"
     names = compiler.elf_symbols(library)
-    if names is not None and not expected_symbols(prefix) <= names:
+    if names is not None and not expected_symbols(prefix, kernels) <= names:
         return "does not define the kernels (not built from this source)"
     return None
 

@@ -137,3 +137,28 @@ def test_the_c_example_constants_are_current():
 
     assert example_files(load_params("puma560")) == {
         "example_params.h": (REPO_GENERATED / "example_params.h").read_bytes()}
+
+
+def test_the_bank_update_does_not_depend_on_the_arm():
+    """bank_update_k<K> has no port of the arm's size, so the Function built without an arm (the on-demand
+    kernels' C) is the one each arm's builder gives (the shipped sizes' C in generated/), for a 6- and a
+    7-joint arm alike."""
+    from mmbc_casadi.arm.symbolic import build
+    from mmbc_casadi.kernels.declaration import SHIPPED_BANK_SIZES
+    from mmbc_casadi.kernels.expressions import KernelBuilder, arm_free_function
+
+    name = f"bank_update_k{SHIPPED_BANK_SIZES[1]}"
+    for arm in ("puma560", "panda"):
+        builder = KernelBuilder(build(load_params(arm)))
+        assert builder.function(name).serialize() == arm_free_function(name).serialize()
+
+
+def test_only_the_shipped_bank_sizes_are_in_the_generated_c():
+    """The other bank sizes are generated on first use (declaration.ON_DEMAND), once for all arms."""
+    from mmbc_casadi.kernels.declaration import BANK_SIZES, ON_DEMAND, SHIPPED_BANK_SIZES
+
+    shipped = {k.name for k in KERNELS if k.name.startswith("bank_update_k")}
+    assert shipped == {f"bank_update_k{k}" for k in SHIPPED_BANK_SIZES}
+    assert {k.name for k in ON_DEMAND} == {f"bank_update_k{k}" for k in BANK_SIZES} - shipped
+    c_text = codegen.render_on_demand("bank_update_k4").decode()
+    assert "mmbc_common_bank_update_k4(" in c_text and "mmbc_puma560" not in c_text

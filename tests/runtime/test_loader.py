@@ -495,3 +495,30 @@ def test_the_vm_reads_its_functions_from_the_cache_and_builds_a_broken_copy_anew
     monkeypatch.setenv("MMBC_CACHE_DIR", "/dev/null/cache")  # cannot be created
     assert runtime.vm_functions(params)["gravity"].name() == "gravity"
     assert builds == ["mass_matrix", "gravity", "gravity"]
+
+
+def test_an_on_demand_bank_update_is_compiled_into_the_cache_and_matches_the_vm(tmp_path, monkeypatch):
+    """A bank size outside the shipped ones: its C generated in the process, compiled once into the cache's lib/
+    (one library for every arm), found there by the next process; it computes what CasADi's VM computes."""
+    from mmbc_casadi.arm.params import load_params
+    from mmbc_casadi.kernels.declaration import KERNELS_BY_NAME, ON_DEMAND_PREFIX
+    from mmbc_casadi.runtime import loader
+
+    monkeypatch.setenv("MMBC_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(loader, "_ON_DEMAND_LIBS", {})
+    name = "bank_update_k4"
+    k = loader.CompiledKernel(loader.on_demand_library(name), KERNELS_BY_NAME[name], 6, prefix=ON_DEMAND_PREFIX)
+    built = sorted(p.relative_to(tmp_path) for p in tmp_path.glob("lib/*/*.so"))
+    assert [p.name for p in built] == [f"{ON_DEMAND_PREFIX}{name}.so"]
+    vm = loader.load_vm(load_params("ur5"))[name]
+    for kernel in (k, vm):
+        for i, a in enumerate(kernel.inp.values()):
+            a[...] = np.random.default_rng(i).normal(size=a.shape)
+        kernel.inp["interpolate"][:] = 2.0
+        kernel.inp["bank_kg"][:] = [0.0, 1.0, 2.5, 4.0]
+        kernel()
+    for port in k.out:
+        np.testing.assert_allclose(k.out[port], vm.out[port], rtol=1e-12, atol=1e-12, err_msg=port)
+    monkeypatch.setattr(loader, "_ON_DEMAND_LIBS", {})
+    loader.on_demand_library(name)
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.glob("lib/*/*.so")) == built
