@@ -87,12 +87,32 @@ def build_installed_library(source: Path, folder: Path) -> Path:
         raise CompileError("no C compiler found")
     folder.mkdir(parents=True, exist_ok=True)
     library = folder / f"{source.stem}.so"
-    build_library(cc, INSTALLED_FLAGS, source, library)
+    cached = _installed_build_cached(source.read_bytes(), source.stem, cc)
+    if cached is not None:
+        shutil.copyfile(cached, library)
+    else:  # no cache to be had: built in place
+        build_library(cc, INSTALLED_FLAGS, source, library)
     write_checksum(library, library.with_suffix(".sha256"))
     stamp = {"source_sha256": hashlib.sha256(source.read_bytes()).hexdigest(), "compiler": cc,
              "flags": list(INSTALLED_FLAGS)}
     library.with_suffix(".json").write_text(json.dumps(stamp, indent=2) + "\n")
     return library
+
+
+def _installed_build_cached(source: bytes, stem: str, cc: str) -> Path | None:
+    """The kernel cache's library of ``source`` at :data:`INSTALLED_FLAGS` (``lib/<stem>-<hash of the C, the
+    compiler and the flags>``), built there when it is not yet, so that a second install of the same source (``pip
+    install ".[test]"`` after ``pip install .``) compiles nothing; None when the cache cannot be written."""
+    folder = cache_dir() / "lib"
+    target = library_path(source, cc, INSTALLED_FLAGS, stem, folder)
+    if is_intact(target):
+        print(f"{stem}: the kernel cache's library of this C at {' '.join(INSTALLED_FLAGS)}: no compile",
+              file=sys.stderr, flush=True)
+        return target
+    try:
+        return _build_into(source, stem, cc, INSTALLED_FLAGS, folder, target, None, None)
+    except OSError:
+        return None
 
 
 def parts_of(source: bytes) -> int:

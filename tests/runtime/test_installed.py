@@ -127,3 +127,23 @@ def test_the_installed_library_loads_without_casadi_or_a_source_check(kernel_lib
     assert Path(res["library"]).parent == prebuilt
     assert res["imported"] == [] and res["threads"] == ["MainThread"]
     assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").rglob("*.so"))
+
+
+def test_a_second_install_of_the_same_source_compiles_nothing(tmp_path, monkeypatch):
+    """The install-time build goes through the kernel cache (keyed by the C, the compiler and the flags), so
+    ``pip install ".[test]"`` after ``pip install .`` copies the first install's library instead of compiling."""
+    if compiler.find_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("MMBC_CACHE_DIR", str(tmp_path / "cache"))
+    source = tmp_path / "mmbc_tiny.c"
+    source.write_text("int mmbc_tiny_answer(void) { return 42; }\n")
+    first = compiler.build_installed_library(source, tmp_path / "first")
+    assert list((tmp_path / "cache" / "lib").glob("mmbc_tiny-*/mmbc_tiny.so"))
+
+    def no_compile(*args, **kwargs):
+        raise AssertionError("compiled again")
+
+    monkeypatch.setattr(compiler, "build_library", no_compile)
+    second = compiler.build_installed_library(source, tmp_path / "second")
+    assert second.read_bytes() == first.read_bytes()
+    assert compiler.is_intact(second)
