@@ -521,6 +521,24 @@ int mmbc_panda_actuate_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi
 #define actuate_SZ_RES 3
 #define actuate_SZ_IW 0
 #define actuate_SZ_W 0
+int mmbc_panda_bank_restart(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int mmbc_panda_bank_restart_checkout(void);
+void mmbc_panda_bank_restart_release(int mem);
+void mmbc_panda_bank_restart_incref(void);
+void mmbc_panda_bank_restart_decref(void);
+casadi_int mmbc_panda_bank_restart_n_in(void);
+casadi_int mmbc_panda_bank_restart_n_out(void);
+casadi_real mmbc_panda_bank_restart_default_in(casadi_int i);
+const char* mmbc_panda_bank_restart_name_in(casadi_int i);
+const char* mmbc_panda_bank_restart_name_out(casadi_int i);
+const casadi_int* mmbc_panda_bank_restart_sparsity_in(casadi_int i);
+const casadi_int* mmbc_panda_bank_restart_sparsity_out(casadi_int i);
+int mmbc_panda_bank_restart_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int mmbc_panda_bank_restart_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define bank_restart_SZ_ARG 5
+#define bank_restart_SZ_RES 1
+#define bank_restart_SZ_IW 0
+#define bank_restart_SZ_W 0
 int mmbc_panda_bank_update_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_bank_update_k1_checkout(void);
 void mmbc_panda_bank_update_k1_release(int mem);
@@ -535,28 +553,10 @@ const casadi_int* mmbc_panda_bank_update_k1_sparsity_in(casadi_int i);
 const casadi_int* mmbc_panda_bank_update_k1_sparsity_out(casadi_int i);
 int mmbc_panda_bank_update_k1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_bank_update_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k1_SZ_ARG 15
-#define bank_update_k1_SZ_RES 11
+#define bank_update_k1_SZ_ARG 14
+#define bank_update_k1_SZ_RES 10
 #define bank_update_k1_SZ_IW 0
 #define bank_update_k1_SZ_W 0
-int mmbc_panda_bank_update_k2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k2_checkout(void);
-void mmbc_panda_bank_update_k2_release(int mem);
-void mmbc_panda_bank_update_k2_incref(void);
-void mmbc_panda_bank_update_k2_decref(void);
-casadi_int mmbc_panda_bank_update_k2_n_in(void);
-casadi_int mmbc_panda_bank_update_k2_n_out(void);
-casadi_real mmbc_panda_bank_update_k2_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k2_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k2_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k2_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k2_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k2_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k2_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k2_SZ_ARG 15
-#define bank_update_k2_SZ_RES 11
-#define bank_update_k2_SZ_IW 0
-#define bank_update_k2_SZ_W 0
 int mmbc_panda_bank_update_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_bank_update_k3_checkout(void);
 void mmbc_panda_bank_update_k3_release(int mem);
@@ -571,28 +571,10 @@ const casadi_int* mmbc_panda_bank_update_k3_sparsity_in(casadi_int i);
 const casadi_int* mmbc_panda_bank_update_k3_sparsity_out(casadi_int i);
 int mmbc_panda_bank_update_k3_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_bank_update_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k3_SZ_ARG 15
-#define bank_update_k3_SZ_RES 11
+#define bank_update_k3_SZ_ARG 14
+#define bank_update_k3_SZ_RES 10
 #define bank_update_k3_SZ_IW 0
 #define bank_update_k3_SZ_W 0
-int mmbc_panda_bank_update_k4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k4_checkout(void);
-void mmbc_panda_bank_update_k4_release(int mem);
-void mmbc_panda_bank_update_k4_incref(void);
-void mmbc_panda_bank_update_k4_decref(void);
-casadi_int mmbc_panda_bank_update_k4_n_in(void);
-casadi_int mmbc_panda_bank_update_k4_n_out(void);
-casadi_real mmbc_panda_bank_update_k4_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k4_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k4_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k4_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k4_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k4_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k4_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k4_SZ_ARG 15
-#define bank_update_k4_SZ_RES 11
-#define bank_update_k4_SZ_IW 0
-#define bank_update_k4_SZ_W 0
 int mmbc_panda_bank_update_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_bank_update_k5_checkout(void);
 void mmbc_panda_bank_update_k5_release(int mem);
@@ -607,64 +589,10 @@ const casadi_int* mmbc_panda_bank_update_k5_sparsity_in(casadi_int i);
 const casadi_int* mmbc_panda_bank_update_k5_sparsity_out(casadi_int i);
 int mmbc_panda_bank_update_k5_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_bank_update_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k5_SZ_ARG 15
-#define bank_update_k5_SZ_RES 11
+#define bank_update_k5_SZ_ARG 14
+#define bank_update_k5_SZ_RES 10
 #define bank_update_k5_SZ_IW 0
 #define bank_update_k5_SZ_W 0
-int mmbc_panda_bank_update_k6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k6_checkout(void);
-void mmbc_panda_bank_update_k6_release(int mem);
-void mmbc_panda_bank_update_k6_incref(void);
-void mmbc_panda_bank_update_k6_decref(void);
-casadi_int mmbc_panda_bank_update_k6_n_in(void);
-casadi_int mmbc_panda_bank_update_k6_n_out(void);
-casadi_real mmbc_panda_bank_update_k6_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k6_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k6_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k6_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k6_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k6_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k6_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k6_SZ_ARG 15
-#define bank_update_k6_SZ_RES 11
-#define bank_update_k6_SZ_IW 0
-#define bank_update_k6_SZ_W 0
-int mmbc_panda_bank_update_k7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k7_checkout(void);
-void mmbc_panda_bank_update_k7_release(int mem);
-void mmbc_panda_bank_update_k7_incref(void);
-void mmbc_panda_bank_update_k7_decref(void);
-casadi_int mmbc_panda_bank_update_k7_n_in(void);
-casadi_int mmbc_panda_bank_update_k7_n_out(void);
-casadi_real mmbc_panda_bank_update_k7_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k7_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k7_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k7_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k7_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k7_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k7_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k7_SZ_ARG 15
-#define bank_update_k7_SZ_RES 11
-#define bank_update_k7_SZ_IW 0
-#define bank_update_k7_SZ_W 0
-int mmbc_panda_bank_update_k8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k8_checkout(void);
-void mmbc_panda_bank_update_k8_release(int mem);
-void mmbc_panda_bank_update_k8_incref(void);
-void mmbc_panda_bank_update_k8_decref(void);
-casadi_int mmbc_panda_bank_update_k8_n_in(void);
-casadi_int mmbc_panda_bank_update_k8_n_out(void);
-casadi_real mmbc_panda_bank_update_k8_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k8_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k8_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k8_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k8_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k8_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k8_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k8_SZ_ARG 15
-#define bank_update_k8_SZ_RES 11
-#define bank_update_k8_SZ_IW 0
-#define bank_update_k8_SZ_W 0
 int mmbc_panda_bank_update_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_bank_update_k9_checkout(void);
 void mmbc_panda_bank_update_k9_release(int mem);
@@ -679,136 +607,10 @@ const casadi_int* mmbc_panda_bank_update_k9_sparsity_in(casadi_int i);
 const casadi_int* mmbc_panda_bank_update_k9_sparsity_out(casadi_int i);
 int mmbc_panda_bank_update_k9_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_bank_update_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k9_SZ_ARG 15
-#define bank_update_k9_SZ_RES 11
+#define bank_update_k9_SZ_ARG 14
+#define bank_update_k9_SZ_RES 10
 #define bank_update_k9_SZ_IW 0
 #define bank_update_k9_SZ_W 0
-int mmbc_panda_bank_update_k10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k10_checkout(void);
-void mmbc_panda_bank_update_k10_release(int mem);
-void mmbc_panda_bank_update_k10_incref(void);
-void mmbc_panda_bank_update_k10_decref(void);
-casadi_int mmbc_panda_bank_update_k10_n_in(void);
-casadi_int mmbc_panda_bank_update_k10_n_out(void);
-casadi_real mmbc_panda_bank_update_k10_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k10_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k10_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k10_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k10_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k10_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k10_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k10_SZ_ARG 15
-#define bank_update_k10_SZ_RES 11
-#define bank_update_k10_SZ_IW 0
-#define bank_update_k10_SZ_W 0
-int mmbc_panda_bank_update_k11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k11_checkout(void);
-void mmbc_panda_bank_update_k11_release(int mem);
-void mmbc_panda_bank_update_k11_incref(void);
-void mmbc_panda_bank_update_k11_decref(void);
-casadi_int mmbc_panda_bank_update_k11_n_in(void);
-casadi_int mmbc_panda_bank_update_k11_n_out(void);
-casadi_real mmbc_panda_bank_update_k11_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k11_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k11_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k11_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k11_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k11_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k11_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k11_SZ_ARG 15
-#define bank_update_k11_SZ_RES 11
-#define bank_update_k11_SZ_IW 0
-#define bank_update_k11_SZ_W 0
-int mmbc_panda_bank_update_k12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k12_checkout(void);
-void mmbc_panda_bank_update_k12_release(int mem);
-void mmbc_panda_bank_update_k12_incref(void);
-void mmbc_panda_bank_update_k12_decref(void);
-casadi_int mmbc_panda_bank_update_k12_n_in(void);
-casadi_int mmbc_panda_bank_update_k12_n_out(void);
-casadi_real mmbc_panda_bank_update_k12_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k12_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k12_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k12_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k12_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k12_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k12_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k12_SZ_ARG 15
-#define bank_update_k12_SZ_RES 11
-#define bank_update_k12_SZ_IW 0
-#define bank_update_k12_SZ_W 0
-int mmbc_panda_bank_update_k13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k13_checkout(void);
-void mmbc_panda_bank_update_k13_release(int mem);
-void mmbc_panda_bank_update_k13_incref(void);
-void mmbc_panda_bank_update_k13_decref(void);
-casadi_int mmbc_panda_bank_update_k13_n_in(void);
-casadi_int mmbc_panda_bank_update_k13_n_out(void);
-casadi_real mmbc_panda_bank_update_k13_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k13_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k13_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k13_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k13_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k13_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k13_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k13_SZ_ARG 15
-#define bank_update_k13_SZ_RES 11
-#define bank_update_k13_SZ_IW 0
-#define bank_update_k13_SZ_W 0
-int mmbc_panda_bank_update_k14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k14_checkout(void);
-void mmbc_panda_bank_update_k14_release(int mem);
-void mmbc_panda_bank_update_k14_incref(void);
-void mmbc_panda_bank_update_k14_decref(void);
-casadi_int mmbc_panda_bank_update_k14_n_in(void);
-casadi_int mmbc_panda_bank_update_k14_n_out(void);
-casadi_real mmbc_panda_bank_update_k14_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k14_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k14_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k14_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k14_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k14_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k14_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k14_SZ_ARG 15
-#define bank_update_k14_SZ_RES 11
-#define bank_update_k14_SZ_IW 0
-#define bank_update_k14_SZ_W 0
-int mmbc_panda_bank_update_k15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k15_checkout(void);
-void mmbc_panda_bank_update_k15_release(int mem);
-void mmbc_panda_bank_update_k15_incref(void);
-void mmbc_panda_bank_update_k15_decref(void);
-casadi_int mmbc_panda_bank_update_k15_n_in(void);
-casadi_int mmbc_panda_bank_update_k15_n_out(void);
-casadi_real mmbc_panda_bank_update_k15_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k15_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k15_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k15_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k15_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k15_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k15_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k15_SZ_ARG 15
-#define bank_update_k15_SZ_RES 11
-#define bank_update_k15_SZ_IW 0
-#define bank_update_k15_SZ_W 0
-int mmbc_panda_bank_update_k16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k16_checkout(void);
-void mmbc_panda_bank_update_k16_release(int mem);
-void mmbc_panda_bank_update_k16_incref(void);
-void mmbc_panda_bank_update_k16_decref(void);
-casadi_int mmbc_panda_bank_update_k16_n_in(void);
-casadi_int mmbc_panda_bank_update_k16_n_out(void);
-casadi_real mmbc_panda_bank_update_k16_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k16_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k16_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k16_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k16_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k16_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k16_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k16_SZ_ARG 15
-#define bank_update_k16_SZ_RES 11
-#define bank_update_k16_SZ_IW 0
-#define bank_update_k16_SZ_W 0
 int mmbc_panda_bank_update_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_bank_update_k17_checkout(void);
 void mmbc_panda_bank_update_k17_release(int mem);
@@ -823,280 +625,10 @@ const casadi_int* mmbc_panda_bank_update_k17_sparsity_in(casadi_int i);
 const casadi_int* mmbc_panda_bank_update_k17_sparsity_out(casadi_int i);
 int mmbc_panda_bank_update_k17_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_bank_update_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k17_SZ_ARG 15
-#define bank_update_k17_SZ_RES 11
+#define bank_update_k17_SZ_ARG 14
+#define bank_update_k17_SZ_RES 10
 #define bank_update_k17_SZ_IW 0
 #define bank_update_k17_SZ_W 0
-int mmbc_panda_bank_update_k18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k18_checkout(void);
-void mmbc_panda_bank_update_k18_release(int mem);
-void mmbc_panda_bank_update_k18_incref(void);
-void mmbc_panda_bank_update_k18_decref(void);
-casadi_int mmbc_panda_bank_update_k18_n_in(void);
-casadi_int mmbc_panda_bank_update_k18_n_out(void);
-casadi_real mmbc_panda_bank_update_k18_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k18_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k18_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k18_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k18_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k18_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k18_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k18_SZ_ARG 15
-#define bank_update_k18_SZ_RES 11
-#define bank_update_k18_SZ_IW 0
-#define bank_update_k18_SZ_W 0
-int mmbc_panda_bank_update_k19(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k19_checkout(void);
-void mmbc_panda_bank_update_k19_release(int mem);
-void mmbc_panda_bank_update_k19_incref(void);
-void mmbc_panda_bank_update_k19_decref(void);
-casadi_int mmbc_panda_bank_update_k19_n_in(void);
-casadi_int mmbc_panda_bank_update_k19_n_out(void);
-casadi_real mmbc_panda_bank_update_k19_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k19_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k19_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k19_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k19_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k19_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k19_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k19_SZ_ARG 15
-#define bank_update_k19_SZ_RES 11
-#define bank_update_k19_SZ_IW 0
-#define bank_update_k19_SZ_W 0
-int mmbc_panda_bank_update_k20(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k20_checkout(void);
-void mmbc_panda_bank_update_k20_release(int mem);
-void mmbc_panda_bank_update_k20_incref(void);
-void mmbc_panda_bank_update_k20_decref(void);
-casadi_int mmbc_panda_bank_update_k20_n_in(void);
-casadi_int mmbc_panda_bank_update_k20_n_out(void);
-casadi_real mmbc_panda_bank_update_k20_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k20_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k20_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k20_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k20_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k20_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k20_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k20_SZ_ARG 15
-#define bank_update_k20_SZ_RES 11
-#define bank_update_k20_SZ_IW 0
-#define bank_update_k20_SZ_W 0
-int mmbc_panda_bank_update_k21(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k21_checkout(void);
-void mmbc_panda_bank_update_k21_release(int mem);
-void mmbc_panda_bank_update_k21_incref(void);
-void mmbc_panda_bank_update_k21_decref(void);
-casadi_int mmbc_panda_bank_update_k21_n_in(void);
-casadi_int mmbc_panda_bank_update_k21_n_out(void);
-casadi_real mmbc_panda_bank_update_k21_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k21_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k21_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k21_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k21_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k21_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k21_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k21_SZ_ARG 15
-#define bank_update_k21_SZ_RES 11
-#define bank_update_k21_SZ_IW 0
-#define bank_update_k21_SZ_W 0
-int mmbc_panda_bank_update_k22(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k22_checkout(void);
-void mmbc_panda_bank_update_k22_release(int mem);
-void mmbc_panda_bank_update_k22_incref(void);
-void mmbc_panda_bank_update_k22_decref(void);
-casadi_int mmbc_panda_bank_update_k22_n_in(void);
-casadi_int mmbc_panda_bank_update_k22_n_out(void);
-casadi_real mmbc_panda_bank_update_k22_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k22_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k22_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k22_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k22_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k22_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k22_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k22_SZ_ARG 15
-#define bank_update_k22_SZ_RES 11
-#define bank_update_k22_SZ_IW 0
-#define bank_update_k22_SZ_W 0
-int mmbc_panda_bank_update_k23(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k23_checkout(void);
-void mmbc_panda_bank_update_k23_release(int mem);
-void mmbc_panda_bank_update_k23_incref(void);
-void mmbc_panda_bank_update_k23_decref(void);
-casadi_int mmbc_panda_bank_update_k23_n_in(void);
-casadi_int mmbc_panda_bank_update_k23_n_out(void);
-casadi_real mmbc_panda_bank_update_k23_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k23_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k23_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k23_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k23_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k23_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k23_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k23_SZ_ARG 15
-#define bank_update_k23_SZ_RES 11
-#define bank_update_k23_SZ_IW 0
-#define bank_update_k23_SZ_W 0
-int mmbc_panda_bank_update_k24(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k24_checkout(void);
-void mmbc_panda_bank_update_k24_release(int mem);
-void mmbc_panda_bank_update_k24_incref(void);
-void mmbc_panda_bank_update_k24_decref(void);
-casadi_int mmbc_panda_bank_update_k24_n_in(void);
-casadi_int mmbc_panda_bank_update_k24_n_out(void);
-casadi_real mmbc_panda_bank_update_k24_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k24_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k24_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k24_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k24_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k24_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k24_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k24_SZ_ARG 15
-#define bank_update_k24_SZ_RES 11
-#define bank_update_k24_SZ_IW 0
-#define bank_update_k24_SZ_W 0
-int mmbc_panda_bank_update_k25(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k25_checkout(void);
-void mmbc_panda_bank_update_k25_release(int mem);
-void mmbc_panda_bank_update_k25_incref(void);
-void mmbc_panda_bank_update_k25_decref(void);
-casadi_int mmbc_panda_bank_update_k25_n_in(void);
-casadi_int mmbc_panda_bank_update_k25_n_out(void);
-casadi_real mmbc_panda_bank_update_k25_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k25_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k25_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k25_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k25_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k25_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k25_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k25_SZ_ARG 15
-#define bank_update_k25_SZ_RES 11
-#define bank_update_k25_SZ_IW 0
-#define bank_update_k25_SZ_W 0
-int mmbc_panda_bank_update_k26(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k26_checkout(void);
-void mmbc_panda_bank_update_k26_release(int mem);
-void mmbc_panda_bank_update_k26_incref(void);
-void mmbc_panda_bank_update_k26_decref(void);
-casadi_int mmbc_panda_bank_update_k26_n_in(void);
-casadi_int mmbc_panda_bank_update_k26_n_out(void);
-casadi_real mmbc_panda_bank_update_k26_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k26_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k26_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k26_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k26_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k26_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k26_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k26_SZ_ARG 15
-#define bank_update_k26_SZ_RES 11
-#define bank_update_k26_SZ_IW 0
-#define bank_update_k26_SZ_W 0
-int mmbc_panda_bank_update_k27(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k27_checkout(void);
-void mmbc_panda_bank_update_k27_release(int mem);
-void mmbc_panda_bank_update_k27_incref(void);
-void mmbc_panda_bank_update_k27_decref(void);
-casadi_int mmbc_panda_bank_update_k27_n_in(void);
-casadi_int mmbc_panda_bank_update_k27_n_out(void);
-casadi_real mmbc_panda_bank_update_k27_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k27_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k27_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k27_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k27_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k27_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k27_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k27_SZ_ARG 15
-#define bank_update_k27_SZ_RES 11
-#define bank_update_k27_SZ_IW 0
-#define bank_update_k27_SZ_W 0
-int mmbc_panda_bank_update_k28(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k28_checkout(void);
-void mmbc_panda_bank_update_k28_release(int mem);
-void mmbc_panda_bank_update_k28_incref(void);
-void mmbc_panda_bank_update_k28_decref(void);
-casadi_int mmbc_panda_bank_update_k28_n_in(void);
-casadi_int mmbc_panda_bank_update_k28_n_out(void);
-casadi_real mmbc_panda_bank_update_k28_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k28_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k28_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k28_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k28_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k28_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k28_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k28_SZ_ARG 15
-#define bank_update_k28_SZ_RES 11
-#define bank_update_k28_SZ_IW 0
-#define bank_update_k28_SZ_W 0
-int mmbc_panda_bank_update_k29(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k29_checkout(void);
-void mmbc_panda_bank_update_k29_release(int mem);
-void mmbc_panda_bank_update_k29_incref(void);
-void mmbc_panda_bank_update_k29_decref(void);
-casadi_int mmbc_panda_bank_update_k29_n_in(void);
-casadi_int mmbc_panda_bank_update_k29_n_out(void);
-casadi_real mmbc_panda_bank_update_k29_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k29_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k29_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k29_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k29_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k29_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k29_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k29_SZ_ARG 15
-#define bank_update_k29_SZ_RES 11
-#define bank_update_k29_SZ_IW 0
-#define bank_update_k29_SZ_W 0
-int mmbc_panda_bank_update_k30(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k30_checkout(void);
-void mmbc_panda_bank_update_k30_release(int mem);
-void mmbc_panda_bank_update_k30_incref(void);
-void mmbc_panda_bank_update_k30_decref(void);
-casadi_int mmbc_panda_bank_update_k30_n_in(void);
-casadi_int mmbc_panda_bank_update_k30_n_out(void);
-casadi_real mmbc_panda_bank_update_k30_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k30_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k30_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k30_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k30_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k30_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k30_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k30_SZ_ARG 15
-#define bank_update_k30_SZ_RES 11
-#define bank_update_k30_SZ_IW 0
-#define bank_update_k30_SZ_W 0
-int mmbc_panda_bank_update_k31(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k31_checkout(void);
-void mmbc_panda_bank_update_k31_release(int mem);
-void mmbc_panda_bank_update_k31_incref(void);
-void mmbc_panda_bank_update_k31_decref(void);
-casadi_int mmbc_panda_bank_update_k31_n_in(void);
-casadi_int mmbc_panda_bank_update_k31_n_out(void);
-casadi_real mmbc_panda_bank_update_k31_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k31_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k31_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k31_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k31_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k31_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k31_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k31_SZ_ARG 15
-#define bank_update_k31_SZ_RES 11
-#define bank_update_k31_SZ_IW 0
-#define bank_update_k31_SZ_W 0
-int mmbc_panda_bank_update_k32(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_bank_update_k32_checkout(void);
-void mmbc_panda_bank_update_k32_release(int mem);
-void mmbc_panda_bank_update_k32_incref(void);
-void mmbc_panda_bank_update_k32_decref(void);
-casadi_int mmbc_panda_bank_update_k32_n_in(void);
-casadi_int mmbc_panda_bank_update_k32_n_out(void);
-casadi_real mmbc_panda_bank_update_k32_default_in(casadi_int i);
-const char* mmbc_panda_bank_update_k32_name_in(casadi_int i);
-const char* mmbc_panda_bank_update_k32_name_out(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k32_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_bank_update_k32_sparsity_out(casadi_int i);
-int mmbc_panda_bank_update_k32_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_bank_update_k32_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define bank_update_k32_SZ_ARG 15
-#define bank_update_k32_SZ_RES 11
-#define bank_update_k32_SZ_IW 0
-#define bank_update_k32_SZ_W 0
 int mmbc_panda_mmbc_step_k1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_mmbc_step_k1_checkout(void);
 void mmbc_panda_mmbc_step_k1_release(int mem);
@@ -1112,9 +644,9 @@ const casadi_int* mmbc_panda_mmbc_step_k1_sparsity_out(casadi_int i);
 int mmbc_panda_mmbc_step_k1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_mmbc_step_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define mmbc_step_k1_SZ_ARG 52
-#define mmbc_step_k1_SZ_RES 22
+#define mmbc_step_k1_SZ_RES 21
 #define mmbc_step_k1_SZ_IW 0
-#define mmbc_step_k1_SZ_W 1668
+#define mmbc_step_k1_SZ_W 1654
 int mmbc_panda_mmbc_step_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_mmbc_step_k3_checkout(void);
 void mmbc_panda_mmbc_step_k3_release(int mem);
@@ -1130,9 +662,9 @@ const casadi_int* mmbc_panda_mmbc_step_k3_sparsity_out(casadi_int i);
 int mmbc_panda_mmbc_step_k3_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_mmbc_step_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define mmbc_step_k3_SZ_ARG 52
-#define mmbc_step_k3_SZ_RES 22
+#define mmbc_step_k3_SZ_RES 21
 #define mmbc_step_k3_SZ_IW 0
-#define mmbc_step_k3_SZ_W 1750
+#define mmbc_step_k3_SZ_W 1764
 int mmbc_panda_mmbc_step_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_mmbc_step_k5_checkout(void);
 void mmbc_panda_mmbc_step_k5_release(int mem);
@@ -1148,9 +680,9 @@ const casadi_int* mmbc_panda_mmbc_step_k5_sparsity_out(casadi_int i);
 int mmbc_panda_mmbc_step_k5_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_mmbc_step_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define mmbc_step_k5_SZ_ARG 52
-#define mmbc_step_k5_SZ_RES 22
+#define mmbc_step_k5_SZ_RES 21
 #define mmbc_step_k5_SZ_IW 0
-#define mmbc_step_k5_SZ_W 1832
+#define mmbc_step_k5_SZ_W 1846
 int mmbc_panda_mmbc_step_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_mmbc_step_k9_checkout(void);
 void mmbc_panda_mmbc_step_k9_release(int mem);
@@ -1166,9 +698,9 @@ const casadi_int* mmbc_panda_mmbc_step_k9_sparsity_out(casadi_int i);
 int mmbc_panda_mmbc_step_k9_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_mmbc_step_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define mmbc_step_k9_SZ_ARG 52
-#define mmbc_step_k9_SZ_RES 22
+#define mmbc_step_k9_SZ_RES 21
 #define mmbc_step_k9_SZ_IW 0
-#define mmbc_step_k9_SZ_W 1969
+#define mmbc_step_k9_SZ_W 1983
 int mmbc_panda_mmbc_step_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_mmbc_step_k17_checkout(void);
 void mmbc_panda_mmbc_step_k17_release(int mem);
@@ -1184,9 +716,9 @@ const casadi_int* mmbc_panda_mmbc_step_k17_sparsity_out(casadi_int i);
 int mmbc_panda_mmbc_step_k17_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_mmbc_step_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define mmbc_step_k17_SZ_ARG 52
-#define mmbc_step_k17_SZ_RES 22
+#define mmbc_step_k17_SZ_RES 21
 #define mmbc_step_k17_SZ_IW 0
-#define mmbc_step_k17_SZ_W 2273
+#define mmbc_step_k17_SZ_W 2287
 int mmbc_panda_sample_smbc(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_sample_smbc_checkout(void);
 void mmbc_panda_sample_smbc_release(int mem);
@@ -1220,7 +752,7 @@ const casadi_int* mmbc_panda_sample_mmbc_k1_sparsity_out(casadi_int i);
 int mmbc_panda_sample_mmbc_k1_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_sample_mmbc_k1_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define sample_mmbc_k1_SZ_ARG 134
-#define sample_mmbc_k1_SZ_RES 47
+#define sample_mmbc_k1_SZ_RES 46
 #define sample_mmbc_k1_SZ_IW 0
 #define sample_mmbc_k1_SZ_W 2244
 int mmbc_panda_sample_mmbc_k3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
@@ -1238,9 +770,9 @@ const casadi_int* mmbc_panda_sample_mmbc_k3_sparsity_out(casadi_int i);
 int mmbc_panda_sample_mmbc_k3_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_sample_mmbc_k3_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define sample_mmbc_k3_SZ_ARG 134
-#define sample_mmbc_k3_SZ_RES 47
+#define sample_mmbc_k3_SZ_RES 46
 #define sample_mmbc_k3_SZ_IW 0
-#define sample_mmbc_k3_SZ_W 2404
+#define sample_mmbc_k3_SZ_W 2419
 int mmbc_panda_sample_mmbc_k5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_sample_mmbc_k5_checkout(void);
 void mmbc_panda_sample_mmbc_k5_release(int mem);
@@ -1256,9 +788,9 @@ const casadi_int* mmbc_panda_sample_mmbc_k5_sparsity_out(casadi_int i);
 int mmbc_panda_sample_mmbc_k5_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_sample_mmbc_k5_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define sample_mmbc_k5_SZ_ARG 134
-#define sample_mmbc_k5_SZ_RES 47
+#define sample_mmbc_k5_SZ_RES 46
 #define sample_mmbc_k5_SZ_IW 0
-#define sample_mmbc_k5_SZ_W 2552
+#define sample_mmbc_k5_SZ_W 2567
 int mmbc_panda_sample_mmbc_k9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_sample_mmbc_k9_checkout(void);
 void mmbc_panda_sample_mmbc_k9_release(int mem);
@@ -1274,9 +806,9 @@ const casadi_int* mmbc_panda_sample_mmbc_k9_sparsity_out(casadi_int i);
 int mmbc_panda_sample_mmbc_k9_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_sample_mmbc_k9_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define sample_mmbc_k9_SZ_ARG 134
-#define sample_mmbc_k9_SZ_RES 47
+#define sample_mmbc_k9_SZ_RES 46
 #define sample_mmbc_k9_SZ_IW 0
-#define sample_mmbc_k9_SZ_W 2821
+#define sample_mmbc_k9_SZ_W 2836
 int mmbc_panda_sample_mmbc_k17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_sample_mmbc_k17_checkout(void);
 void mmbc_panda_sample_mmbc_k17_release(int mem);
@@ -1292,9 +824,9 @@ const casadi_int* mmbc_panda_sample_mmbc_k17_sparsity_out(casadi_int i);
 int mmbc_panda_sample_mmbc_k17_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int mmbc_panda_sample_mmbc_k17_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define sample_mmbc_k17_SZ_ARG 134
-#define sample_mmbc_k17_SZ_RES 47
+#define sample_mmbc_k17_SZ_RES 46
 #define sample_mmbc_k17_SZ_IW 0
-#define sample_mmbc_k17_SZ_W 3389
+#define sample_mmbc_k17_SZ_W 3404
 void mmbc_panda_casadi_version(int* major, int* minor, int* patch);
 int mmbc_panda_casadi_int_size(void);
 int mmbc_panda_casadi_real_size(void);
