@@ -1,6 +1,7 @@
 # Build the C programs against the committed generated/ folder: no Python step.
 #
 #   make -C codegen run        build and run the closed-loop example (prints one JSON line)
+#   make -C codegen robot      build and run the robot-loop example around the C controller (one JSON line)
 #   make -C codegen warnings   compile generated/*.c with -Wall -Wextra -Werror (what CI checks)
 #   make -C codegen clean
 #
@@ -13,10 +14,11 @@ GENERATED := ../generated
 ARM := mmbc_puma560
 
 EXAMPLE := $(BUILD)/closed_loop_example
+ROBOT := $(BUILD)/robot_loop_example
 KERNELS := $(GENERATED)/$(ARM).c
 HEADERS := $(GENERATED)/$(ARM).h $(GENERATED)/example_params.h
 
-.PHONY: run example warnings clean
+.PHONY: run example robot warnings clean
 
 run: $(EXAMPLE)
 	$(abspath $(EXAMPLE))
@@ -27,8 +29,16 @@ $(EXAMPLE): closed_loop_example.c $(KERNELS) $(HEADERS)
 	@mkdir -p $(BUILD)
 	$(CC) $(CFLAGS) -I$(GENERATED) closed_loop_example.c $(KERNELS) -o $@ -lm
 
+robot: $(ROBOT)
+	$(abspath $(ROBOT))
+
+$(ROBOT): robot_loop_example.c mmbc_controller.c mmbc_controller.h $(KERNELS) $(HEADERS) $(GENERATED)/mmbc_config.h
+	@mkdir -p $(BUILD)
+	$(CC) $(CFLAGS) -I$(GENERATED) -I. robot_loop_example.c mmbc_controller.c $(KERNELS) -o $@ -lm
+
 warnings:
 	for f in $(GENERATED)/*.c; do $(CC) -Wall -Wextra -Werror -c $$f -o /dev/null || exit 1; done
+	$(CC) -Wall -Wextra -Werror -I$(GENERATED) -I. -c mmbc_controller.c -o /dev/null
 
 clean:
 	rm -rf $(BUILD)

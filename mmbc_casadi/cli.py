@@ -160,6 +160,29 @@ def _estimate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export_c(args: argparse.Namespace) -> int:
+    from mmbc_casadi.arm.params import load_params
+    from mmbc_casadi.config.scenario import parse_scenario
+    from mmbc_casadi.files import check_replaceable_folder, write_folder_atomic
+    from mmbc_casadi.loop.controller import Controller
+    from mmbc_casadi.loop.export_c import CONTROLLER_SOURCES, export_files
+
+    scenario = parse_scenario(_resolve(args.scenario, "scenario"), overrides=parse_sets(args.set))
+    arm = load_params(scenario.model).name
+    check_replaceable_folder(args.out, ("mmbc_config.h", *CONTROLLER_SOURCES, f"mmbc_{arm}.c", f"mmbc_{arm}.h"),
+                             args.force, "--out", "--force")
+    name = args.controller or ("mmbc" if "mmbc" in scenario.controller.controllers else None)
+    if name is None or name not in scenario.controller.controllers:
+        raise ValidationError("--controller", f"{name!r} is not one of the scenario's controllers "
+                              f"{list(scenario.controller.controllers)}")
+    ctrl = Controller.from_scenario(scenario, estimator=name)
+    written = write_folder_atomic(args.out, export_files(ctrl, args.scenario or "the default scenario"),
+                                  replace=args.force)
+    print(f"wrote {', '.join(str(p) for p in written)}; build: cc -O2 -I{args.out} your_loop.c "
+          f"{args.out}/mmbc_controller.c {args.out}/mmbc_{ctrl.model.params.name}.c -lm")
+    return 0
+
+
 def summary_table(metrics: dict) -> str:
     """A Markdown table of per-controller errors and estimates."""
     n = len(next(iter(metrics["controllers"].values()))["joints"])
@@ -458,6 +481,14 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--plot", action="store_true", help="also write DIR/estimate.png")
     e.add_argument("--force", action="store_true", help="replace the results of a previous run in --out")
     e.set_defaults(run=_estimate)
+    x = sub.add_parser("export-c", help="write a scenario's controller as C: its config header, the C controller "
+                                        "and the arm's kernels")
+    x.add_argument("scenario", nargs="?", default=None, help="scenario TOML, or a shipped one's name (mmbc list)")
+    x.add_argument("--out", type=Path, required=True, help="output folder")
+    x.add_argument("--controller", default=None, help="which of the scenario's controllers (default mmbc)")
+    x.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="override a scenario field")
+    x.add_argument("--force", action="store_true", help="replace a previous export in --out")
+    x.set_defaults(run=_export_c)
     r = sub.add_parser("reproduce", help="reproduce the paper's studies (figures 2-4, trajectory dependence)")
     r.add_argument("study", nargs="?", default="all",
                    choices=[*STUDIES, "all"])

@@ -220,6 +220,15 @@ class Controller:
         return self.estimator.probabilities
 
     @property
+    def desired_motion(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The desired position (rad), velocity (rad/s) and acceleration (rad/s^2) at every sample, each of shape
+        (samples, n) (read-only views)."""
+        views = tuple(a.view() for a in (self._q_des, self._qd_des, self._qdd_des))
+        for v in views:
+            v.flags.writeable = False
+        return views  # type: ignore[return-value]
+
+    @property
     def desired(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The desired position (rad), velocity (rad/s) and acceleration (rad/s^2) of the next sample."""
         k = min(self.sample, self.samples - 1)

@@ -58,6 +58,12 @@ def unsupported(scenario: Mapping[str, Any], estimators: Mapping[str, type[Estim
         return f"{', '.join(others)} run in the python engine only"
     if not any(fused_family(cls) == "mmbc" for cls in estimators.values()):
         return None
+    return unsupported_estimator(est)
+
+
+def unsupported_estimator(est: Any) -> str | None:
+    """Why the fused MMBC step cannot run the ``[estimator]`` table ``est``, or None if it can (also the C
+    controller's condition, :mod:`.export_c`)."""
     if est.reading != "absolute":
         return "estimator.reading must be 'absolute'"
     if est.model_payload != "estimate":
@@ -72,6 +78,43 @@ def check(scenario: Mapping[str, Any], estimators: Mapping[str, type[Estimator]]
     reason = unsupported(scenario, estimators)
     if reason:
         raise ValidationError("engine", f"'fused' runs the default estimator configuration only: {reason}")
+
+
+def mmbc_constants(model: Model, est: Any, gains: Gains, dt: float, friction: bool) -> dict[str, np.ndarray]:
+    """The constant inputs of the fused MMBC step (``mmbc_step_k<K>``, ``sample_mmbc_k<K>``): the one bank
+    configuration of the fused engine and of the C controller (``mmbc export-c``).
+
+    Parameters
+    ----------
+    model : Model
+        The arm.
+    est : EstimatorSpec
+        The ``[estimator]`` table.
+    gains : Gains
+        The PD gains.
+    dt : float
+        Control period (s).
+    friction : bool
+        The model compensates friction.
+
+    Returns
+    -------
+    dict of str to ndarray
+        Port name to value (matrices column-major, as the kernels read them).
+    """
+    return {"kp": np.array(gains.kp, dtype=float), "kv": np.array(gains.kv, dtype=float), "dt": np.array([dt]),
+            **spec_bank_constants(est, dt),
+            **filter_constants(model, gains, est.process_noise, dt, friction, est.measured_joints, est.filter_model),
+            "forcing": np.array([1.0 if est.forcing else 0.0])}
+
+
+def mmbc_start(model: Model, est: Any) -> dict[str, np.ndarray]:
+    """The bank's state at t0 for the fused step, each flat in the kernels' (column-major) order: ``log_p``,
+    ``support``, ``windows``, ``best`` and the filters' covariance ``P``."""
+    start = initial_bank_state(len(est.bank_kg))
+    return {"log_p": start["log_p"], "support": start["support"], "windows": start["windows"].ravel(order="F"),
+            "best": start["best"],
+            "P": initial_covariance(model.params, est.start_covariance, est.measured_joints).ravel(order="F")}
 
 
 def run_controller(estimator: type[Estimator], model: Model, sc: Mapping[str, Any], gains: Gains,
@@ -138,21 +181,17 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Mapping[str, An
     kk = len(bank)
     p = np.zeros((steps + 1, kk))
     # The bank's state is logged too: sample k reads row k - 1 and writes row k, so no state is copied.
-    start = initial_bank_state(kk)
+    start = mmbc_start(model, est)
     xh, xh_prev = padded((2 * n * kk,))
     cov, cov_prev = padded((4 * n * n,))
     log_p, log_p_prev = padded((kk,))
     sup, sup_prev = padded((kk,))
-    win, win_prev = padded((kk * start["windows"].shape[1],))
+    win, win_prev = padded((start["windows"].size,))
     best, best_prev = padded((), float(start["best"][0]))
-    log_p_prev[0], sup_prev[0], win_prev[0] = start["log_p"], start["support"], start["windows"].ravel(order="F")
-    cov_prev[0] = initial_covariance(model.params, est.start_covariance, est.measured_joints).ravel(order="F")
+    log_p_prev[0], sup_prev[0], win_prev[0] = start["log_p"], start["support"], start["windows"]
+    cov_prev[0] = start["P"]
     valid = np.zeros(steps + 1)
-    const = {**common,
-             **spec_bank_constants(est, dt),
-             **filter_constants(model, gains, est.process_noise, dt, sim.friction, est.measured_joints,
-                                est.filter_model),
-             "forcing": np.array([1.0 if est.forcing else 0.0])}
+    const = {**common, **mmbc_constants(model, est, gains, dt, sim.friction)}
     mmbc = model.kernels.fresh(f"sample_mmbc_k{kk}", **const)
     mmbc.schedule({**per_sample, "qd_prev": qd_prev, "tau_prev": tau_prev, "qdd_des_prev": qdd_prev,
                    "yp_des_prev": yps_prev, "tau_des0_prev": tds_prev, "yp_des": yps, "tau_des0": tds,

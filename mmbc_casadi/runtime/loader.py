@@ -95,6 +95,7 @@ class CompiledKernel:
         if work(*[ctypes.byref(s) for s in sizes]) != 0:
             raise KernelError(f"{kernel.name}_work failed")
         sz_arg, sz_res, sz_iw, sz_w = (max(s.value, 1) for s in sizes)
+        self.work_sizes = (sz_arg, sz_res, sz_iw, sz_w)  # what a C caller allocates (mmbc export-c)
         self._arg = (ctypes.c_void_p * sz_arg)(*[self.inp[p].ctypes.data for p in kernel.inputs])
         self._res = (ctypes.c_void_p * sz_res)(*[self.out[o[0]].ctypes.data for o in kernel.outputs])
         self._iw = (ctypes.c_int * sz_iw)()
@@ -156,6 +157,13 @@ class VMKernel:
         self._f = function
         self._in_order = kernel.inputs
         self._out_order = [o[0] for o in kernel.outputs]
+
+    @property
+    def work_sizes(self) -> tuple[int, int, int, int]:
+        """The work-buffer sizes the generated C of this kernel asks for (its ``_work``: CasADi's sz_arg, sz_res,
+        sz_iw, sz_w of the same Function)."""
+        f = self._f
+        return max(f.sz_arg(), 1), max(f.sz_res(), 1), max(f.sz_iw(), 1), max(f.sz_w(), 1)
 
     def point(self, port: str, array: np.ndarray) -> None:
         """As :meth:`CompiledKernel.point`."""
@@ -241,6 +249,20 @@ _GENERATED_HERE: set[str] = set()
 """SHA-256 of C sources this process generated itself (no need to check them against the model again)."""
 
 
+def _is_shipped(params: ArmParams) -> bool:
+    """A built-in arm with its shipped parameter file: its generated C is the package's ``generated/``."""
+    return params.name in BUILTIN_MODELS and params.source_text == builtin_source_text(params.name)
+
+
+def generated_folder(params: ArmParams) -> Path:
+    """The folder holding ``params``' generated C, header and manifest (the package's ``generated/`` for a
+    built-in arm, else the kernel cache's, generated first where missing): what ``mmbc export-c`` copies."""
+    _generated_files(params)
+    if _is_shipped(params):
+        return shipped("_generated", "generated")
+    return compiler.cache_dir() / "models" / f"{params.name}-{inputs_hash(params)[:16]}"
+
+
 def _generated_files(params: ArmParams) -> tuple[bytes, dict]:
     """C source and manifest for ``params``: shipped ones for a built-in model, else generated.
 
@@ -249,7 +271,7 @@ def _generated_files(params: ArmParams) -> tuple[bytes, dict]:
     """
     base = c_basename(params)
     want = inputs_hash(params)
-    if params.name in BUILTIN_MODELS and params.source_text == builtin_source_text(params.name):
+    if _is_shipped(params):
         try:
             source, manifest = _read_generated(shipped("_generated", "generated"), base, "generated")
         except KernelError as exc:

@@ -195,14 +195,23 @@ def example_header(scenario: Scenario, model: Model) -> str:
 
 
 def example_files(params: ArmParams) -> dict[str, bytes]:
-    """``{"example_params.h": ...}`` for ``generated/``, for the built-in arm (else nothing).
+    """``{"example_params.h": ..., "mmbc_config.h": ...}`` for ``generated/``, for the built-in arm (else nothing):
+    the closed-loop example's constants, and the C controller's configuration of figure 2 for the robot-loop
+    example (:func:`mmbc_casadi.loop.export_c.config_header`, its computed constants to 12 digits).
 
-    Written by ``python -m mmbc_casadi.codegen`` so that ``make -C codegen run`` needs no Python step.
+    Written by ``python -m mmbc_casadi.codegen`` so that ``make -C codegen run`` and ``make -C codegen robot``
+    need no Python step.
     """
     if params.name != "puma560" or params.source_text != load_params("puma560").source_text:
         return {}
-    model = load_model(params.name, backend="vm")  # only its parameters are read
-    return {"example_params.h": example_header(example_scenario(), model).encode()}
+    from mmbc_casadi.loop.controller import Controller
+    from mmbc_casadi.loop.export_c import config_header
+
+    model = load_model(params.name, backend="vm")
+    scenario = example_scenario()
+    return {"example_params.h": example_header(scenario, model).encode(),
+            "mmbc_config.h": config_header(Controller.from_scenario(scenario, model=model), "figure 2",
+                                           digits=12).encode()}
 
 
 def example_scenario() -> Scenario:

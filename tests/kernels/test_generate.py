@@ -132,11 +132,11 @@ def test_check_outside_a_checkout_says_so(tmp_path, monkeypatch, capsys):
 
 
 def test_the_c_example_constants_are_current():
-    """generated/example_params.h is what ``python -m mmbc_casadi.codegen`` writes now."""
+    """generated/example_params.h and mmbc_config.h are what ``python -m mmbc_casadi.codegen`` writes now."""
     from mmbc_casadi.studies.bench import example_files
 
     assert example_files(load_params("puma560")) == {
-        "example_params.h": (REPO_GENERATED / "example_params.h").read_bytes()}
+        name: (REPO_GENERATED / name).read_bytes() for name in ("example_params.h", "mmbc_config.h")}
 
 
 def test_the_bank_update_does_not_depend_on_the_arm():
