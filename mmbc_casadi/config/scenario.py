@@ -175,14 +175,16 @@ class Simulation:
         default=True, metadata=_doc("viscous + Coulomb friction in the plant (and its compensation)"))
     plant: str = field(default="package", metadata=_doc(
         "the simulated arm: 'package' (the package's own model, RK4) or 'mujoco' (MuJoCo built from the arm's "
-        "URDF, URDF arms only, the python engine; pip install 'mmbc-casadi[mujoco]')"))
+        "URDF, URDF arms only, the python engine; pip install 'mmbc-casadi[mujoco]')", optional=True))
     mujoco_friction: str = field(default="package", metadata=_doc(
         f"plant 'mujoco': its joint friction, one of {', '.join(MUJOCO_FRICTIONS)} (the package's smooth law, or "
-        "MuJoCo's dry friction, frictionloss, which can hold a joint still)"))
+        "MuJoCo's dry friction, frictionloss, which can hold a joint still)", optional=True))
     mujoco_integrator: str = field(
-        default="RK4", metadata=_doc(f"plant 'mujoco': MuJoCo's integrator, one of {', '.join(MUJOCO_INTEGRATORS)}"))
+        default="RK4", metadata=_doc(f"plant 'mujoco': MuJoCo's integrator, one of {', '.join(MUJOCO_INTEGRATORS)}",
+                                       optional=True))
     mujoco_timestep_s: float = field(default=MUJOCO_TIMESTEP_S, metadata=_doc(
-        "plant 'mujoco': MuJoCo's step (s), rounded to divide the control period evenly (at most the period)"))
+        "plant 'mujoco': MuJoCo's step (s), rounded to divide the control period evenly (at most the period)",
+        optional=True))
 
     def _checked(self) -> Simulation:
         """Validated: duration in (0, 600] s, from one to MAX_SAMPLES periods, rate in [1, 10000] Hz, 1-1000
