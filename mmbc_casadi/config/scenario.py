@@ -51,6 +51,7 @@ from mmbc_casadi.sim.controller import check_sampled_loop
 from mmbc_casadi.sim.mujoco_plant import DEFAULT_TIMESTEP_S as MUJOCO_TIMESTEP_S
 from mmbc_casadi.sim.mujoco_plant import FRICTIONS as MUJOCO_FRICTIONS
 from mmbc_casadi.sim.mujoco_plant import INTEGRATORS as MUJOCO_INTEGRATORS
+from mmbc_casadi.sim.plant import FRICTION_MODELS
 from mmbc_casadi.sim.trajectory import PROFILES, Trajectory
 from mmbc_casadi.validate import boolean, integer, items, number, numbers, one_of
 
@@ -173,6 +174,9 @@ class Simulation:
     quantization: bool = field(default=True, metadata=_doc("quantize measured positions to the encoder resolution"))
     friction: bool = field(
         default=True, metadata=_doc("viscous + Coulomb friction in the plant (and its compensation)"))
+    friction_model: str = field(default="smooth", metadata=_doc(
+        f"plant 'package': its Coulomb friction law, one of {', '.join(FRICTION_MODELS)} (the model's own "
+        "Fc tanh(qdot / eps), or dry friction with the same levels that can hold a joint still; the python engine)"))
     plant: str = field(default="package", metadata=_doc(
         "the simulated arm: 'package' (the package's own model, RK4) or 'mujoco' (MuJoCo built from the arm's "
         "URDF, URDF arms only, the python engine; pip install 'mmbc-casadi[mujoco]')", optional=True))
@@ -198,6 +202,7 @@ class Simulation:
             torque_noise=number("simulation.torque_noise", self.torque_noise, 0.0, 1e6, unit=NOISE),
             quantization=boolean("simulation.quantization", self.quantization),
             friction=boolean("simulation.friction", self.friction),
+            friction_model=one_of("simulation.friction_model", self.friction_model, FRICTION_MODELS),
             plant=one_of("simulation.plant", self.plant, PLANTS),
             mujoco_friction=one_of("simulation.mujoco_friction", self.mujoco_friction, MUJOCO_FRICTIONS),
             mujoco_integrator=one_of("simulation.mujoco_integrator", self.mujoco_integrator, MUJOCO_INTEGRATORS),
@@ -208,6 +213,9 @@ class Simulation:
             raise ValidationError("simulation", f"{sim.duration_s:g} s at {sim.sample_rate_hz:g} Hz is {sim.samples} "
                                   f"control periods, more than the {MAX_SAMPLES} a run may have (every controller's "
                                   "time series is held in memory); shorten the run or lower the rate")
+        if sim.plant != "package" and sim.friction_model != "smooth":
+            raise ValidationError("simulation.friction_model", f"{sim.friction_model!r} is the package plant's; "
+                                  f"plant {sim.plant!r} takes its friction from simulation.mujoco_friction")
         if sim.samples < 1:
             raise ValidationError("simulation.duration_s", f"{sim.duration_s:g} s is shorter than one control period "
                                   f"({1 / sim.sample_rate_hz:g} s at {sim.sample_rate_hz:g} Hz): no sample would run")
@@ -411,6 +419,11 @@ class EstimatorSpec:
         default=dm.DEFAULT_START_COVARIANCE,
         metadata=_doc(f"one of {', '.join(START_COVARIANCES)}: the filters' position covariance at "
                       "t0: zero (the paper's P(t0) = 0) or the encoder's rounding variance q^2/12"))
+    friction_gate_kg: float = field(
+        default=0.0, metadata=_doc("gate the bank's evidence by the payload's excitation against the friction "
+                                   "band: each sample counts w = g^2 / (g^2 + d^2), d the payload (kg) the "
+                                   "Coulomb friction the model cannot pin down at the desired speed could hide, "
+                                   "g this (kg); 0 = off (the python engine)"))
     centroid_bank_kg: tuple[float, ...] = field(
         default=(0.0, 1.0, 2.0, 3.0, 4.0, 5.0), metadata=_doc("mmbc-centroid: the masses of its two-dimensional bank"))
     centroid_bank_m: tuple[float, ...] = field(
@@ -464,6 +477,7 @@ class EstimatorSpec:
         start = one_of("estimator.start_covariance", self.start_covariance, START_COVARIANCES)
         filter_model = one_of("estimator.filter_model", self.filter_model, FILTER_MODELS)
         restart = number("estimator.restart_memory_s", self.restart_memory_s, 0.0, MAX_DURATION_S, unit="s")
+        gate = number("estimator.friction_gate_kg", self.friction_gate_kg, 0.0, 1e3, unit="kg")
         qn = self.process_noise
         noise = (tuple(numbers("estimator.process_noise", qn, arm.n, low=0.0, high=1e6, open_low=True, unit=NOISE))
                  if isinstance(qn, (list, tuple)) else
@@ -472,7 +486,7 @@ class EstimatorSpec:
                          forcing=forcing, process_noise=noise, model_payload=model_payload,
                          estimate=estimate, likelihood_memory_s=memory, window_memories_s=windows,
                          window_gamma=gamma, start_covariance=start, filter_model=filter_model,
-                         restart_memory_s=restart,
+                         restart_memory_s=restart, friction_gate_kg=gate,
                          centroid_bank_kg=masses, centroid_bank_m=offsets, measured_joints=measured)
 
 

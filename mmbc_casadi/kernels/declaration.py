@@ -236,6 +236,16 @@ KERNELS: tuple[Kernel, ...] = (
            ("x", "tau", "payload", "payload_offset", "friction_scale", "h"), (("x_next", "2n", "1"),)),
     Kernel("plant_step_offset", f"plant_step with the payload's centre of mass offset ({PLANT_SUBSTEPS} RK4 sub-steps)",
            ("x", "tau", "payload", "payload_offset", "friction_scale", "dt"), (("x_next", "2n", "1"),)),
+    Kernel("rk4_substep_stiction", "rk4_substep with dry friction that can hold a joint still: the Coulomb torque"
+           " found implicitly at the step's start and held (friction_model 'stiction')",
+           ("x", "tau", "payload", "friction_scale", "h"), (("x_next", "2n", "1"),)),
+    Kernel("plant_step_stiction", f"plant_step with rk4_substep_stiction ({PLANT_SUBSTEPS} sub-steps)",
+           ("x", "tau", "payload", "friction_scale", "dt"), (("x_next", "2n", "1"),)),
+    Kernel("rk4_substep_stiction_offset", "rk4_substep_stiction with the payload's centre of mass offset",
+           ("x", "tau", "payload", "payload_offset", "friction_scale", "h"), (("x_next", "2n", "1"),)),
+    Kernel("plant_step_stiction_offset", "plant_step_stiction with the payload's centre of mass offset"
+           f" ({PLANT_SUBSTEPS} sub-steps)",
+           ("x", "tau", "payload", "payload_offset", "friction_scale", "dt"), (("x_next", "2n", "1"),)),
     Kernel("energy", "kinetic and potential energy, J (motor inertia included; potential zero at the base)",
            ("q", "qd", "payload"), (("kinetic", "1", "1"), ("potential", "1", "1"))),
     Kernel("measure", "encoder reading: q rounded to whole counts, floor(q / quantum + 1/2) quantum, or q exactly;"

@@ -45,6 +45,75 @@ def _rk4(arm: SymbolicArm, fd: ca.Function, x: ca.SX, tau: ca.SX, h: ca.SX, offs
     return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
+STICTION_SWEEPS = 8
+"""Coordinate-descent sweeps of the stiction plant's implicit dry-friction step (:func:`_dry_friction`)."""
+
+
+def coulomb_levels(arm: SymbolicArm) -> tuple[ca.DM, ca.DM]:
+    """(up, down): each joint's Coulomb friction torque (N m, paper convention) while it turns with qd > 0
+    (up >= 0) and with qd < 0 (down <= 0): the limits of the arm's smooth law ``arm.friction`` (its
+    DH-direction levels mapped through ``paper_sign``, as :func:`mmbc_casadi.arm.symbolic.build` maps them)."""
+    up, down = [], []
+    for sign, joint in zip(arm.params.paper_sign, arm.params.joints):
+        pos, neg = joint.coulomb_link
+        up.append(pos if sign > 0 else -neg)
+        down.append(neg if sign > 0 else -pos)
+    return ca.DM(up), ca.DM(down)
+
+
+def _dry_friction(mass: ca.SX, v_free: ca.SX, h: ca.SX, up: ca.SX, down: ca.SX) -> ca.SX:
+    """The dry-friction torque (N m) of one implicit step: the velocity after the step, w = v_free - h M^-1 f,
+    minimises 1/2 (w - v_free)' M (w - v_free) + h sum_i (up_i max(w_i, 0) - down_i max(-w_i, 0)), the
+    maximal-dissipation (set-valued Coulomb) step of Kikuuwe et al., "Fixed-step friction simulation: from
+    classical Coulomb model to modern continuous models", IEEE/RSJ IROS 2005, and of MuJoCo's ``frictionloss``
+    (Todorov, "Convex and analytically-invertible dynamics with contacts and constraints", ICRA 2014).
+
+    Solved by STICTION_SWEEPS coordinate-descent sweeps from w = 0, each a soft threshold; f = M (v_free - w) / h
+    clipped to [down, up].  From w = 0, a joint whose torque M v_free / h lies inside its band stays at w = 0
+    exactly: a stuck arm is held to rounding, not to the sweeps' convergence.
+    """
+    n = mass.shape[0]
+    w = [ca.SX(0.0)] * n
+    for _ in range(STICTION_SWEEPS):
+        for i in range(n):
+            c = v_free[i] - sum((mass[i, j] * (w[j] - v_free[j]) for j in range(n) if j != i), ca.SX(0.0)) / mass[i, i]
+            w[i] = ca.fmax(c - h * up[i] / mass[i, i], 0) + ca.fmin(c - h * down[i] / mass[i, i], 0)
+    f = ca.mtimes(mass, v_free - ca.vertcat(*w)) / h
+    return ca.fmin(ca.fmax(f, down), up)
+
+
+def _rk4_stiction(arm: SymbolicArm, fd: ca.Function, mass: ca.Function, x: ca.SX, tau: ca.SX, h: ca.SX,
+                  offset: bool = False) -> ca.SX:
+    """One RK4 step of the arm with dry friction that can hold a joint still (``friction_model = "stiction"``).
+
+    The Coulomb torque is found implicitly at the step's start (:func:`_dry_friction`, from the velocity the
+    step would reach without it, by explicit Euler) and held over the step, which RK4 integrates with the
+    viscous friction and no smooth Coulomb law.  At rest with the torques inside the bands, the held friction
+    cancels them exactly and the step leaves the state unchanged.
+    """
+    n = arm.n
+    extra = [arm.payload_offset] if offset else []
+    fs = arm.friction_scale
+    viscous = ca.DM([j.viscous_link for j in arm.params.joints])  # paper direction: s * visc * (s qd)
+    up, down = coulomb_levels(arm)
+
+    def accel(s: ca.SX, torque: ca.SX) -> ca.SX:
+        return fd(s[:n], s[n:], torque - fs * viscous * s[n:], arm.payload, *extra, 0.0)
+
+    m = mass(x[:n], arm.payload, *extra)
+    f_dry = _dry_friction(m, x[n:] + h * accel(x, tau), h, fs * up, fs * down)
+    held = tau - f_dry
+
+    def rhs(s: ca.SX) -> ca.SX:
+        return ca.vertcat(s[n:], accel(s, held))
+
+    k1 = rhs(x)
+    k2 = rhs(x + h / 2 * k1)
+    k3 = rhs(x + h / 2 * k2)
+    k4 = rhs(x + h * k3)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 def _kalman_covariance(phi: ca.SX, q_d: ca.SX, cov: ca.SX, r_var: ca.SX, n: int) -> tuple[ca.SX, ...]:
     """Eqs. 9, 11, 12: (P+, W = L^-1 H P-, L), L the Cholesky factor of the innovation covariance
     A = H P- H' + R = L L' (a matrix, zeros above the diagonal).
@@ -202,7 +271,7 @@ class KernelBuilder:
               + ca.substitute(arm.friction, arm.qd, s["qd_des"]))
         return ff + s["kv"] * (s["qd_des"] - arm.qd) + s["kp"] * (s["q_des"] - arm.q)
 
-    def _rk4_substep(self, offset: bool) -> ca.SX:
+    def _rk4_substep(self, offset: bool, stiction: bool = False) -> ca.SX:
         arm = self.arm
         if offset:
             fd = ca.Function("fd_offset", [arm.q, arm.qd, arm.tau, arm.payload, arm.payload_offset,
@@ -210,7 +279,12 @@ class KernelBuilder:
         else:
             fd = ca.Function("fd", [arm.q, arm.qd, arm.tau, arm.payload, arm.friction_scale],
                              [ca.substitute(self._forward_dynamics, arm.payload_offset, ca.SX(0.0))])
-        return _rk4(arm, fd, self.sym["x"], arm.tau, self.sym["h"], offset=offset)
+        if not stiction:
+            return _rk4(arm, fd, self.sym["x"], arm.tau, self.sym["h"], offset=offset)
+        at = [arm.q, arm.payload, *([arm.payload_offset] if offset else [])]
+        mass = ca.Function("mass", at, [arm.mass_matrix if offset
+                                        else ca.substitute(arm.mass_matrix, arm.payload_offset, ca.SX(0.0))])
+        return _rk4_stiction(arm, fd, mass, self.sym["x"], arm.tau, self.sym["h"], offset=offset)
 
     def _model_outputs(self, name: str) -> list[ca.SX] | None:
         """The outputs of a kernel that is an expression of the symbolic model, or None for another kernel."""
@@ -239,6 +313,8 @@ class KernelBuilder:
             "payload_torque": lambda: [arm.payload_torque()],
             "control_law_offset": lambda: [self._control],
             "rk4_substep_offset": lambda: [self._rk4_substep(offset=True)],
+            "rk4_substep_stiction": lambda: [self._rk4_substep(offset=False, stiction=True)],
+            "rk4_substep_stiction_offset": lambda: [self._rk4_substep(offset=True, stiction=True)],
         }
         if name not in outputs:
             return None
@@ -253,9 +329,9 @@ class KernelBuilder:
         outs = self._model_outputs(name)
         if outs is not None:
             return [self.sym[p] for p in KERNELS_BY_NAME[name].inputs], outs
-        if name in ("plant_step", "plant_step_offset"):
-            offset = name == "plant_step_offset"
-            return _plant_step(self.function("rk4_substep_offset" if offset else "rk4_substep"), n, offset=offset)
+        if name.startswith("plant_step"):
+            return _plant_step(self.function(name.replace("plant_step", "rk4_substep")), n,
+                               offset=name.endswith("_offset"))
         builders = {"measure": _measure, "velocity_estimate": _velocity_estimate, "actuate": _actuate,
                     "bank_restart": _bank_restart}
         if name in builders:

@@ -49,6 +49,8 @@ def unsupported(scenario: Mapping[str, Any], estimators: Mapping[str, type[Estim
     est = scenario.estimator
     if scenario.simulation.plant != "package":
         return "simulation.plant must be 'package'"
+    if scenario.simulation.friction_model != "smooth":
+        return "simulation.friction_model must be 'smooth'"
     if scenario.simulation.substeps != PLANT_SUBSTEPS:
         return f"simulation.substeps must be {PLANT_SUBSTEPS}"
     if scenario.payload.offset_m:
@@ -66,6 +68,8 @@ def unsupported_estimator(est: Any) -> str | None:
     controller's condition, :mod:`.export_c`)."""
     if est.reading != "absolute":
         return "estimator.reading must be 'absolute'"
+    if est.friction_gate_kg:
+        return "estimator.friction_gate_kg must be 0"
     if est.model_payload != "estimate":
         return "estimator.model_payload must be 'estimate'"
     if len(est.bank_kg) not in FUSED_BANK_SIZES:

@@ -106,4 +106,5 @@ def make_plant(model: Model, sc: Scenario, q0: np.ndarray, noise: np.ndarray, dt
     if sim.plant == "mujoco":
         return MujocoPlant(model, q0, dt, sim.friction, sim.quantization, noise, sc.payload.offset_m,
                            sim.mujoco_friction, sim.mujoco_integrator, sim.mujoco_timestep_s)
-    return Plant(model, q0, dt, sim.substeps, sim.friction, sim.quantization, noise, sc.payload.offset_m)
+    return Plant(model, q0, dt, sim.substeps, sim.friction, sim.quantization, noise, sc.payload.offset_m,
+                 sim.friction_model)

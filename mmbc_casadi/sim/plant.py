@@ -16,6 +16,9 @@ import numpy as np
 from mmbc_casadi.kernels.declaration import PLANT_SUBSTEPS
 from mmbc_casadi.model import Model
 
+FRICTION_MODELS = ("smooth", "stiction")
+"""``simulation.friction_model``: the plant's Coulomb law (see :class:`Plant`)."""
+
 EVENT_TIME_TOLERANCE_S = 1e-12
 """A payload event applies from the first sample at or after its time, less this (s)."""
 
@@ -89,6 +92,10 @@ class Plant:
         Torque noise of each period (N m), e.g. from :func:`draw_torque_noise`.
     payload_offset : float
         The payload's centre-of-mass offset beyond the wrist centre (m).
+    friction_model : {"smooth", "stiction"}
+        The Coulomb friction law: the arm's own, Fc tanh(qdot / eps) (the model the controller assumes), or
+        dry friction that can hold a joint still, found implicitly at each sub-step's start and held over it
+        (the ``rk4_substep_stiction`` kernel); the same levels and viscous friction.
 
     Attributes
     ----------
@@ -99,10 +106,14 @@ class Plant:
     """
 
     def __init__(self, model: Model, q0: np.ndarray, dt: float, substeps: int, friction: bool, quantization: bool,
-                 noise: np.ndarray, payload_offset: float = 0.0) -> None:
+                 noise: np.ndarray, payload_offset: float = 0.0, friction_model: str = "smooth") -> None:
+        if friction_model not in FRICTION_MODELS:
+            raise ValueError(f"friction_model {friction_model!r} is not one of {', '.join(FRICTION_MODELS)}")
         self._init_encoders_and_actuators(model, q0, quantization, noise)
         ks = model.kernels
         name = "plant_step" if substeps == PLANT_SUBSTEPS else "rk4_substep"
+        if friction_model == "stiction":
+            name += "_stiction"
         if payload_offset:
             name += "_offset"
         fused = name.startswith("plant_step")
