@@ -91,6 +91,46 @@ def filter_constants(model: Model, gains: Gains | None, process_noise: float | l
             "about_desired": np.array([1.0 if filter_model == "desired" else 0.0])}
 
 
+def coulomb_band(params: ArmParams) -> np.ndarray:
+    """Each joint's Coulomb friction level (N m): the larger of its two directions' (the band the friction of a
+    joint at rest can take)."""
+    return np.array([max(abs(pos), abs(neg)) for pos, neg in (j.coulomb_link for j in params.joints)])
+
+
+def friction_gate(gate_kg: float, coulomb: np.ndarray, smoothing: float, qd_des: np.ndarray,
+                  yp: np.ndarray) -> float:
+    """The weight in [0, 1] of one sample's evidence: how well the payload's torque stands out of the friction
+    the model cannot pin down.
+
+    At desired speed v a joint's model friction is Fc tanh(v / eps), while a joint with stiction can carry any
+    torque in the band at rest, so up to u = Fc (1 - |tanh(v / eps)|) of it is unknown.  That hides a payload
+    error of about d = |u| / |Y_p| (kg; Y_p the payload regressor, N m/kg), and the weight is g^2 / (g^2 + d^2):
+    about 1 in a fast move, about 0 at rest with a payload torque under the friction band (an excitation-gated
+    update, the dead-zone of adaptive control made smooth).
+
+    Parameters
+    ----------
+    gate_kg : float
+        g (kg): the hidden payload at which the weight is 1/2.
+    coulomb : ndarray, shape (n,)
+        Each joint's Coulomb level Fc (N m, :func:`coulomb_band`).
+    smoothing : float
+        eps of the model's law (rad/s).
+    qd_des : ndarray, shape (n,)
+        Desired velocity (rad/s).
+    yp : ndarray, shape (n,)
+        Payload regressor at the desired motion (N m/kg).
+
+    Returns
+    -------
+    float
+        The weight.
+    """
+    slide = np.abs(np.tanh(qd_des / smoothing)) if smoothing > 0 else (qd_des != 0).astype(float)
+    hidden_sq = float(np.sum((coulomb * (1.0 - slide)) ** 2)) / max(float(np.dot(yp, yp)), 1e-300)
+    return gate_kg**2 / (gate_kg**2 + hidden_sq)
+
+
 ESTIMATE_MODES = {"mean": 0.0, "interpolated": 1.0, "windowed": 2.0}
 """The ``interpolate`` input of the bank kernels for each estimate rule."""
 
@@ -227,11 +267,23 @@ class BankPosterior:
             "bank_restart", x_first=xhat[:, 0], x_last=xhat[:, k - 1], payload=self._estimate,
             payload_first=const["bank_kg"][:1].copy(), payload_last=const["bank_kg"][k - 1:].copy())
         self._side = 0
+        self._memories = {p: const[p].copy() for p in ("memory", "window_memories")}
 
     @property
     def log_p(self) -> np.ndarray:
         """Log hypothesis probabilities after the last update."""
         return self._state[self._side]["log_p"]
+
+    def weigh(self, weight: float) -> None:
+        """Count the next update's evidence as ``weight`` of a sample, in [0, 1]: ``loglik`` and ``mahalanobis``
+        scaled by it (a tempered likelihood) and every memory raised to its power (the sums' clock runs at
+        ``weight``), so weight 0 holds probabilities, sums and estimate as they are.  Call after the filters
+        wrote ``loglik`` and ``mahalanobis``, before :meth:`update`."""
+        self.loglik *= weight
+        self.mahalanobis *= weight
+        for binding in self._bindings:
+            for port, base in self._memories.items():
+                binding.inp[port][:] = base**weight
 
     def update(self, t: float) -> tuple[float, float]:
         """Fold this sample's ``loglik`` and ``mahalanobis`` in.
@@ -323,6 +375,9 @@ class DeltaMMAE(Estimator):
         A change the windowed estimate detects, falling back to a window of shorter memory (s), restarts
         it: the windows are cleared and the filters' states moved to the state at the new estimate
         (with ``model_payload = "estimate"`` only, where the states are affine in the hypothesis); 0: never.
+    friction_gate_kg : float
+        g (kg) of the excitation gate (:func:`friction_gate`): each sample's evidence counts w = g^2 / (g^2 + d^2)
+        of a sample (:meth:`BankPosterior.weigh`), d the payload the friction band can hide; 0: off.
 
     Attributes
     ----------
@@ -361,7 +416,7 @@ class DeltaMMAE(Estimator):
                    likelihood_memory_s=est.likelihood_memory_s, measured_joints=est.measured_joints,
                    window_memories_s=est.window_memories_s, window_gamma=est.window_gamma,
                    start_covariance=est.start_covariance, filter_model=est.filter_model,
-                   restart_memory_s=est.restart_memory_s)
+                   restart_memory_s=est.restart_memory_s, friction_gate_kg=est.friction_gate_kg)
 
     def __init__(self, *, model: Model, gains: Gains, bank_kg: list[float], dt: float, initial_estimate: float = 0.0,
                  probability_floor: float = 1e-3, process_noise: float | list[float] = DEFAULT_PROCESS_NOISE,
@@ -371,7 +426,7 @@ class DeltaMMAE(Estimator):
                  measured_joints: list[int] | None = None,
                  window_memories_s: tuple[float, ...] = DEFAULT_WINDOWS_S, window_gamma: float = DEFAULT_WINDOW_GAMMA,
                  start_covariance: str = DEFAULT_START_COVARIANCE, filter_model: str = DEFAULT_FILTER_MODEL,
-                 restart_memory_s: float = DEFAULT_RESTART_MEMORY_S) -> None:
+                 restart_memory_s: float = DEFAULT_RESTART_MEMORY_S, friction_gate_kg: float = 0.0) -> None:
         for name, value, allowed in (("reading", reading, READINGS), ("direction", direction, DIRECTIONS),
                                      ("model_payload", model_payload, MODEL_PAYLOADS),
                                      ("estimate", estimate, ESTIMATES),
@@ -436,6 +491,10 @@ class DeltaMMAE(Estimator):
                     loglik=self.loglik[j:j + 1], mahalanobis=self.mahalanobis[j:j + 1], score=self._score[j:j + 1],
                     residual=self.residuals[j]))
         self._side = 0
+        self.friction_gate_kg = friction_gate_kg
+        self._coulomb = coulomb_band(model.params) if friction else np.zeros(n)
+        self._smoothing = model.params.coulomb_smoothing_rad_s
+        self.weight = 1.0
 
     @property
     def xhat(self) -> np.ndarray:
@@ -506,6 +565,10 @@ class DeltaMMAE(Estimator):
         for binding in self._bindings[self._side]:
             binding()
         self._side = 1 - self._side
+        if self.friction_gate_kg:
+            self.weight = friction_gate(self.friction_gate_kg, self._coulomb, self._smoothing, sample.qd_des,
+                                        self._yp_lin)
+            self._posterior.weigh(self.weight)
         estimate, mean = self._posterior.update(sample.t)
         if self.reading == "absolute":
             self.estimate = estimate
