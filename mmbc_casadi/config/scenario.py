@@ -176,7 +176,8 @@ class Simulation:
         default=True, metadata=_doc("viscous + Coulomb friction in the plant (and its compensation)"))
     friction_model: str = field(default="smooth", metadata=_doc(
         f"plant 'package': its Coulomb friction law, one of {', '.join(FRICTION_MODELS)} (the model's own "
-        "Fc tanh(qdot / eps), or dry friction with the same levels that can hold a joint still; the python engine)"))
+        "Fc tanh(qdot / eps), or dry friction with the same levels that can hold a joint still; the python engine)",
+        optional=True))
     plant: str = field(default="package", metadata=_doc(
         "the simulated arm: 'package' (the package's own model, RK4) or 'mujoco' (MuJoCo built from the arm's "
         "URDF, URDF arms only, the python engine; pip install 'mmbc-casadi[mujoco]')", optional=True))
@@ -423,7 +424,7 @@ class EstimatorSpec:
         default=0.0, metadata=_doc("gate the bank's evidence by the payload's excitation against the friction "
                                    "band: each sample counts w = g^2 / (g^2 + d^2), d the payload (kg) the "
                                    "Coulomb friction the model cannot pin down at the desired speed could hide, "
-                                   "g this (kg); 0 = off (the python engine)"))
+                                   "g this (kg); 0 = off (the python engine)", optional=True))
     centroid_bank_kg: tuple[float, ...] = field(
         default=(0.0, 1.0, 2.0, 3.0, 4.0, 5.0), metadata=_doc("mmbc-centroid: the masses of its two-dimensional bank"))
     centroid_bank_m: tuple[float, ...] = field(

@@ -278,7 +278,13 @@ class BankPosterior:
         """Count the next update's evidence as ``weight`` of a sample, in [0, 1]: ``loglik`` and ``mahalanobis``
         scaled by it (a tempered likelihood) and every memory raised to its power (the sums' clock runs at
         ``weight``), so weight 0 holds probabilities, sums and estimate as they are.  Call after the filters
-        wrote ``loglik`` and ``mahalanobis``, before :meth:`update`."""
+        wrote ``loglik`` and ``mahalanobis``, before :meth:`update`.
+
+        Parameters
+        ----------
+        weight : float
+            The sample's share of evidence, in [0, 1].
+        """
         self.loglik *= weight
         self.mahalanobis *= weight
         for binding in self._bindings:
