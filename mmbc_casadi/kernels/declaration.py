@@ -153,7 +153,7 @@ BANK_KERNELS: dict[int, Kernel] = {k: _bank_update(k) for k in BANK_SIZES}
 """``bank_update_k<K>`` for every K: no port depends on the arm."""
 
 
-KERNELS: tuple[Kernel, ...] = (
+_DECLARED: tuple[Kernel, ...] = (
     Kernel("mass_matrix", "M(q; a) = D(q; a) + N^2 M, kg m^2", ("q", "payload"), (("M", "n", "n"),)),
     Kernel("coriolis", "Coriolis/centripetal vector C(q, qd) qd, N m", ("q", "qd", "payload"), (("c", "n", "1"),)),
     Kernel("coriolis_matrix", "C(q, qd) from Christoffel symbols", ("q", "qd", "payload"), (("C", "n", "n"),)),
@@ -306,13 +306,29 @@ KERNELS: tuple[Kernel, ...] = (
 )
 
 
+ANALYSIS_NAMES = ("coriolis", "payload_split", "forward_dynamics", "perturbation_jacobian", "noise_input",
+                  "closed_loop_matrix", "payload_position", "energy", "rk4_substep_offset", "plant_step_offset")
+"""The kernels of each arm's analysis library: the model API's analysis kernels, which no closed loop calls, and the
+plant with the payload's centre of mass offset, which only a scenario with ``payload.offset_m`` set calls (the
+Python engine).  They are outside the arm's generated C: generated into the kernel cache and compiled there when
+first used (``runtime.loader.analysis_library``)."""
+
+ANALYSIS_SUFFIX = "_analysis"
+"""The analysis library's C file stem: the arm's (``mmbc_<arm>``) and this suffix."""
+
+KERNELS: tuple[Kernel, ...] = tuple(k for k in _DECLARED if k.name not in ANALYSIS_NAMES)
+"""The kernels of each arm's generated C (``generated/mmbc_<arm>.c``): what the closed loops call."""
+
+ANALYSIS_KERNELS: tuple[Kernel, ...] = tuple(k for k in _DECLARED if k.name in ANALYSIS_NAMES)
+"""The kernels of each arm's analysis library (:data:`ANALYSIS_NAMES`), in their declared order."""
+
 ON_DEMAND_PREFIX = "mmbc_common_"
 """The exported symbols' prefix of the on-demand kernels' C (one library per kernel, the same for every arm)."""
 
 ON_DEMAND: tuple[Kernel, ...] = tuple(BANK_KERNELS[k] for k in BANK_SIZES if k not in SHIPPED_BANK_SIZES)
 """Kernels outside the arms' generated C, generated and compiled when first used (the loader)."""
 
-KERNELS_BY_NAME: dict[str, Kernel] = {k.name: k for k in (*KERNELS, *ON_DEMAND)}
+KERNELS_BY_NAME: dict[str, Kernel] = {k.name: k for k in (*_DECLARED, *ON_DEMAND)}
 
 
 def dim(expr: str, n: int, bank_size: int | None = None) -> int:

@@ -35,7 +35,7 @@ from mmbc_casadi.arm.params import BUILTIN_MODELS, ArmParams, load_params
 from mmbc_casadi.files import write_atomic
 from mmbc_casadi.kernels import declaration as kernels_mod
 from mmbc_casadi.kernels import partition
-from mmbc_casadi.kernels.fingerprint import CODEGEN_OPTIONS, c_basename, inputs_hash, manifest_name
+from mmbc_casadi.kernels.fingerprint import CODEGEN_OPTIONS, c_basename, inputs_hash
 
 if TYPE_CHECKING:
     from mmbc_casadi.kernels.expressions import KernelBuilder
@@ -72,20 +72,42 @@ def prefix_symbols(text: str, names: list[str], prefix: str) -> str:
 
 
 def render(params: ArmParams, builder: KernelBuilder | None = None) -> dict[str, bytes]:
-    """Return ``{file name: content}`` of the generated folder for ``params``.
+    """Return ``{file name: content}`` of the generated folder for ``params``: the C, header and manifest of its
+    :data:`~mmbc_casadi.kernels.declaration.KERNELS` (:func:`render_library`) and the folder's ``__init__.py``.
 
     ``builder``: the :class:`~mmbc_casadi.kernels.expressions.KernelBuilder` of ``params``' symbolic model to take
     the kernels from (one that has built some already shares them); default: a new one.
     """
+    files = render_library(params, kernels_mod.KERNELS, c_basename(params), builder)
+    files["__init__.py"] = GENERATED_INIT.encode()
+    return files
+
+
+def analysis_basename(params: ArmParams) -> str:
+    """Stem of the arm's analysis library's files, e.g. ``mmbc_puma560_analysis``."""
+    return f"{c_basename(params)}{kernels_mod.ANALYSIS_SUFFIX}"
+
+
+def render_analysis(params: ArmParams, builder: KernelBuilder | None = None) -> dict[str, bytes]:
+    """``{file name: content}`` of the arm's analysis library (:data:`~mmbc_casadi.kernels.declaration.
+    ANALYSIS_KERNELS`): C, header and manifest, its symbols prefixed ``mmbc_<arm>_analysis_``; generated on first
+    use into the kernel cache (``runtime.loader.analysis_library``), not shipped."""
+    return render_library(params, kernels_mod.ANALYSIS_KERNELS, analysis_basename(params), builder)
+
+
+def render_library(params: ArmParams, kernels: tuple[kernels_mod.Kernel, ...], base: str,
+                   builder: KernelBuilder | None = None) -> dict[str, bytes]:
+    """``{base}.c``, ``{base}.h`` and the manifest ``{base}.json`` of ``kernels`` of ``params``' model, every exported
+    symbol prefixed ``{base}_`` (``builder``: as :func:`render`)."""
     from mmbc_casadi.arm.symbolic import build
     from mmbc_casadi.kernels.expressions import KernelBuilder
 
     builder = KernelBuilder(build(params)) if builder is None else builder
-    funcs = {k.name: builder.function(k.name) for k in kernels_mod.KERNELS}
-    base = c_basename(params)
-    files = c_files(list(funcs.values()), base, symbol_prefix(params))
+    funcs = {k.name: builder.function(k.name) for k in kernels}
+    prefix = f"{base}_"
+    files = c_files(list(funcs.values()), base, prefix)
     model_hash = hashlib.sha256()
-    for k in kernels_mod.KERNELS:
+    for k in kernels:
         model_hash.update(funcs[k.name].serialize().encode())
     manifest = {
         "generator": "python -m mmbc_casadi.codegen",
@@ -93,7 +115,7 @@ def render(params: ArmParams, builder: KernelBuilder | None = None) -> dict[str,
         "model": params.name,
         "dof": params.dof,
         "plant_substeps": kernels_mod.PLANT_SUBSTEPS,
-        "symbol_prefix": symbol_prefix(params),
+        "symbol_prefix": prefix,
         "inputs_hash": inputs_hash(params),
         "model_hash": model_hash.hexdigest(),
         "kernels": [
@@ -105,12 +127,11 @@ def render(params: ArmParams, builder: KernelBuilder | None = None) -> dict[str,
                              str(kernels_mod.dim(c, params.dof, k.bank_size))] for o, r, c in k.outputs],
                 "instructions": funcs[k.name].n_instructions(),
             }
-            for k in kernels_mod.KERNELS
+            for k in kernels
         ],
         "files": {name: hashlib.sha256(data).hexdigest() for name, data in sorted(files.items())},
     }
-    files[manifest_name(params)] = (json.dumps(manifest, indent=2) + "\n").encode()
-    files["__init__.py"] = GENERATED_INIT.encode()
+    files[f"{base}.json"] = (json.dumps(manifest, indent=2) + "\n").encode()
     return files
 
 

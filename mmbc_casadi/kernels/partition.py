@@ -2,7 +2,8 @@
 
 CasADi writes one C file whose cost to compile is a few large functions (the transition, the
 covariance update, the fused banks' pieces, the 32 bank updates).  :func:`partition` wraps every
-function of that file in ``#if`` guards on the macro ``MMBC_PART`` so that ``cc -c -DMMBC_PART=p``
+function of that file in ``#if`` guards on the macro ``MMBC_PART`` (functions next to each other in the same parts
+under one guard) so that ``cc -c -DMMBC_PART=p``
 (p = 1 .. :data:`PARTS`) compiles part p only: each kernel's entry point and the functions it calls
 (its closure), the kernels shared out so that the largest part is as small as it can be made
 greedily.  A function several parts call is compiled in each of them (it is ``static``); CasADi's
@@ -94,10 +95,17 @@ def partition(c_text: str, kernels: list[str], prefix: str, parts: int = PARTS) 
         condition = " || ".join(f"MMBC_PART == {p}" for p in where) if where else "0"
         guards[a] = (b, f"#if !defined(MMBC_PART) || {condition}")
     out, i = [], 0
+    endif, open_condition = -1, ""  # the last guard's #endif in out, and its condition
     while i < len(lines):
         if i in guards:
             end, condition = guards[i]
-            out += [condition, *lines[i:end + 1], "#endif"]
+            if condition == open_condition and not any(x.strip() for x in out[endif + 1:]):
+                del out[endif]  # the previous function's guard, with blank lines between: one guard for both
+            else:
+                out.append(condition)
+            out += lines[i:end + 1]
+            endif, open_condition = len(out), condition
+            out.append("#endif")
             i = end + 1
             continue
         out.append(f"MMBC_PART_LOCAL {lines[i]}" if _HELPER.match(lines[i]) else lines[i])

@@ -29,6 +29,8 @@ from mmbc_casadi.arm.params import BUILTIN_MODELS, ArmParams, builtin_source_tex
 from mmbc_casadi.errors import KernelError
 from mmbc_casadi.files import shipped
 from mmbc_casadi.kernels.declaration import (
+    ANALYSIS_KERNELS,
+    ANALYSIS_SUFFIX,
     KERNELS,
     KERNELS_BY_NAME,
     ON_DEMAND,
@@ -205,24 +207,79 @@ class KernelSet:
     _lib: ctypes.CDLL | None = None
 
     def __getitem__(self, name: str) -> CompiledKernel | VMKernel:
-        if name not in self.kernels and name in _ON_DEMAND_NAMES and self.backend == "compiled":
+        if name not in self.kernels and name in _LATER_NAMES and self.backend == "compiled":
             self.kernels[name] = self.fresh(name)  # type: ignore[index]
         return self.kernels[name]
+
+    def symbol(self, name: str) -> tuple[Path, str]:
+        """The compiled library that defines kernel ``name`` and the kernel's exported symbol there (for a C
+        program that calls it): the arm's library, or its analysis library (built when first asked for)."""
+        if name in _ANALYSIS_NAMES:
+            path, prefix = analysis_library(self.params)[1:]
+            return path, f"{prefix}{name}"
+        return self.library, f"{self.manifest.get('symbol_prefix', '')}{name}"  # type: ignore[return-value]
 
     def fresh(self, name: str, **given: np.ndarray) -> CompiledKernel | VMKernel:
         """Another binding of one kernel: its own buffers, except the ports given as arrays.
 
         A kernel of :data:`~mmbc_casadi.kernels.declaration.ON_DEMAND` (compiled backend) is generated and
-        compiled into the cache when first used (:func:`on_demand_library`)."""
+        compiled into the cache when first used (:func:`on_demand_library`), one of
+        :data:`~mmbc_casadi.kernels.declaration.ANALYSIS_KERNELS` into the arm's analysis library
+        (:func:`analysis_library`)."""
         if self.backend == "compiled":
             if name in _ON_DEMAND_NAMES:
                 return CompiledKernel(on_demand_library(name), KERNELS_BY_NAME[name], self.params.dof, given,
                                       ON_DEMAND_PREFIX)
+            if name in _ANALYSIS_NAMES:
+                lib, _, prefix = analysis_library(self.params)
+                return CompiledKernel(lib, KERNELS_BY_NAME[name], self.params.dof, given, prefix)
             if self._lib is None:
                 self._lib = ctypes.CDLL(str(self.library))
             return CompiledKernel(self._lib, KERNELS_BY_NAME[name], self.params.dof, given,
                                   self.manifest.get("symbol_prefix", ""))
         return VMKernel(self[name]._f, KERNELS_BY_NAME[name], self.params.dof, given)  # type: ignore[union-attr]
+
+
+@dataclass(frozen=True)
+class LibraryKind:
+    """One of an arm's two kernel libraries: its kernels, its files' stem and how a new build of it is probed.
+
+    Attributes
+    ----------
+    name : str
+        ``"main"`` (the arm's generated C, shipped for a built-in arm) or ``"analysis"`` (generated into the cache
+        and built there when first used: :func:`analysis_library`).
+    suffix : str
+        Added to the arm's stem ``mmbc_<arm>`` for the files' stem.
+    kernels : tuple of Kernel
+        The kernels it defines.
+    probe : tuple of str
+        The kernel :func:`probe` evaluates and its output, a mass matrix (kg m^2).
+    """
+
+    name: str
+    suffix: str
+    kernels: tuple[Kernel, ...]
+    probe: tuple[str, str]
+
+    def stem(self, params: ArmParams) -> str:
+        """The stem of the library's files for ``params``, e.g. ``mmbc_puma560_analysis``."""
+        return f"{c_basename(params)}{self.suffix}"
+
+    def render(self, params: ArmParams) -> dict[str, bytes]:
+        """The library's generated files (CasADi and the symbolic model: seconds)."""
+        from mmbc_casadi.kernels import generate
+
+        return generate.render(params) if self is MAIN else generate.render_analysis(params)
+
+
+MAIN = LibraryKind("main", "", KERNELS, ("mass_matrix", "M"))
+"""The arm's library: the kernels of its generated C."""
+
+ANALYSIS = LibraryKind("analysis", ANALYSIS_SUFFIX, ANALYSIS_KERNELS, ("payload_split", "M0"))
+"""The arm's analysis library (:data:`~mmbc_casadi.kernels.declaration.ANALYSIS_KERNELS`)."""
+
+LIBRARY_KINDS = {kind.name: kind for kind in (MAIN, ANALYSIS)}
 
 
 def _read_generated(folder: Any, base: str, where: str) -> tuple[bytes, dict]:
@@ -282,6 +339,14 @@ def _generated_files(params: ArmParams) -> tuple[bytes, dict]:
                 "than the one installed; run 'python -m mmbc_casadi.codegen' and reinstall"
             )
         return source, manifest
+    return _cached_generated(params, MAIN)
+
+
+def _cached_generated(params: ArmParams, kind: LibraryKind) -> tuple[bytes, dict]:
+    """C source and manifest of ``params``' library ``kind`` in the kernel cache's ``models/<arm>-<hash>``, generated
+    there (the symbolic model built once) when missing or malformed: a parameter file of the user's, or an analysis
+    library."""
+    base, want = kind.stem(params), inputs_hash(params)
     folder = _writable(compiler.cache_dir() / "models") / f"{params.name}-{want[:16]}"
     try:
         source, manifest = _read_generated(folder, base, str(folder))
@@ -289,12 +354,15 @@ def _generated_files(params: ArmParams) -> tuple[bytes, dict]:
             raise KernelError(f"{folder}/{base}.json: made from other inputs")
         return source, manifest
     except KernelError as exc:
-        if folder.exists():
-            warnings.warn(f"{exc}; generating it again", KernelBackendWarning, stacklevel=3)
-            shutil.rmtree(folder, ignore_errors=True)
-    from mmbc_casadi.kernels import generate  # a parameter file of the user's: build its model once
+        if folder.joinpath(f"{base}.json").exists() or folder.joinpath(f"{base}.c").exists():
+            warnings.warn(f"{exc}; generating it again", KernelBackendWarning, stacklevel=4)
+            for suffix in (".c", ".h", ".json"):
+                stale = folder / f"{base}{suffix}"
+                shutil.rmtree(stale, ignore_errors=True) if stale.is_dir() else stale.unlink(missing_ok=True)
+    files = kind.render(params)
+    folder.mkdir(parents=True, exist_ok=True)
+    from mmbc_casadi.kernels import generate
 
-    files = generate.render(params)
     generate.write(files, folder)
     _GENERATED_HERE.add(hashlib.sha256(files[f"{base}.c"]).hexdigest())
     return _read_generated(folder, base, str(folder))
@@ -308,7 +376,50 @@ def expected_symbols(prefix: str = "", kernels: tuple[Kernel, ...] = KERNELS) ->
 
 
 _ON_DEMAND_NAMES = {k.name for k in ON_DEMAND}
+_ANALYSIS_NAMES = {k.name for k in ANALYSIS_KERNELS}
+_LATER_NAMES = _ON_DEMAND_NAMES | _ANALYSIS_NAMES
+"""Kernels a compiled :class:`KernelSet` binds when first asked for: from the libraries built at first use."""
 _ON_DEMAND_LIBS: dict[tuple[str, str, tuple[str, ...]], ctypes.CDLL] = {}
+_ANALYSIS_LIBS: dict[tuple[str, str, tuple[str, ...]], tuple[ctypes.CDLL, Path, str]] = {}
+
+
+def analysis_manifest(params: ArmParams) -> tuple[Path, dict]:
+    """The C file of ``params``' analysis library in the kernel cache (generated there when missing: seconds) and
+    its manifest (the kernels' ports and instructions), for a program or a study that reads them."""
+    _cached_generated(params, ANALYSIS)
+    folder = compiler.cache_dir() / "models" / f"{params.name}-{inputs_hash(params)[:16]}"
+    base = ANALYSIS.stem(params)
+    return folder / f"{base}.c", json.loads(folder.joinpath(f"{base}.json").read_text("utf-8"))
+
+
+def analysis_library(params: ArmParams) -> tuple[ctypes.CDLL, Path, str]:
+    """The loaded analysis library of ``params`` (:data:`ANALYSIS`), its file and its symbols' prefix: its C
+    generated into the kernel cache when missing (:func:`_cached_generated`, the path of a user's parameter file;
+    seconds), compiled into the cache's ``lib/`` on the first use anywhere (its C checked against the model and the
+    build probed, as the arm's library's), found there afterwards.
+
+    Raises
+    ------
+    KernelError
+        No C compiler, or the compile failed.
+    """
+    cc = compiler.find_compiler()
+    if cc is None:
+        raise KernelError(f"{params.name}: no C compiler found to compile its analysis kernels (set MMBC_CC, or "
+                          "install gcc, or load the model with backend='vm')")
+    key = (inputs_hash(params), cc, compiler.compiler_flags())
+    if key not in _ANALYSIS_LIBS:
+        source, manifest = _cached_generated(params, ANALYSIS)
+        prefix = manifest.get("symbol_prefix", "")
+        try:
+            path = _cached_library(params, source, cc, prefix, ANALYSIS)
+        except compiler.CompileError as exc:
+            raise KernelError(f"{params.name} analysis kernels: {exc}") from None
+        problem = library_problem(path, prefix, ANALYSIS.kernels)
+        if problem is not None:
+            raise KernelError(f"kernel library {path} {problem}")
+        _ANALYSIS_LIBS[key] = (ctypes.CDLL(str(path)), path, prefix)
+    return _ANALYSIS_LIBS[key]
 
 
 def on_demand_library(name: str) -> ctypes.CDLL:
@@ -348,8 +459,9 @@ def on_demand_library(name: str) -> ctypes.CDLL:
     return _ON_DEMAND_LIBS[key]
 
 
-def probe(library: str, dof: int, prefix: str = "") -> str | None:
-    """Load ``library``, bind every kernel and evaluate the mass matrix: None if it answers, else the reason.
+def probe(library: str, dof: int, prefix: str = "", kind: str = "main") -> str | None:
+    """Load ``library``, bind every kernel of the library ``kind`` (:data:`LIBRARY_KINDS`) and evaluate its mass
+    matrix (:attr:`LibraryKind.probe`): None if it answers, else the reason.
 
     Run in a subprocess on a newly built library (:func:`verify_library`), so a library that
     crashes when loaded cannot take the caller down.
@@ -362,28 +474,32 @@ def probe(library: str, dof: int, prefix: str = "") -> str | None:
         The arm's joints.
     prefix : str
         The exported symbols' prefix.
+    kind : str
+        ``"main"`` or ``"analysis"``.
 
     Returns
     -------
     str or None
         What is wrong, or None.
     """
+    which = LIBRARY_KINDS[kind]
     try:
         lib = ctypes.CDLL(library)
-        kernels = {k.name: CompiledKernel(lib, k, dof, prefix=prefix) for k in KERNELS}
+        kernels = {k.name: CompiledKernel(lib, k, dof, prefix=prefix) for k in which.kernels}
     except (OSError, AttributeError, KernelError) as exc:
         return f"{type(exc).__name__}: {exc}"
-    k = kernels["mass_matrix"]
-    k.inp["q"][:] = 0.3
-    k.inp["payload"][:] = 1.0
+    name, output = which.probe
+    k = kernels[name]
+    for port, buf in k.inp.items():
+        buf[...] = 1.0 if port == "payload" else 0.3
     k()
-    m = k.out["M"]
+    m = k.out[output]
     if not (np.all(np.isfinite(m)) and np.allclose(m, m.T, rtol=1e-9, atol=1e-12) and np.all(np.diag(m) > 0)):
-        return f"mass_matrix gave {m.tolist()}, not a symmetric matrix with a positive diagonal"
+        return f"{name} gave {m.tolist()}, not a symmetric matrix with a positive diagonal"
     return None
 
 
-def verify_library(library: Path, dof: int, prefix: str = "") -> str | None:
+def verify_library(library: Path, dof: int, prefix: str = "", kind: LibraryKind | None = None) -> str | None:
     """Whether a newly built ``library`` defines the kernels and answers (checked in a subprocess).
 
     Parameters
@@ -394,22 +510,26 @@ def verify_library(library: Path, dof: int, prefix: str = "") -> str | None:
         The arm's joints.
     prefix : str
         The exported symbols' prefix.
+    kind : LibraryKind, optional
+        Which library it is (default :data:`MAIN`).
 
     Returns
     -------
     str or None
         What is wrong, or None when it works.
     """
+    kind = kind or MAIN
     names = compiler.elf_symbols(library)
     if names is not None:
-        missing = sorted(expected_symbols(prefix) - names)
+        missing = sorted(expected_symbols(prefix, kind.kernels) - names)
         if missing:
             return f"{len(missing)} kernel symbols missing, e.g. {missing[0]}"
     code = ("import sys; from mmbc_casadi.runtime.loader import probe; "
-            "r = probe(sys.argv[1], int(sys.argv[2]), sys.argv[3]); print(r or ''); sys.exit(1 if r else 0)")
+            "r = probe(sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]); print(r or ''); "
+            "sys.exit(1 if r else 0)")
     try:
-        res = subprocess.run([sys.executable, "-c", code, str(library), str(dof), prefix], capture_output=True,
-                             text=True, timeout=120)
+        res = subprocess.run([sys.executable, "-c", code, str(library), str(dof), prefix, kind.name],
+                             capture_output=True, text=True, timeout=120)
     except (OSError, subprocess.TimeoutExpired) as exc:
         return f"could not be checked: {exc}"
     if res.returncode != 0:
@@ -418,11 +538,13 @@ def verify_library(library: Path, dof: int, prefix: str = "") -> str | None:
     return None
 
 
-def check_source(params: ArmParams, source: bytes) -> None:
+def check_source(params: ArmParams, source: bytes, kind: LibraryKind | None = None) -> None:
     """Refuse C that is not what the installed model generates (as ``python -m mmbc_casadi.codegen --check`` does).
 
     Called before a library is built from ``source`` (once per source, compiler and flags), so a
     hand-edited ``.c`` with a manifest edited to match is never compiled and run.
+
+    ``kind``: the library ``source`` is the C of (default :data:`MAIN`).
 
     Raises
     ------
@@ -431,10 +553,9 @@ def check_source(params: ArmParams, source: bytes) -> None:
     """
     if hashlib.sha256(source).hexdigest() in _GENERATED_HERE:
         return
-    from mmbc_casadi.kernels import generate
-
-    base = c_basename(params)
-    if generate.render(params)[f"{base}.c"] != source:
+    kind = kind or MAIN
+    base = kind.stem(params)
+    if kind.render(params)[f"{base}.c"] != source:
         raise KernelError(f"{base}.c differs from what the model {params.name!r} generates, though its manifest "
                           "matches it (edited by hand?); run 'python -m mmbc_casadi.codegen'")
     _GENERATED_HERE.add(hashlib.sha256(source).hexdigest())
@@ -511,7 +632,7 @@ def library_problem(library: Path, prefix: str = "", kernels: tuple[Kernel, ...]
     return None
 
 
-def _source_check(params: ArmParams, source: bytes, prefix: str) -> tuple[Any, Any]:
+def _source_check(params: ArmParams, source: bytes, prefix: str, kind: LibraryKind) -> tuple[Any, Any]:
     """``(start, verify)`` for :func:`compiler.compile_library`: ``start()`` begins :func:`check_source` in a
     thread, beside the compile (the first call; later ones do nothing); ``verify(library)`` awaits it (raising its
     error) and then :func:`verify_library`.
@@ -522,7 +643,7 @@ def _source_check(params: ArmParams, source: bytes, prefix: str) -> tuple[Any, A
 
     def check() -> None:
         try:
-            check_source(params, source)
+            check_source(params, source, kind)
             verdict.append(None)
         except BaseException as exc:  # handed to the main thread
             verdict.append(exc)
@@ -533,7 +654,7 @@ def _source_check(params: ArmParams, source: bytes, prefix: str) -> tuple[Any, A
         thread.join()
         if verdict and verdict[0] is not None:
             raise verdict[0]
-        return verify_library(lib, params.dof, prefix)
+        return verify_library(lib, params.dof, prefix, kind)
 
     def start() -> None:  # once: a build retried in another folder awaits the same check
         if thread.ident is None:
@@ -542,21 +663,22 @@ def _source_check(params: ArmParams, source: bytes, prefix: str) -> tuple[Any, A
     return start, verify
 
 
-def _cached_library(params: ArmParams, source: bytes, cc: str, prefix: str) -> Path:
-    """The cache's library of ``source``: the one there, unless it is broken, else built (its C checked
-    against the model while it compiles: :func:`check_source`).
+def _cached_library(params: ArmParams, source: bytes, cc: str, prefix: str, kind: LibraryKind | None = None) -> Path:
+    """The cache's library ``kind`` (default :data:`MAIN`) of ``source``: the one there, unless it is broken, else
+    built (its C checked against the model while it compiles: :func:`check_source`).
 
     A cache that cannot take the build (a full disk) is given up for the fallback folder, as an unwritable one
     is (:func:`_fallback_folder`, one warning).
     """
+    kind = kind or MAIN
     folder = _writable(compiler.cache_dir() / "lib")
-    stem = c_basename(params)
+    stem = kind.stem(params)
     target = compiler.library_path(source, cc, compiler.compiler_flags(), stem, folder)
-    problem = library_problem(target, prefix) if target.parent.exists() else None
+    problem = library_problem(target, prefix, kind.kernels) if target.parent.exists() else None
     if problem is not None:
         warnings.warn(f"cached kernel library {target} {problem}; rebuilding", KernelBackendWarning, stacklevel=4)
         compiler.discard(target)
-    start, verify = _source_check(params, source, prefix)
+    start, verify = _source_check(params, source, prefix, kind)
     try:
         return compiler.compile_library(source, stem, cc, folder, verify=verify, on_build=start)
     except compiler.CacheWriteError as exc:

@@ -26,6 +26,7 @@ from mmbc_casadi.kernels.fingerprint import c_basename, manifest_name
 from mmbc_casadi.loop.closed_loop import simulate
 from mmbc_casadi.model import load_model
 from mmbc_casadi.runtime import compiler
+from mmbc_casadi.runtime.loader import analysis_manifest
 from mmbc_casadi.studies.bench import c_kernel_times, fused_inputs, step_figures, time_call
 
 ARMS = {"puma560": "fig2.toml", "ur5": "ur5-fig2.toml", "panda": "panda-fig2.toml"}
@@ -62,7 +63,8 @@ def arm_figures(arm: str, scenario: str, generate_code: bool = True) -> dict:
     """Every figure of one arm (see the module docstring)."""
     params = load_params(arm)
     manifest = json.loads(shipped("_generated", "generated").joinpath(manifest_name(params)).read_text("utf-8"))
-    instructions = {k["name"]: k["instructions"] for k in manifest["kernels"]}
+    kernels = (*manifest["kernels"], *analysis_manifest(params)[1]["kernels"])
+    instructions = {k["name"]: k["instructions"] for k in kernels}
     out: dict = {"n": params.dof, "instructions": {k: instructions[k] for k in SIZE_KERNELS},
                  "c_bytes": shipped("_generated", "generated").joinpath(f"{c_basename(params)}.c").stat().st_size}
     if generate_code:
@@ -72,7 +74,7 @@ def arm_figures(arm: str, scenario: str, generate_code: bool = True) -> dict:
     out["compile_wall_s"], out["compile_cpu_s"] = compile_seconds(arm)
     model = load_model(arm, backend="compiled")
     steps = step_figures(model, (3,), scenario)
-    c_ns = c_kernel_times(0.2, arm=arm, inputs=fused_inputs(steps))
+    c_ns = c_kernel_times(0.2, arm=arm, inputs=fused_inputs(steps), analysis=True)
     out["kernel_c_ns"] = {k: c_ns[k] for k in TIME_KERNELS}
     out["step_us"] = {"python": steps["python"][3], "fused_python": steps["fused_python"][3],
                       "fused_c": c_ns["mmbc_step_k3"] / 1e3, "sample_c": c_ns["sample_mmbc_k3"] / 1e3}

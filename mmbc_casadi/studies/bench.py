@@ -38,11 +38,12 @@ from mmbc_casadi.estimators.delta_mmae import (
 )
 from mmbc_casadi.files import shipped, write_atomic
 from mmbc_casadi.kernels import generate
-from mmbc_casadi.kernels.declaration import FUSED_BANK_SIZES, KERNELS, KERNELS_BY_NAME
+from mmbc_casadi.kernels.declaration import ANALYSIS_KERNELS, FUSED_BANK_SIZES, KERNELS, KERNELS_BY_NAME
 from mmbc_casadi.kernels.fingerprint import c_basename
 from mmbc_casadi.loop.closed_loop import simulate
 from mmbc_casadi.model import Model, load_model
 from mmbc_casadi.runtime import compiler
+from mmbc_casadi.runtime.loader import analysis_manifest
 from mmbc_casadi.sim.controller import ControlLaw, design_gains, desired_terms
 
 WHAT = ("kernels", "steps", "controller", "runs", "startup", "scaling", "sweep", "estimators", "all")
@@ -74,19 +75,20 @@ def time_call(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.05
 
 
 def build_c_program(program: str, headers: dict[str, str], folder: Path, opt: str | None = None,
-                    arm: str = "puma560", generated: Path | None = None) -> Path:
+                    arm: str = "puma560", generated: Path | None = None, base: str | None = None) -> Path:
     """Compile ``codegen/<program>`` with the shipped arm's generated kernels and ``headers`` into ``folder``.
 
     ``opt`` (e.g. ``"-O3"``) replaces the configured optimisation flags.  The program includes
     ``arm_header.h``, which includes the arm's ``mmbc_<arm>.h``.  ``generated``: the folder of generated C
-    to take the kernels from instead of the installed package's (another commit's ``generated/``).
+    to take the kernels from instead of the installed package's (another commit's ``generated/``); ``base``: the
+    stem of its files (default the arm's ``mmbc_<arm>``; its analysis library's, say).
     """
     cc = compiler.find_compiler()
     if cc is None:
         raise compiler.CompileError("no C compiler found")
     params = load_params(arm)
     gen = generated or shipped("_generated", "generated")
-    base = c_basename(params)
+    base = base or c_basename(params)
     (folder / "kernel.c").write_bytes(gen.joinpath(f"{base}.c").read_bytes())
     (folder / "arm_header.h").write_text(f'#include "{base}.h"\n')
     for name in (f"{base}.h", "example_params.h"):
@@ -106,21 +108,36 @@ def build_c_program(program: str, headers: dict[str, str], folder: Path, opt: st
 
 
 def c_kernel_times(min_seconds: float = 0.2, opt: str | None = None, arm: str = "puma560",
-                   inputs: dict[str, list[list[np.ndarray]]] | None = None) -> dict[str, float]:
-    """Nanoseconds per call of every kernel of a shipped arm, timed by ``codegen/bench_kernels.c``.
+                   inputs: dict[str, list[list[np.ndarray]]] | None = None, analysis: bool = False) -> dict[str, float]:
+    """Nanoseconds per call of every kernel of a shipped arm, timed by ``codegen/bench_kernels.c``; with
+    ``analysis``, its analysis library's kernels too (a second program, from that C in the kernel cache).
 
     Each kernel is called with 0.1 in every input, or where given with each of the input sets
     ``inputs[name]`` in turn (a set: each input port's value, in port order), and its mean over them is
     returned: the fused step over the samples of a real run, say, whose time depends on the state.
     """
+    params = load_params(arm)
+    ns = _bench_kernels(generate.symbol_prefix(params), KERNELS, min_seconds, opt, arm, inputs)
+    if analysis:
+        source, manifest = analysis_manifest(params)
+        ns.update(_bench_kernels(manifest["symbol_prefix"], ANALYSIS_KERNELS, min_seconds, opt, arm, inputs,
+                                 source.parent, source.stem))
+    return ns
+
+
+def _bench_kernels(prefix: str, kernels: tuple, min_seconds: float, opt: str | None, arm: str,
+                   inputs: dict[str, list[list[np.ndarray]]] | None, generated: Path | None = None,
+                   base: str | None = None) -> dict[str, float]:
+    """:func:`c_kernel_times` of ``kernels`` (exported with ``prefix``) from one library's C (``generated``,
+    ``base``: as :func:`build_c_program`)."""
     with tempfile.TemporaryDirectory() as tmp:
-        prefix = generate.symbol_prefix(load_params(arm))
         exe = build_c_program("bench_kernels.c",
-                              {"kernel_list.h": "".join(f"X({prefix}{k.name})\n" for k in KERNELS)}, Path(tmp), opt,
-                              arm)
+                              {"kernel_list.h": "".join(f"X({prefix}{k.name})\n" for k in kernels)}, Path(tmp), opt,
+                              arm, generated, base)
         for name, sets in (inputs or {}).items():
-            flat = [np.ravel(np.asarray(v, dtype=float), order="F") for values in sets for v in values]
-            Path(tmp, f"{prefix}{name}.bin").write_bytes(np.concatenate(flat).astype("<f8").tobytes())
+            if name in {k.name for k in kernels}:
+                flat = [np.ravel(np.asarray(v, dtype=float), order="F") for values in sets for v in values]
+                Path(tmp, f"{prefix}{name}.bin").write_bytes(np.concatenate(flat).astype("<f8").tobytes())
         proc = subprocess.run([str(exe), str(min_seconds), tmp], capture_output=True, text=True)
     if proc.returncode != 0:
         raise KernelError(f"bench_kernels: {proc.stderr.strip().replace(tmp + '/', '') or f'exit {proc.returncode}'}")
@@ -493,9 +510,11 @@ class _Using:
 def kernel_table(model: Model, vm_model: Model, c_ns: dict[str, float]) -> list[dict]:
     """Per kernel: instructions, C ns/call, loader us/call, VM us/call (CasADi f(numpy))."""
     manifest = {k["name"]: k for k in model.kernels.manifest.get("kernels", [])}
+    if model.backend == "compiled":
+        manifest.update({k["name"]: k for k in analysis_manifest(model.params)[1]["kernels"]})
     rows = []
     rng = np.random.default_rng(0)
-    for k in KERNELS:
+    for k in (*KERNELS, *ANALYSIS_KERNELS):
         ck, vk = model.kernels.fresh(k.name), vm_model.kernels.fresh(k.name)
         for port, buf in ck.inp.items():
             value = 0.1 + 0.01 * rng.standard_normal(buf.shape)
@@ -545,7 +564,7 @@ def run(what: str, as_json: Path | None) -> int:
     steps = step_figures(model, BANK_SIZES if what in ("scaling", "all") else (3,)) if what in (
         "kernels", "steps", "startup", "scaling", "all") else {}
     inputs = fused_inputs(steps)
-    c_ns = c_kernel_times(inputs=inputs) if what in ("kernels", "steps", "scaling", "all") else {}
+    c_ns = c_kernel_times(inputs=inputs, analysis=True) if what in ("kernels", "steps", "scaling", "all") else {}
     if what in ("kernels", "all"):
         res["kernels"] = kernel_table(model, vm_model, c_ns)
         print(format_kernel_table(res["kernels"]))

@@ -1011,11 +1011,11 @@ def measure_arm(spec: ArmSpec, work: Path, driver: Path, pin_built: Built | None
     lib, sym_prefix = model.kernels.library, model.kernels.manifest.get("symbol_prefix", "")
     kern: dict[str, CompiledKernel] = {"symbolic": model.kernels.fresh("perturbation_jacobian"),
                                        "fd": model.kernels.fresh("forward_dynamics")}
-    specs = {"symbolic-c": f"call:{lib}:{sym_prefix}perturbation_jacobian"}
+    specs = {"symbolic-c": "call:{}:{}".format(*model.kernels.symbol("perturbation_jacobian"))}
     for family in ("mx-ad", "mx-ad-id"):
         kern[family] = bind(builds[family].library, builds[family].symbol, n)
         specs[f"{family}-c"] = f"call:{builds[family].library}:{builds[family].symbol}"
-    specs["fd-c"] = f"fd:{lib}:{sym_prefix}forward_dynamics"
+    specs["fd-c"] = "fd:{}:{}".format(*model.kernels.symbol("forward_dynamics"))
     sample_spec = f"fill:{lib}:{sym_prefix}sample_mmbc_k3"
     pm, pfile = None, sfile
     if chain is None:
@@ -1226,8 +1226,7 @@ def build_comparison(work: Path, driver: Path, rounds: int = ROUNDS, run_s: floa
         folder.mkdir(parents=True, exist_ok=True)
         log(f"builds, {name}: the symbolic F' at the project's flags and -O3, Pinocchio linked and header-only")
         prefix = f"lin_{name}_b_"
-        lib, sym_prefix = model.kernels.library, model.kernels.manifest.get("symbol_prefix", "")
-        specs = {"symbolic-c, the shipped library": f"call:{lib}:{sym_prefix}perturbation_jacobian"}
+        specs = {"symbolic-c, the shipped library": "call:{}:{}".format(*model.kernels.symbol("perturbation_jacobian"))}
         compile_s: dict[str, tuple[float | None, bool]] = {next(iter(specs)): (None, False)}
         fp = symbolic_functions(params, prefix)["perturbation_jacobian"]
         for opt in (None, "-O3"):

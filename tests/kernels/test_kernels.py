@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mmbc_casadi.kernels.declaration import INPUTS, KERNELS, KERNELS_BY_NAME, input_shape
+from mmbc_casadi.kernels.declaration import ANALYSIS_KERNELS, INPUTS, KERNELS, KERNELS_BY_NAME, input_shape
 
 N_DRAWS = 25
 
@@ -81,10 +81,10 @@ def random_input(port: str, n: int, params, rng: np.random.Generator, k: int | N
 
 
 def test_every_port_has_a_generator():
-    assert set(INPUTS) == {p for k in KERNELS for p in k.inputs}
+    assert set(INPUTS) == {p for k in (*KERNELS, *ANALYSIS_KERNELS) for p in k.inputs}
 
 
-@pytest.mark.parametrize("name", [k.name for k in KERNELS])
+@pytest.mark.parametrize("name", [k.name for k in (*KERNELS, *ANALYSIS_KERNELS)])
 def test_compiled_equals_symbolic(name, model, vm_model, params):
     rng = np.random.default_rng(sum(map(ord, name)))
     c, v = model.kernels[name], vm_model.kernels[name]

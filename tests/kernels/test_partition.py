@@ -47,9 +47,10 @@ def test_the_parts_define_what_they_call_and_together_export_the_whole(arm="puma
         exported.append(set(EXPORTED.findall(text)))
         sizes.append(len(text))
     assert not exported[0] & exported[1] and exported[0] | exported[1] == exported_whole  # each symbol once
-    # the parts share the work; since only the shipped bank sizes are generated, the fused steps' shared closure
-    # (transition, covariance) is a larger share: the largest part is 0.67 of the PUMA's, 0.64 of the Panda's
-    assert max(sizes) < 0.7 * len(whole)
+    # the parts share the work; since only the shipped bank sizes are generated and the analysis kernels are in a
+    # library of their own, the fused steps' shared closure (transition, covariance) is a larger share: the largest
+    # part is 0.71 of the PUMA's, 0.68 of the UR5's, 0.70 of the Panda's
+    assert max(sizes) < 0.75 * len(whole)
 
 
 def test_a_file_without_the_marker_is_one_part(tmp_path):

@@ -522,3 +522,41 @@ def test_an_on_demand_bank_update_is_compiled_into_the_cache_and_matches_the_vm(
     monkeypatch.setattr(loader, "_ON_DEMAND_LIBS", {})
     loader.on_demand_library(name)
     assert sorted(p.relative_to(tmp_path) for p in tmp_path.glob("lib/*/*.so")) == built
+
+
+def test_the_analysis_kernels_are_built_on_first_use_checked_and_found_again(tmp_path, monkeypatch, model):
+    """The kernels no closed loop calls (declaration.ANALYSIS_KERNELS) are not in the arm's library: the first use
+    generates their C into the cache's models/ and compiles it into lib/, the next use finds it there, it computes
+    what CasADi's VM computes, and a hand-edited C with a matching manifest is refused before it is compiled."""
+    import hashlib
+    import json
+
+    from mmbc_casadi.kernels.declaration import ANALYSIS_KERNELS
+
+    monkeypatch.setenv("MMBC_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(runtime, "_ANALYSIS_LIBS", {})
+    params = load_params("puma560")
+    arm_symbols = compiler.elf_symbols(model.kernels.library)
+    assert not runtime.expected_symbols("mmbc_puma560_", ANALYSIS_KERNELS) & arm_symbols
+    k, vm = model.kernels.fresh("energy"), runtime.load_vm(params)["energy"]
+    built = sorted(p.relative_to(tmp_path) for p in tmp_path.glob("lib/*/*.so"))
+    assert [p.name for p in built] == ["mmbc_puma560_analysis.so"]
+    assert model.kernels.symbol("energy") == (tmp_path / built[0], "mmbc_puma560_analysis_energy")
+    for kernel in (k, vm):
+        kernel.inp["q"][:], kernel.inp["qd"][:], kernel.inp["payload"][:] = [0.1, -0.4, 0.7], [0.5, 1.0, -2.0], 2.3
+        kernel()
+    for port in k.out:
+        np.testing.assert_allclose(k.out[port], vm.out[port], rtol=1e-12, err_msg=port)
+    monkeypatch.setattr(runtime, "_ANALYSIS_LIBS", {})
+    model.kernels.fresh("perturbation_jacobian")
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.glob("lib/*/*.so")) == built  # found, not rebuilt
+
+    (c_file,) = tmp_path.glob("models/*/mmbc_puma560_analysis.c")
+    c_file.write_bytes(c_file.read_bytes() + b"/* edited */\n")
+    manifest_file = c_file.with_suffix(".json")
+    manifest = json.loads(manifest_file.read_text())
+    manifest["files"][c_file.name] = hashlib.sha256(c_file.read_bytes()).hexdigest()
+    manifest_file.write_text(json.dumps(manifest))
+    monkeypatch.setattr(runtime, "_ANALYSIS_LIBS", {})
+    with pytest.raises(KernelError, match=r"mmbc_puma560_analysis\.c differs from what the model 'puma560' generates"):
+        model.kernels.fresh("energy")

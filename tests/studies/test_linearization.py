@@ -162,9 +162,8 @@ def test_the_c_driver_differences_and_calls(model, puma_params, tmp_path):
     driver = lin.build_driver(tmp_path)
     st = states(puma_params, 4)
     sfile = lin.states_file(tmp_path / "s.txt", st)
-    lib, prefix = model.kernels.library, model.kernels.manifest["symbol_prefix"]
-    fd_c = lin.c_dump(driver, sfile, f"fd:{lib}:{prefix}forward_dynamics", 3)
-    fp_c = lin.c_dump(driver, sfile, f"call:{lib}:{prefix}perturbation_jacobian", 3)
+    fd_c = lin.c_dump(driver, sfile, "fd:{}:{}".format(*model.kernels.symbol("forward_dynamics")), 3)
+    fp_c = lin.c_dump(driver, sfile, "call:{}:{}".format(*model.kernels.symbol("perturbation_jacobian")), 3)
     k = model.kernels.fresh("forward_dynamics", payload=np.array([lin.PAYLOAD_KG]), friction_scale=np.zeros(1))
     call, fp = lin.fd_python(k, 3)
     for i, (q, qd, tau) in enumerate(st):
@@ -175,8 +174,9 @@ def test_the_c_driver_differences_and_calls(model, puma_params, tmp_path):
         exact = model.perturbation_jacobian(q, qd, tau, lin.PAYLOAD_KG, friction=False)
         assert rel(fp_c[i], exact) == 0.0
         assert rel(fp, exact) < 1e-7  # central differences: about eps^(2/3)
-    per_round = lin.c_timings(driver, sfile, {"a": f"call:{lib}:{prefix}perturbation_jacobian",
-                                              "b": f"fill:{lib}:{prefix}sample_mmbc_k3"}, rounds=2, run_s=0.002)
+    per_round = lin.c_timings(driver, sfile, {"a": "call:{}:{}".format(*model.kernels.symbol("perturbation_jacobian")),
+                                              "b": "fill:{}:{}".format(*model.kernels.symbol("sample_mmbc_k3"))},
+                              rounds=2, run_s=0.002)
     assert {k: len(v) for k, v in per_round.items()} == {"a": 2, "b": 2}
     assert all(t > 0 for v in per_round.values() for t in v)
 
