@@ -1,7 +1,7 @@
 """Build hooks (the metadata is in pyproject.toml).
 
-A non-editable install (``pip install .``, or a wheel) compiles each built-in arm's generated C
-once, at ``-O2``, the arms in parallel over the machine's cores, into the package
+A non-editable install (``pip install .``, or a wheel) compiles the default arm's generated C
+(``compiler.INSTALLED_ARMS``) once, at ``-O2``, into the package
 (``mmbc_casadi/_prebuilt/``), so the first run needs no compile; the wheel is then a platform
 wheel (``py3-none-<platform>``: the library is loaded by ctypes, not as a Python extension, so it
 serves every Python 3).  Without a C compiler the
@@ -47,7 +47,7 @@ class BuildWithKernels(build_py):
         from concurrent.futures import ThreadPoolExecutor  # each build is a compiler process
 
         with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-            list(pool.map(build, sorted((HERE / "generated").glob("mmbc_*.c"), key=lambda p: -p.stat().st_size)))
+            list(pool.map(build, compiler.installed_sources(HERE / "generated")))
 
 
 class PlatformWheel(bdist_wheel):

@@ -43,6 +43,17 @@ INSTALLED_FLAGS = ("-O2", "-fPIC", "-shared")
 INSTALLED_FOLDER = "_prebuilt"
 """The package folder (``mmbc_casadi/_prebuilt``) of the library built at install time."""
 
+INSTALLED_ARMS = ("puma560",)
+"""The built-in arms whose library ``pip install .`` builds (the default arm: the other arms compile at first use,
+into the cache, with the one-line message; all three at -O2 made the install 168 s on 2 cores)."""
+
+
+def installed_sources(generated: Path) -> list[Path]:
+    """The generated C files in ``generated`` that ``setup.py`` compiles into the package (:data:`INSTALLED_ARMS`),
+    the largest first."""
+    sources = [generated / f"mmbc_{arm}.c" for arm in INSTALLED_ARMS]
+    return sorted((s for s in sources if s.is_file()), key=lambda p: -p.stat().st_size)
+
 
 def cache_dir() -> Path:
     """The kernel cache: ``$MMBC_CACHE_DIR``, else ``$XDG_CACHE_HOME/mmbc_casadi``, else ``~/.cache/mmbc_casadi``."""

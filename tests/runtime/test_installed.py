@@ -147,3 +147,10 @@ def test_a_second_install_of_the_same_source_compiles_nothing(tmp_path, monkeypa
     second = compiler.build_installed_library(source, tmp_path / "second")
     assert second.read_bytes() == first.read_bytes()
     assert compiler.is_intact(second)
+
+
+def test_the_install_builds_only_the_default_arm():
+    """``pip install .`` compiles the default arm's C alone (the other arms at first use): 168 s on 2 cores for
+    all three at -O2 before, most of it the Panda's."""
+    generated = Path(__file__).resolve().parents[2] / "generated"
+    assert compiler.installed_sources(generated) == [generated / "mmbc_puma560.c"]
