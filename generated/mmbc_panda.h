@@ -35,24 +35,6 @@ int mmbc_panda_mass_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define mass_matrix_SZ_RES 1
 #define mass_matrix_SZ_IW 0
 #define mass_matrix_SZ_W 0
-int mmbc_panda_coriolis(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_coriolis_checkout(void);
-void mmbc_panda_coriolis_release(int mem);
-void mmbc_panda_coriolis_incref(void);
-void mmbc_panda_coriolis_decref(void);
-casadi_int mmbc_panda_coriolis_n_in(void);
-casadi_int mmbc_panda_coriolis_n_out(void);
-casadi_real mmbc_panda_coriolis_default_in(casadi_int i);
-const char* mmbc_panda_coriolis_name_in(casadi_int i);
-const char* mmbc_panda_coriolis_name_out(casadi_int i);
-const casadi_int* mmbc_panda_coriolis_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_coriolis_sparsity_out(casadi_int i);
-int mmbc_panda_coriolis_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_coriolis_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define coriolis_SZ_ARG 3
-#define coriolis_SZ_RES 1
-#define coriolis_SZ_IW 0
-#define coriolis_SZ_W 0
 int mmbc_panda_coriolis_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_coriolis_matrix_checkout(void);
 void mmbc_panda_coriolis_matrix_release(int mem);
@@ -107,24 +89,6 @@ int mmbc_panda_friction_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define friction_SZ_RES 1
 #define friction_SZ_IW 0
 #define friction_SZ_W 0
-int mmbc_panda_payload_split(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_payload_split_checkout(void);
-void mmbc_panda_payload_split_release(int mem);
-void mmbc_panda_payload_split_incref(void);
-void mmbc_panda_payload_split_decref(void);
-casadi_int mmbc_panda_payload_split_n_in(void);
-casadi_int mmbc_panda_payload_split_n_out(void);
-casadi_real mmbc_panda_payload_split_default_in(casadi_int i);
-const char* mmbc_panda_payload_split_name_in(casadi_int i);
-const char* mmbc_panda_payload_split_name_out(casadi_int i);
-const casadi_int* mmbc_panda_payload_split_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_payload_split_sparsity_out(casadi_int i);
-int mmbc_panda_payload_split_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_payload_split_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define payload_split_SZ_ARG 3
-#define payload_split_SZ_RES 4
-#define payload_split_SZ_IW 0
-#define payload_split_SZ_W 0
 int mmbc_panda_payload_regressor(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_payload_regressor_checkout(void);
 void mmbc_panda_payload_regressor_release(int mem);
@@ -179,78 +143,6 @@ int mmbc_panda_inverse_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 #define inverse_dynamics_SZ_RES 1
 #define inverse_dynamics_SZ_IW 0
 #define inverse_dynamics_SZ_W 0
-int mmbc_panda_forward_dynamics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_forward_dynamics_checkout(void);
-void mmbc_panda_forward_dynamics_release(int mem);
-void mmbc_panda_forward_dynamics_incref(void);
-void mmbc_panda_forward_dynamics_decref(void);
-casadi_int mmbc_panda_forward_dynamics_n_in(void);
-casadi_int mmbc_panda_forward_dynamics_n_out(void);
-casadi_real mmbc_panda_forward_dynamics_default_in(casadi_int i);
-const char* mmbc_panda_forward_dynamics_name_in(casadi_int i);
-const char* mmbc_panda_forward_dynamics_name_out(casadi_int i);
-const casadi_int* mmbc_panda_forward_dynamics_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_forward_dynamics_sparsity_out(casadi_int i);
-int mmbc_panda_forward_dynamics_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define forward_dynamics_SZ_ARG 5
-#define forward_dynamics_SZ_RES 1
-#define forward_dynamics_SZ_IW 0
-#define forward_dynamics_SZ_W 0
-int mmbc_panda_perturbation_jacobian(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_perturbation_jacobian_checkout(void);
-void mmbc_panda_perturbation_jacobian_release(int mem);
-void mmbc_panda_perturbation_jacobian_incref(void);
-void mmbc_panda_perturbation_jacobian_decref(void);
-casadi_int mmbc_panda_perturbation_jacobian_n_in(void);
-casadi_int mmbc_panda_perturbation_jacobian_n_out(void);
-casadi_real mmbc_panda_perturbation_jacobian_default_in(casadi_int i);
-const char* mmbc_panda_perturbation_jacobian_name_in(casadi_int i);
-const char* mmbc_panda_perturbation_jacobian_name_out(casadi_int i);
-const casadi_int* mmbc_panda_perturbation_jacobian_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_perturbation_jacobian_sparsity_out(casadi_int i);
-int mmbc_panda_perturbation_jacobian_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_perturbation_jacobian_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define perturbation_jacobian_SZ_ARG 5
-#define perturbation_jacobian_SZ_RES 1
-#define perturbation_jacobian_SZ_IW 0
-#define perturbation_jacobian_SZ_W 0
-int mmbc_panda_noise_input(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_noise_input_checkout(void);
-void mmbc_panda_noise_input_release(int mem);
-void mmbc_panda_noise_input_incref(void);
-void mmbc_panda_noise_input_decref(void);
-casadi_int mmbc_panda_noise_input_n_in(void);
-casadi_int mmbc_panda_noise_input_n_out(void);
-casadi_real mmbc_panda_noise_input_default_in(casadi_int i);
-const char* mmbc_panda_noise_input_name_in(casadi_int i);
-const char* mmbc_panda_noise_input_name_out(casadi_int i);
-const casadi_int* mmbc_panda_noise_input_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_noise_input_sparsity_out(casadi_int i);
-int mmbc_panda_noise_input_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_noise_input_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define noise_input_SZ_ARG 2
-#define noise_input_SZ_RES 1
-#define noise_input_SZ_IW 0
-#define noise_input_SZ_W 0
-int mmbc_panda_closed_loop_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_closed_loop_matrix_checkout(void);
-void mmbc_panda_closed_loop_matrix_release(int mem);
-void mmbc_panda_closed_loop_matrix_incref(void);
-void mmbc_panda_closed_loop_matrix_decref(void);
-casadi_int mmbc_panda_closed_loop_matrix_n_in(void);
-casadi_int mmbc_panda_closed_loop_matrix_n_out(void);
-casadi_real mmbc_panda_closed_loop_matrix_default_in(casadi_int i);
-const char* mmbc_panda_closed_loop_matrix_name_in(casadi_int i);
-const char* mmbc_panda_closed_loop_matrix_name_out(casadi_int i);
-const casadi_int* mmbc_panda_closed_loop_matrix_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_closed_loop_matrix_sparsity_out(casadi_int i);
-int mmbc_panda_closed_loop_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_closed_loop_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define closed_loop_matrix_SZ_ARG 7
-#define closed_loop_matrix_SZ_RES 1
-#define closed_loop_matrix_SZ_IW 0
-#define closed_loop_matrix_SZ_W 0
 int mmbc_panda_transition(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_transition_checkout(void);
 void mmbc_panda_transition_release(int mem);
@@ -359,24 +251,6 @@ int mmbc_panda_plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, cas
 #define plant_step_SZ_RES 2
 #define plant_step_SZ_IW 0
 #define plant_step_SZ_W 307
-int mmbc_panda_payload_position(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_payload_position_checkout(void);
-void mmbc_panda_payload_position_release(int mem);
-void mmbc_panda_payload_position_incref(void);
-void mmbc_panda_payload_position_decref(void);
-casadi_int mmbc_panda_payload_position_n_in(void);
-casadi_int mmbc_panda_payload_position_n_out(void);
-casadi_real mmbc_panda_payload_position_default_in(casadi_int i);
-const char* mmbc_panda_payload_position_name_in(casadi_int i);
-const char* mmbc_panda_payload_position_name_out(casadi_int i);
-const casadi_int* mmbc_panda_payload_position_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_payload_position_sparsity_out(casadi_int i);
-int mmbc_panda_payload_position_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_payload_position_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define payload_position_SZ_ARG 1
-#define payload_position_SZ_RES 1
-#define payload_position_SZ_IW 0
-#define payload_position_SZ_W 0
 int mmbc_panda_payload_torque(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_payload_torque_checkout(void);
 void mmbc_panda_payload_torque_release(int mem);
@@ -413,60 +287,6 @@ int mmbc_panda_control_law_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz_
 #define control_law_offset_SZ_RES 1
 #define control_law_offset_SZ_IW 0
 #define control_law_offset_SZ_W 0
-int mmbc_panda_rk4_substep_offset(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_rk4_substep_offset_checkout(void);
-void mmbc_panda_rk4_substep_offset_release(int mem);
-void mmbc_panda_rk4_substep_offset_incref(void);
-void mmbc_panda_rk4_substep_offset_decref(void);
-casadi_int mmbc_panda_rk4_substep_offset_n_in(void);
-casadi_int mmbc_panda_rk4_substep_offset_n_out(void);
-casadi_real mmbc_panda_rk4_substep_offset_default_in(casadi_int i);
-const char* mmbc_panda_rk4_substep_offset_name_in(casadi_int i);
-const char* mmbc_panda_rk4_substep_offset_name_out(casadi_int i);
-const casadi_int* mmbc_panda_rk4_substep_offset_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_rk4_substep_offset_sparsity_out(casadi_int i);
-int mmbc_panda_rk4_substep_offset_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_rk4_substep_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rk4_substep_offset_SZ_ARG 6
-#define rk4_substep_offset_SZ_RES 1
-#define rk4_substep_offset_SZ_IW 0
-#define rk4_substep_offset_SZ_W 0
-int mmbc_panda_plant_step_offset(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_plant_step_offset_checkout(void);
-void mmbc_panda_plant_step_offset_release(int mem);
-void mmbc_panda_plant_step_offset_incref(void);
-void mmbc_panda_plant_step_offset_decref(void);
-casadi_int mmbc_panda_plant_step_offset_n_in(void);
-casadi_int mmbc_panda_plant_step_offset_n_out(void);
-casadi_real mmbc_panda_plant_step_offset_default_in(casadi_int i);
-const char* mmbc_panda_plant_step_offset_name_in(casadi_int i);
-const char* mmbc_panda_plant_step_offset_name_out(casadi_int i);
-const casadi_int* mmbc_panda_plant_step_offset_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_plant_step_offset_sparsity_out(casadi_int i);
-int mmbc_panda_plant_step_offset_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_plant_step_offset_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define plant_step_offset_SZ_ARG 12
-#define plant_step_offset_SZ_RES 2
-#define plant_step_offset_SZ_IW 0
-#define plant_step_offset_SZ_W 307
-int mmbc_panda_energy(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int mmbc_panda_energy_checkout(void);
-void mmbc_panda_energy_release(int mem);
-void mmbc_panda_energy_incref(void);
-void mmbc_panda_energy_decref(void);
-casadi_int mmbc_panda_energy_n_in(void);
-casadi_int mmbc_panda_energy_n_out(void);
-casadi_real mmbc_panda_energy_default_in(casadi_int i);
-const char* mmbc_panda_energy_name_in(casadi_int i);
-const char* mmbc_panda_energy_name_out(casadi_int i);
-const casadi_int* mmbc_panda_energy_sparsity_in(casadi_int i);
-const casadi_int* mmbc_panda_energy_sparsity_out(casadi_int i);
-int mmbc_panda_energy_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int mmbc_panda_energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define energy_SZ_ARG 3
-#define energy_SZ_RES 2
-#define energy_SZ_IW 0
-#define energy_SZ_W 0
 int mmbc_panda_measure(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int mmbc_panda_measure_checkout(void);
 void mmbc_panda_measure_release(int mem);

@@ -307,11 +307,13 @@ _DECLARED: tuple[Kernel, ...] = (
 
 
 ANALYSIS_NAMES = ("coriolis", "payload_split", "forward_dynamics", "perturbation_jacobian", "noise_input",
-                  "closed_loop_matrix", "payload_position", "energy", "rk4_substep_offset", "plant_step_offset")
+                  "closed_loop_matrix", "payload_position", "energy", "rk4_substep_offset", "plant_step_offset",
+                  "rk4_substep_stiction", "plant_step_stiction", "rk4_substep_stiction_offset",
+                  "plant_step_stiction_offset")
 """The kernels of each arm's analysis library: the model API's analysis kernels, which no closed loop calls, and the
-plant with the payload's centre of mass offset, which only a scenario with ``payload.offset_m`` set calls (the
-Python engine).  They are outside the arm's generated C: generated into the kernel cache and compiled there when
-first used (``runtime.loader.analysis_library``)."""
+plants that only some scenarios' Python engine calls: with the payload's centre of mass offset (``payload.offset_m``)
+and with dry friction (``simulation.friction_model = "stiction"``).  They are outside the arm's generated C:
+generated into the kernel cache and compiled there when first used (``runtime.loader.analysis_library``)."""
 
 ANALYSIS_SUFFIX = "_analysis"
 """The analysis library's C file stem: the arm's (``mmbc_<arm>``) and this suffix."""
