@@ -69,6 +69,11 @@ class Controller:
         one controller that is told the truth.
     true_offset_m : float
         The true payload's centre-of-mass offset (m), with ``true_payload_kg``.
+    fused : bool, optional
+        Run each MMBC sample as one compiled call of the fused step ``mmbc_step_k<K>`` (the fused
+        engine's kernel; the same numbers to 1e-12).  Default: where the estimator allows (the
+        built-in ``mmbc`` itself, the default estimator configuration, K in 1, 3, 5, 9, 17);
+        ``False``: the estimator's kernels one by one, as :func:`mmbc_casadi.simulate`'s Python engine.
 
     Attributes
     ----------
@@ -84,6 +89,9 @@ class Controller:
         Control period (s).
     samples : int
         Samples the controller has a desired motion for (``k = 0 .. samples - 1``).
+    fused : bool
+        Whether each MMBC sample is the fused step (then :attr:`estimator` holds the configuration
+        and its initial state only: read :attr:`estimate` and :attr:`probabilities`).
 
     Raises
     ------
@@ -95,7 +103,8 @@ class Controller:
                  rate_hz: float = 142.0, settings: Mapping[str, Any] | None = None, options: Any = None,
                  gains: Gains | None = None,
                  friction: bool = True, duration_s: float | None = None,
-                 true_payload_kg: float | np.ndarray | None = None, true_offset_m: float = 0.0) -> None:
+                 true_payload_kg: float | np.ndarray | None = None, true_offset_m: float = 0.0,
+                 fused: bool | None = None) -> None:
         if not isinstance(model, Model):
             raise ValidationError("model", f"expected a Model (load_model(...)), got {type(model).__name__}")
         if not isinstance(trajectory, Trajectory):
@@ -110,11 +119,12 @@ class Controller:
         if not isinstance(until, (int, float)) or not math.isfinite(until) or until < 0:
             raise ValidationError("duration_s", f"expected a time of at least 0 s, got {until!r}")
         t = np.arange(round(until * control.sample_rate_hz) + 1) * control.dt
-        self._setup(model, cls, control, own, t, trajectory.table(t), gains, None, true_payload_kg, true_offset_m)
+        self._setup(model, cls, control, own, t, trajectory.table(t), gains, None, true_payload_kg, true_offset_m,
+                    fused)
 
     @classmethod
     def from_scenario(cls, scenario: Scenario, model: Model | None = None, estimator: str | None = None,
-                      gains: Gains | None = None) -> Controller:
+                      gains: Gains | None = None, fused: bool | None = None) -> Controller:
         """The controller of one of a scenario's controllers, over the scenario's whole run.
 
         Parameters
@@ -127,6 +137,8 @@ class Controller:
             Which of ``controller.controllers``; default the first.
         gains : Gains, optional
             The PD gains; by default designed from the scenario's ``[controller]`` table.
+        fused : bool, optional
+            As for :class:`Controller`.
 
         Returns
         -------
@@ -146,22 +158,24 @@ class Controller:
                                   f"{list(scenario.controller.controllers)}")
         t, desired = desired_motion(scenario)
         return cls._for_run(model or load_model(scenario.model), lookup(name), scenario, t, desired, gains, None,
-                            payload_schedule(scenario.payload, t))
+                            payload_schedule(scenario.payload, t), fused)
 
     @classmethod
     def _for_run(cls, model: Model, estimator: type[Estimator], scenario: Scenario, t: np.ndarray,
                  desired: tuple[np.ndarray, np.ndarray, np.ndarray], gains: Gains | None,
-                 terms: tuple[np.ndarray, np.ndarray] | None, truth: np.ndarray) -> Controller:
-        """A scenario's controller from what a simulation computed once for all its controllers."""
+                 terms: tuple[np.ndarray, np.ndarray] | None, truth: np.ndarray,
+                 fused: bool | None = False) -> Controller:
+        """A scenario's controller from what a simulation computed once for all its controllers (the Python
+        engine's: its kernels one by one, unless ``fused``)."""
         self = cls.__new__(cls)
         self._setup(model, estimator, ControlSettings.from_scenario(scenario), scenario.options_of(estimator.name), t,
-                    desired, gains, terms, truth, scenario.payload.offset_m)
+                    desired, gains, terms, truth, scenario.payload.offset_m, fused)
         return self
 
     def _setup(self, model: Model, cls: type[Estimator], settings: ControlSettings, options: Any, t: np.ndarray,
                desired: tuple[np.ndarray, np.ndarray, np.ndarray], gains: Gains | None,
                terms: tuple[np.ndarray, np.ndarray] | None, true_payload_kg: float | np.ndarray | None,
-               true_offset_m: float) -> None:
+               true_offset_m: float, fused: bool | None = None) -> None:
         """Everything that depends on the desired motion alone, once (unless given); then :meth:`reset`."""
         ctl = settings.controller
         self.model, self.settings, self.dt = model, settings, settings.dt
@@ -182,6 +196,11 @@ class Controller:
                 raise ValidationError("true_payload_kg", "must be finite and at least 0 kg")
         self._truth, self._offset_true = truth, float(true_offset_m)
         self._limit = model.params.array("torque_limit_nm")
+        reason = _why_not_fused(cls, settings, options)
+        if fused and reason:
+            raise ValidationError("fused", f"the fused step runs the built-in mmbc's default configuration only: "
+                                  f"{reason}")
+        self.fused = reason is None if fused is None else bool(fused)
         self.reset()
 
     def reset(self) -> None:
@@ -208,6 +227,34 @@ class Controller:
         self.estimate = float(self.estimator.estimate)
         self.offset_estimate = float(self.estimator.offset_estimate)
         self.saturated = False
+        if self.fused:
+            self._reset_fused()
+
+    def _reset_fused(self) -> None:
+        """The fused step bound once: its constant ports set, its history ports aimed at this controller's
+        history, the bank's state at t0 (the fused engine's :func:`~.fused.mmbc_start`)."""
+        from mmbc_casadi.loop import fused
+
+        est = self.settings.estimator
+        step = self.model.kernels.fresh(f"mmbc_step_k{len(est.bank_kg)}",
+                                        **fused.mmbc_constants(self.model, est, self.gains, self.dt,
+                                                               self.settings.friction))
+        s = self._sample
+        for port, array in (("q_prev", s.q), ("qd_prev", s.qd), ("tau_prev", s.tau), ("q_des_prev", s.q_des),
+                            ("qd_des_prev", s.qd_des), ("yp_prev", s.yp_des), ("tau_des0_prev", s.tau_des0),
+                            ("yp_des", s.yp_des_next), ("tau_des0", s.tau_des0_next), ("q_meas", self._q)):
+            step.point(port, array)
+        start = fused.mmbc_start(self.model, est)
+        inp = step.inp
+        inp["log_p"][:], inp["support"][:], inp["best"][:] = start["log_p"], start["support"], start["best"]
+        inp["windows"].ravel(order="F")[:] = start["windows"]
+        inp["P"].ravel(order="F")[:] = start["P"]
+        inp["bank_xhat"][:] = 0.0
+        inp["payload"][0] = self.estimator.estimate
+        self._step = step
+        self._state = [(step.out[f"{name}_new"], inp[name]) for name in
+                       ("bank_xhat", "P", "log_p", "support", "windows", "best", "payload")]
+        self.estimator.probabilities = np.exp(start["log_p"])  # the bank's probabilities at t0, as the Python bank
 
     @property
     def time(self) -> float:
@@ -217,6 +264,8 @@ class Controller:
     @property
     def probabilities(self) -> np.ndarray | None:
         """The estimator's hypothesis probabilities after the last step (a multiple-model estimator), else None."""
+        if self.fused and self.sample > 1:
+            return self._step.out["probabilities"]
         return self.estimator.probabilities
 
     @property
@@ -285,12 +334,15 @@ class Controller:
         """
         if q_meas is None:
             return self.skip()
-        k = self._observe(q_meas)
-        q, qd, est = self._q, self._qd, self.estimator
-        q_des, qd_des, qdd_des = self._q_des[k], self._qd_des[k], self._qdd_des[k]
-        tau = est.torque(q, qd, q_des, qd_des, qdd_des)
-        if tau is None:
-            tau = self._law(q, qd, q_des, qd_des, qdd_des, est.estimate, est.offset_estimate)
+        if self.fused and self.sample > 0 and not self._held:
+            k, tau = self._fused_sample(q_meas)
+        else:
+            k = self._observe(q_meas)
+            q, qd, est = self._q, self._qd, self.estimator
+            q_des, qd_des, qdd_des = self._q_des[k], self._qd_des[k], self._qdd_des[k]
+            tau = est.torque(q, qd, q_des, qd_des, qdd_des)
+            if tau is None:
+                tau = self._law(q, qd, q_des, qd_des, qdd_des, self.estimate, est.offset_estimate)
         self._tau_cmd[:] = tau
         self._actuate()
         self.saturated = bool(self._actuate.out["saturated"][0])
@@ -323,7 +375,10 @@ class Controller:
         if type(self.estimator).torque is not Estimator.torque:
             raise ValidationError("estimator", f"{self.estimator.name!r} adapts inside its own torque law: it cannot "
                                   "be run on a recorded run")
-        k = self._observe(q_meas)
+        if self.fused and self.sample > 0 and not self._held:
+            k, _ = self._fused_sample(q_meas)
+        else:
+            k = self._observe(q_meas)
         try:
             self._tau_cmd[:] = tau_applied
         except (ValueError, TypeError):
@@ -332,13 +387,29 @@ class Controller:
         self._remember(k, self._tau_cmd)
         return self.estimate
 
-    def _observe(self, q_meas: np.ndarray) -> int:
-        """This sample's measurement, velocity estimate and estimator update; returns the sample's index."""
+    def _fused_sample(self, q_meas: np.ndarray) -> tuple[int, np.ndarray]:
+        """Sample k >= 1 as the fused step: the velocity estimate, the bank's update and eq. (18) in one call."""
+        k = self._checked_measurement(q_meas)
+        step = self._step
+        step.point("q_des", self._q_des[k])
+        step.point("qd_des", self._qd_des[k])
+        step.point("qdd_des", self._qdd_des[k])
+        step()
+        if step.out["valid"][0] != 1.0:
+            raise SimulationError(f"sample {k} (t = {k * self.dt:.4f} s): a filter gave a non-finite likelihood")
+        for new, old in self._state:
+            old[:] = new
+        self._qd[:] = step.out["qd_est"]
+        self.estimate = float(step.out["payload_new"][0])
+        return k, step.out["tau"]
+
+    def _checked_measurement(self, q_meas: np.ndarray) -> int:
+        """This sample's index, once ``q_meas`` (its shape, finite values) is in the measurement buffer."""
         k = self.sample
         if k >= self.samples:
             raise SimulationError(f"sample {k} (t = {k * self.dt:.4f} s) is past the controller's last, "
                                   f"{self.samples - 1}; make it with a longer duration_s")
-        q, sample = self._q, self._sample
+        q = self._q
         try:
             q[:] = q_meas
         except (ValueError, TypeError):
@@ -347,6 +418,12 @@ class Controller:
         total = float(q.sum())
         if total - total != 0.0:  # NaN or inf, without allocating
             raise SimulationError(f"sample {k} (t = {k * self.dt:.4f} s): the measurement is not finite: {q_meas}")
+        return k
+
+    def _observe(self, q_meas: np.ndarray) -> int:
+        """This sample's measurement, velocity estimate and estimator update; returns the sample's index."""
+        k = self._checked_measurement(q_meas)
+        q, sample = self._q, self._sample
         self._velocity()
         est = self.estimator
         if self._held:
@@ -355,7 +432,8 @@ class Controller:
             sample.t = k * self.dt
             np.subtract(q, self._q_des[k], out=sample.z)
             est.update(sample)
-        self.estimate, self.offset_estimate = est.estimate, est.offset_estimate  # what eq. 18 uses now
+        if not self.fused:
+            self.estimate, self.offset_estimate = est.estimate, est.offset_estimate  # what eq. 18 uses now
         return k
 
     def _remember(self, k: int, tau_applied: np.ndarray) -> None:
@@ -380,3 +458,15 @@ def _estimator_class(estimator: object) -> type[Estimator]:
         raise ValidationError("estimator", f"expected an estimator name or an Estimator subclass, got "
                               f"{type(estimator).__name__}")
     return lookup(estimator)
+
+
+def _why_not_fused(cls: type[Estimator], settings: ControlSettings, options: Any) -> str | None:
+    """Why the fused step cannot run ``cls`` with ``settings``, or None."""
+    from mmbc_casadi.estimators.base import fused_family
+    from mmbc_casadi.loop import fused
+
+    if fused_family(cls) != "mmbc":
+        return f"{cls.name!r} is not the built-in mmbc"
+    if options is not None:
+        return "the estimator has options of its own"
+    return fused.unsupported_estimator(settings.estimator)

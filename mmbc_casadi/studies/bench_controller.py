@@ -2,8 +2,9 @@
 
 Each arm's shipped figure-2 scenario is simulated once; its MMBC run's encoder readings are then
 fed to a fresh :class:`~mmbc_casadi.loop.controller.Controller` sample by sample, as a user's loop
-would, each step timed alone (``time.perf_counter_ns``).  The figures are the distribution of
-those steps (the Python loop: the estimator's kernels one by one), with the whole run's mean.
+would, each step timed alone (``time.perf_counter_ns``), twice: with the fused step (``mmbc_step_k<K>``, one
+compiled call a sample) and with the estimator's kernels one by one.  The figures are the distribution of those
+steps, with the whole run's mean, and the two ways' ratio of medians from the same run.
 """
 
 from __future__ import annotations
@@ -24,41 +25,46 @@ REPEATS = 5
 """Replays of the run per arm (the first, warming the caches, is not counted)."""
 
 
-def controller_figures(arms: dict[str, str] = ARMS, repeats: int = REPEATS) -> dict[str, dict[str, float]]:
-    """Per arm: the mean, median, p99 and largest ``Controller.step`` time (us) over ``repeats`` replays.
+def controller_figures(arms: dict[str, str] = ARMS, repeats: int = REPEATS) -> dict[str, dict[str, dict[str, float]]]:
+    """Per arm and way (``"fused"``, ``"kernels"``): the mean, median, p99 and largest ``Controller.step`` time (us)
+    over ``repeats`` replays, the steps timed and the bank size.
 
     Returns
     -------
     dict
-        ``{arm: {"mean_us", "median_us", "p99_us", "max_us", "steps", "K"}}``.
+        ``{arm: {way: {"mean_us", "median_us", "p99_us", "max_us", "steps", "K"}}}``.
     """
-    out = {}
+    out: dict[str, dict[str, dict[str, float]]] = {}
     for arm, name in arms.items():
         sc = parse_scenario(scenario_file(f"{name}.toml"), {"controller.controllers": ["mmbc"]})
         model = load_model(sc.model)
         q_meas = simulate(sc, model=model, engine="python").runs["mmbc"].q_measured
-        ctrl = Controller.from_scenario(sc, model=model)
-        times: list[int] = []
-        for r in range(repeats + 1):
-            ctrl.reset()
-            for q in q_meas:  # type: ignore[union-attr]
-                t0 = time.perf_counter_ns()
-                ctrl.step(q)
-                t1 = time.perf_counter_ns()
-                if r:
-                    times.append(t1 - t0)
-        us = np.array(times) / 1e3
-        out[arm] = {"mean_us": float(us.mean()), "median_us": float(np.median(us)),
-                    "p99_us": float(np.percentile(us, 99)), "max_us": float(us.max()), "steps": len(us),
-                    "K": len(sc.estimator.bank_kg)}
+        out[arm] = {}
+        for way, fused in (("fused", True), ("kernels", False)):
+            ctrl = Controller.from_scenario(sc, model=model, fused=fused)
+            times: list[int] = []
+            for r in range(repeats + 1):
+                ctrl.reset()
+                for q in q_meas:  # type: ignore[union-attr]
+                    t0 = time.perf_counter_ns()
+                    ctrl.step(q)
+                    t1 = time.perf_counter_ns()
+                    if r:
+                        times.append(t1 - t0)
+            us = np.array(times) / 1e3
+            out[arm][way] = {"mean_us": float(us.mean()), "median_us": float(np.median(us)),
+                             "p99_us": float(np.percentile(us, 99)), "max_us": float(us.max()), "steps": len(us),
+                             "K": len(sc.estimator.bank_kg)}
     return out
 
 
-def format_controller_table(figures: dict[str, dict[str, float]]) -> str:
-    """The figures as a Markdown table."""
-    lines = ["| Controller.step, MMBC (Python loop of kernels) | K | mean (us) | median (us) | p99 (us) | max (us) "
-             "| steps |", "|---|---:|---:|---:|---:|---:|---:|"]
-    for arm, f in figures.items():
-        lines.append(f"| {arm} | {f['K']} | {f['mean_us']:.1f} | {f['median_us']:.1f} | {f['p99_us']:.1f} "
-                     f"| {f['max_us']:.1f} | {f['steps']} |")
+def format_controller_table(figures: dict[str, dict[str, dict[str, float]]]) -> str:
+    """The figures as a Markdown table, with the same run's ratio of the kernels' median to the fused one."""
+    lines = ["| Controller.step, MMBC | K | way | mean (us) | median (us) | p99 (us) | max (us) | steps "
+             "| kernels / fused (median) |", "|---|---:|---|---:|---:|---:|---:|---:|---:|"]
+    for arm, ways in figures.items():
+        ratio = ways["kernels"]["median_us"] / ways["fused"]["median_us"]
+        for way, f in ways.items():
+            lines.append(f"| {arm} | {f['K']} | {way} | {f['mean_us']:.1f} | {f['median_us']:.1f} | {f['p99_us']:.1f} "
+                         f"| {f['max_us']:.1f} | {f['steps']} | {f'{ratio:.1f}x' if way == 'fused' else ''} |")
     return "\n".join(lines)

@@ -54,12 +54,15 @@ def test_the_controller_in_a_users_loop_is_simulate(model, params, index):
     plant gives simulate()'s time series in both engines (bit-identical to the Python engine, 1e-12 to the fused)."""
     sc, python = random_scenario(np.random.default_rng(2000 + index), params, CONTROLLERS)
     fused = mmbc_casadi.simulate(sc, model=model, engine="auto")
+    start = np.radians(sc.trajectory.start_deg)
     for name in CONTROLLERS:
-        ctrl = Controller.from_scenario(sc, model=model, estimator=name)
-        mine = own_loop(ctrl, PackagePlant(model, sc, ctrl.samples - 1), np.radians(sc.trajectory.start_deg))
+        ctrl = Controller.from_scenario(sc, model=model, estimator=name, fused=False)
+        mine = own_loop(ctrl, PackagePlant(model, sc, ctrl.samples - 1), start)
+        ctrl = Controller.from_scenario(sc, model=model, estimator=name)  # the fused step where it applies
+        mine_fused = own_loop(ctrl, PackagePlant(model, sc, ctrl.samples - 1), start)
         for series, ours in mine.items():
             np.testing.assert_array_equal(ours, getattr(python.runs[name], series), err_msg=f"{name}.{series}")
-            np.testing.assert_allclose(ours, getattr(fused.runs[name], series), rtol=0, atol=1e-12,
+            np.testing.assert_allclose(mine_fused[series], getattr(fused.runs[name], series), rtol=0, atol=1e-12,
                                        err_msg=f"{name}.{series}")
 
 
@@ -188,3 +191,35 @@ def test_the_readmes_own_loop_example_finds_the_payload(capsys):
     assert abs(namespace["ctrl"].estimate - 2.3) < 0.3
     assert namespace["ctrl"].sample == namespace["ctrl"].samples
     assert "payload estimate" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("index", range(3))
+def test_the_fused_controller_equals_the_kernels_one_by_one(model, params, index):
+    """Controller(fused=True) (mmbc_step_k<K>, one call a sample) against fused=False (the estimator's kernels one by
+    one) in a user's loop: random scenarios with drops and pick-ups, every torque and estimate to 1e-10 relative (as
+    the two engines of simulate() agree: 2e-12 relative at worst on these draws)."""
+    sc, _ = random_scenario(np.random.default_rng(3000 + index), params, ["mmbc"])
+    runs = {}
+    for fused in (True, False):
+        ctrl = Controller.from_scenario(sc, model=model, fused=fused)
+        assert ctrl.fused is fused
+        runs[fused] = own_loop(ctrl, PackagePlant(model, sc, ctrl.samples - 1), np.radians(sc.trajectory.start_deg))
+    for series in ("q", "tau", "payload_estimate"):
+        scale = np.abs(runs[False][series]).max()
+        np.testing.assert_allclose(runs[True][series], runs[False][series], rtol=0, atol=1e-10 * scale,
+                                   err_msg=series)
+
+
+def test_the_fused_step_is_chosen_where_it_applies(model, move):
+    assert Controller(model, move).fused
+    assert not Controller(model, move, estimator="imm").fused
+    assert not Controller(model, move, settings={"estimator": {"bank_kg": [0.0, 1.0, 2.0, 3.0]}}).fused
+    with pytest.raises(ValidationError, match=r"^fused: the fused step runs the built-in mmbc's default configuration "
+                                              r"only: 'imm' is not the built-in mmbc"):
+        Controller(model, move, estimator="imm", fused=True)
+    fused, python = Controller(model, move), Controller(model, move, fused=False)
+    for ctrl in (fused, python):  # a missed sample in the middle: both hold the estimate the same way
+        for k in range(30):
+            ctrl.step(None) if k == 12 else ctrl.step(ctrl.desired[0] + 1e-3)
+    assert fused.estimate == pytest.approx(python.estimate, abs=1e-12)
+    np.testing.assert_allclose(fused.probabilities, python.probabilities, rtol=0, atol=1e-12)

@@ -85,7 +85,9 @@ def test_the_controller_step_figures():
     from mmbc_casadi.studies.bench_controller import controller_figures, format_controller_table
 
     figures = controller_figures({"puma560": "fig2"}, repeats=1)
-    f = figures["puma560"]
-    assert f["steps"] == 285 and f["K"] == 3
-    assert 0 < f["median_us"] <= f["p99_us"] <= f["max_us"]
-    assert "| puma560 | 3 |" in format_controller_table(figures)
+    for way in ("fused", "kernels"):
+        f = figures["puma560"][way]
+        assert f["steps"] == 285 and f["K"] == 3
+        assert 0 < f["median_us"] <= f["p99_us"] <= f["max_us"]
+    table = format_controller_table(figures)
+    assert "| puma560 | 3 | fused |" in table and "| puma560 | 3 | kernels |" in table
