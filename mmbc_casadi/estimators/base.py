@@ -368,11 +368,11 @@ def lookup(name: str, folder: Path | None = None) -> type[Estimator]:
         else:
             module = importlib.import_module(where)
         cls = getattr(module, attr)
-    except Exception as exc:  # the user's code: report it in one line
+    except (Exception, SystemExit) as exc:  # the user's code (an exit too): report it in one line
         raise ValidationError(field, f"cannot load {name!r}: {type(exc).__name__}: {exc}") from None
     if not (isinstance(cls, type) and issubclass(cls, Estimator)):
         raise ValidationError(field, f"{name!r} is not an mmbc_casadi.estimators.Estimator subclass")
-    if not cls.name:
+    if "name" not in vars(cls):  # its own name, never the one of the built-in it subclasses
         register(name)(cls)
     return cls
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from mmbc_casadi.config.scenario import Scenario
 from mmbc_casadi.config.settings import ControlSettings
-from mmbc_casadi.errors import SimulationError, ValidationError
+from mmbc_casadi.errors import MMBCError, SimulationError, ValidationError
 from mmbc_casadi.estimators.base import Estimator, Sample, Setup, estimator_options, lookup, register
 from mmbc_casadi.model import Model
 from mmbc_casadi.sim.controller import ControlLaw, Gains, design_gains, desired_terms
@@ -204,11 +204,28 @@ class Controller:
         self.reset()
 
     def reset(self) -> None:
-        """Start again at sample 0: a fresh estimator at its initial estimate, no history."""
+        """Start again at sample 0: a fresh estimator at its initial estimate, no history.
+
+        Raises
+        ------
+        SimulationError
+            The estimator's ``from_setup`` raised, or returned something other than an instance of its class.
+        """
         model, n = self.model, self.model.n
-        self.estimator = self._cls.from_setup(Setup(model=model, gains=self.gains, dt=self.dt, settings=self.settings,
-                                                    true_payload_kg=self._truth, true_offset_m=self._offset_true,
-                                                    options=self.options))
+        setup = Setup(model=model, gains=self.gains, dt=self.dt, settings=self.settings,
+                      true_payload_kg=self._truth, true_offset_m=self._offset_true, options=self.options)
+        try:
+            est = self._cls.from_setup(setup)
+        except MMBCError:  # a built-in's own refusal (the informed SMBC without the truth), as it is
+            raise
+        except (Exception, SystemExit) as exc:  # the user's code: a failed run, named, never an exit
+            raise SimulationError(f"{self._cls.name}: t = 0.0000 s: from_setup raised "
+                                  f"{type(exc).__name__}: {_first_line(exc)}") from exc
+        if not isinstance(est, self._cls):
+            raise SimulationError(f"{self._cls.name}: t = 0.0000 s: from_setup returned {type(est).__name__}, not "
+                                  f"a {self._cls.__name__}")
+        self.estimator = est
+        self._max_kg = float(model.params.payload_max_kg)
         self._law = ControlLaw(model, self.gains, self.settings.friction, with_offset=self.estimator.uses_offset)
         self._velocity = model.kernels.fresh("velocity_estimate", dt=np.array([self.dt]), first=np.ones(1))
         self._actuate = model.kernels.fresh("actuate", limit=self._limit, noise=np.zeros(n))
@@ -224,8 +241,8 @@ class Controller:
         self.sample = 0
         self._held = 0  # samples whose estimator update a missed measurement withholds
         self._predicted = np.zeros(n)
-        self.estimate = float(self.estimator.estimate)
-        self.offset_estimate = float(self.estimator.offset_estimate)
+        self._check_outputs(0)
+        self.estimate, self.offset_estimate = float(est.estimate), float(est.offset_estimate)
         self.saturated = False
         if self.fused:
             self._reset_fused()
@@ -303,8 +320,8 @@ class Controller:
             At the first sample (there is nothing to predict from), or past the last sample.
         """
         if self.sample == 0:
-            raise SimulationError("sample 0 (t = 0.0000 s): the first measurement cannot be skipped (nothing to "
-                                  "predict it from)")
+            raise SimulationError(f"{self._cls.name}: sample 0 (t = 0.0000 s): the first measurement cannot be "
+                                  "skipped (nothing to predict it from)")
         np.multiply(self._qd, self.dt, out=self._predicted)
         self._predicted += self._q_prev
         self._held = 2
@@ -340,7 +357,10 @@ class Controller:
             k = self._observe(q_meas)
             q, qd, est = self._q, self._qd, self.estimator
             q_des, qd_des, qdd_des = self._q_des[k], self._qd_des[k], self._qdd_des[k]
-            tau = est.torque(q, qd, q_des, qd_des, qdd_des)
+            try:  # the estimator may be the user's code: whatever it raises is a failed run at this sample
+                tau = est.torque(q, qd, q_des, qd_des, qdd_des)
+            except (Exception, SystemExit) as exc:
+                raise self._failure(k, exc) from exc
             if tau is None:
                 tau = self._law(q, qd, q_des, qd_des, qdd_des, self.estimate, est.offset_estimate)
         self._tau_cmd[:] = tau
@@ -396,7 +416,8 @@ class Controller:
         step.point("qdd_des", self._qdd_des[k])
         step()
         if step.out["valid"][0] != 1.0:
-            raise SimulationError(f"sample {k} (t = {k * self.dt:.4f} s): a filter gave a non-finite likelihood")
+            raise SimulationError(f"{self._cls.name}: sample {k} (t = {k * self.dt:.4f} s): a filter gave a "
+                                  "non-finite likelihood")
         for new, old in self._state:
             old[:] = new
         self._qd[:] = step.out["qd_est"]
@@ -407,8 +428,8 @@ class Controller:
         """This sample's index, once ``q_meas`` (its shape, finite values) is in the measurement buffer."""
         k = self.sample
         if k >= self.samples:
-            raise SimulationError(f"sample {k} (t = {k * self.dt:.4f} s) is past the controller's last, "
-                                  f"{self.samples - 1}; make it with a longer duration_s")
+            raise SimulationError(f"{self._cls.name}: sample {k} (t = {k * self.dt:.4f} s) is past the "
+                                  f"controller's last, {self.samples - 1}; make it with a longer duration_s")
         q = self._q
         try:
             q[:] = q_meas
@@ -417,7 +438,8 @@ class Controller:
                                   f"{np.shape(q_meas)}") from None
         total = float(q.sum())
         if total - total != 0.0:  # NaN or inf, without allocating
-            raise SimulationError(f"sample {k} (t = {k * self.dt:.4f} s): the measurement is not finite: {q_meas}")
+            raise SimulationError(f"{self._cls.name}: sample {k} (t = {k * self.dt:.4f} s): the measurement is not "
+                                  f"finite: {q_meas}")
         return k
 
     def _observe(self, q_meas: np.ndarray) -> int:
@@ -431,10 +453,56 @@ class Controller:
         elif k > 0:
             sample.t = k * self.dt
             np.subtract(q, self._q_des[k], out=sample.z)
-            est.update(sample)
+            try:  # the estimator may be the user's code: whatever it raises is a failed run at this sample
+                est.update(sample)
+                self._check_outputs(k)
+            except (Exception, SystemExit) as exc:
+                raise self._failure(k, exc) from exc
         if not self.fused:
             self.estimate, self.offset_estimate = est.estimate, est.offset_estimate  # what eq. 18 uses now
         return k
+
+    def _failure(self, k: int, exc: BaseException) -> SimulationError:
+        """What the estimator's code raised at sample ``k``, as a failed run naming the controller and the time."""
+        if isinstance(exc, SimulationError):
+            text = str(exc)
+            return SimulationError(text if text.startswith(f"{self._cls.name}: ") else f"{self._cls.name}: {text}")
+        return SimulationError(f"{self._cls.name}: sample {k} (t = {k * self.dt:.4f} s): the estimator raised "
+                               f"{type(exc).__name__}: {_first_line(exc)}")
+
+    def _check_outputs(self, k: int) -> None:
+        """Refuse an estimator's outputs that eq. (18) cannot use, naming the controller and the time.
+
+        The estimate must be a real number in [0, the arm's ``payload_max_kg``] (kg), the offset
+        estimate a finite real (m), the probabilities (if any) an array of finite numbers.  No
+        allocation but a scalar: it runs every sample.
+
+        Parameters
+        ----------
+        k : int
+            The sample the outputs are of.
+
+        Raises
+        ------
+        SimulationError
+            The first output that is not, with its value.
+        """
+        est = self.estimator
+        a, offset, p = est.estimate, est.offset_estimate, est.probabilities
+        why = None
+        if not isinstance(a, _REALS) or isinstance(a, bool) or not 0.0 <= a <= self._max_kg:
+            why = f"estimate {a!r} is not a payload in [0, {self._max_kg:g}] kg (the arm's payload_max_kg)"
+        elif not isinstance(offset, _REALS) or isinstance(offset, bool) or offset - offset != 0.0:
+            why = f"offset_estimate {offset!r} is not a finite number (m)"
+        elif p is not None:
+            if not isinstance(p, np.ndarray):
+                why = f"probabilities are a {type(p).__name__}, not an ndarray"
+            else:
+                total = float(p.sum()) if p.dtype.kind in "fiu" else math.nan
+                if total - total != 0.0:
+                    why = f"probabilities {p} are not finite numbers"
+        if why is not None:
+            raise SimulationError(f"{self._cls.name}: sample {k} (t = {k * self.dt:.4f} s): the {why}")
 
     def _remember(self, k: int, tau_applied: np.ndarray) -> None:
         """Sample ``k`` becomes the next one's history: its measurement, velocity, applied torque and desired motion."""
@@ -448,10 +516,19 @@ class Controller:
         self.sample = k + 1
 
 
+_REALS = (int, float, np.integer, np.floating)
+"""What an estimate may be (a bool is an int, and is refused apart)."""
+
+
+def _first_line(exc: BaseException) -> str:
+    """The first line of an exception's text (its exit code for a SystemExit)."""
+    return (str(exc).strip().splitlines() or [""])[0][:200]
+
+
 def _estimator_class(estimator: object) -> type[Estimator]:
     """The estimator class named by ``estimator`` (a name or the class itself)."""
     if isinstance(estimator, type) and issubclass(estimator, Estimator):
-        if not estimator.name:  # as a scenario's "module:Class" name registers it
+        if "name" not in vars(estimator):  # as a scenario's "module:Class" name registers it
             register(f"{estimator.__module__}:{estimator.__qualname__}")(estimator)
         return estimator
     if not isinstance(estimator, str):

@@ -16,7 +16,6 @@ from __future__ import annotations
 import numpy as np
 
 from mmbc_casadi.config.scenario import Scenario
-from mmbc_casadi.errors import SimulationError
 from mmbc_casadi.estimators.base import Estimator
 from mmbc_casadi.loop.controller import Controller
 from mmbc_casadi.loop.logs import Logs
@@ -67,10 +66,7 @@ def run_controller(estimator: type[Estimator], model: Model, sc: Scenario, gains
     for k in range(steps + 1):
         q_meas = logs.q_meas[k]  # type: ignore[index]
         q_meas[:] = plant.measure(q_des[k])
-        try:
-            tau = ctrl.step(q_meas)
-        except SimulationError as exc:
-            raise SimulationError(f"{estimator.name}: {exc}") from None
+        tau = ctrl.step(q_meas)  # its errors name the controller and the time
         logs.record(k, plant.x, ctrl)
         plant.actuate(tau)  # the torque is saturated already: the plant adds its noise
         logs.saturated += ctrl.saturated

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from helpers.scenarios import random_scenario
@@ -129,12 +131,12 @@ def test_bad_use_is_named(model, move):
     ctrl = Controller(model, move)
     with pytest.raises(ValidationError, match=r"^q_meas: expected 3 joint positions \(rad\), got \(2,\)"):
         ctrl.step(np.zeros(2))
-    with pytest.raises(SimulationError, match=r"^sample 0 \(t = 0\.0000 s\): the measurement is not finite"):
+    with pytest.raises(SimulationError, match=r"^mmbc: sample 0 \(t = 0\.0000 s\): the measurement is not finite"):
         ctrl.step(np.array([0.0, np.nan, 0.0]))
     short = Controller(model, move, estimator="smbc", duration_s=0.02)
     for _ in range(short.samples):
         short.step(short.desired[0])
-    with pytest.raises(SimulationError, match=r"^sample 4 \(t = 0\.0282 s\) is past the controller's last, 3"):
+    with pytest.raises(SimulationError, match=r"^smbc: sample 4 \(t = 0\.0282 s\) is past the controller's last, 3"):
         short.step(short.desired[0])
     with pytest.raises(ValidationError, match=r"^estimator\.bank_kg\[1\]: must be in"):
         Controller(model, move, settings={"estimator": {"bank_kg": [0.0, 99.0]}})
@@ -223,3 +225,64 @@ def test_the_fused_step_is_chosen_where_it_applies(model, move):
             ctrl.step(None) if k == 12 else ctrl.step(ctrl.desired[0] + 1e-3)
     assert fused.estimate == pytest.approx(python.estimate, abs=1e-12)
     np.testing.assert_allclose(fused.probabilities, python.probabilities, rtol=0, atol=1e-12)
+
+
+class _Plugin(mmbc_casadi.Estimator):
+    """A user's estimator whose ``update`` does what ``BEHAVIOUR`` says, from the third sample on."""
+
+    BEHAVIOUR = "ok"
+
+    @classmethod
+    def from_setup(cls, setup):
+        return None if cls.BEHAVIOUR == "none" else cls()
+
+    def update(self, sample):
+        if sample.t < 1.5 / 142.0:
+            return self.estimate
+        what = self.BEHAVIOUR
+        if what == "exit":
+            raise SystemExit(7)
+        if what == "raise":
+            raise KeyError("oops")
+        if what == "nan-probabilities":
+            self.probabilities = np.array([0.5, np.nan])
+        else:
+            self.estimate = {"string": "1.5", "negative": -0.5, "above": 11.0, "nan": np.nan, "bool": True,
+                             "ok": 1.0}[what]
+        return self.estimate
+
+
+@pytest.mark.parametrize(("behaviour", "cause"), [
+    ("exit", r"the estimator raised SystemExit: 7"),
+    ("raise", r"the estimator raised KeyError: 'oops'"),
+    ("nan-probabilities", r"the probabilities \[0\.5 +nan\] are not finite numbers"),
+    ("string", r"the estimate '1\.5' is not a payload in \[0, 10\] kg"),
+    ("negative", r"the estimate -0\.5 is not a payload in \[0, 10\] kg"),
+    ("above", r"the estimate 11\.0 is not a payload in \[0, 10\] kg \(the arm's payload_max_kg\)"),
+    ("nan", r"the estimate nan is not a payload"),
+    ("bool", r"the estimate True is not a payload"),
+])
+def test_a_plugins_bad_update_is_a_failed_run_naming_it_and_the_time(model, move, behaviour, cause):
+    """Whatever a user's update raises (an exit too) or returns that eq. 18 cannot use stops the run with a
+    SimulationError naming the controller and the sample, never an exit or a silently written NaN."""
+    cls = type(f"Bad_{behaviour.replace('-', '_')}", (_Plugin,), {"BEHAVIOUR": behaviour})
+    ctrl = Controller(model, move, estimator=cls)
+    ctrl.step(ctrl.desired[0])
+    ctrl.step(ctrl.desired[0])
+    name = re.escape(ctrl.estimator.name)
+    with pytest.raises(SimulationError, match=rf"^{name}: sample 2 \(t = 0\.0141 s\): {cause}"):
+        ctrl.step(ctrl.desired[0])
+
+
+def test_a_plugins_from_setup_returning_none_is_named(model, move):
+    cls = type("NoneSetup", (_Plugin,), {"BEHAVIOUR": "none"})
+    with pytest.raises(SimulationError, match=r":NoneSetup: t = 0\.0000 s: from_setup returned NoneType, not a "
+                                              r"NoneSetup"):
+        Controller(model, move, estimator=cls)
+
+
+def test_a_good_plugin_runs(model, move):
+    ctrl = Controller(model, move, estimator=type("Fine", (_Plugin,), {"BEHAVIOUR": "ok"}))
+    for _ in range(4):
+        ctrl.step(ctrl.desired[0])
+    assert ctrl.estimate == 1.0

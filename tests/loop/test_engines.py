@@ -118,5 +118,6 @@ def test_an_estimator_cannot_change_the_gains_other_controllers_use(model, tmp_p
         "        setup.gains.kp[:] *= 3\n"
         "        return super().from_setup(setup)\n")
     (tmp_path / "s.toml").write_text('[controller]\ncontrollers = ["smbc-informed", "greedy.py:Greedy"]\n')
-    with pytest.raises(ValueError, match="read-only"):
+    with pytest.raises(SimulationError, match=r"greedy\.py:Greedy: t = 0\.0000 s: from_setup raised "
+                                              r"ValueError: .*read-only"):
         mmbc_casadi.simulate(tmp_path / "s.toml", model=model)
