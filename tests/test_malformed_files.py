@@ -185,7 +185,7 @@ def test_devices_fifos_and_huge_files_are_refused_without_reading_them(kind, tmp
     ("payload.mass_kg=1.0\nsimulation.seed = 3", "--set: one FIELD=VALUE per --set, on one line"),
     ("payload.mass_kg=1.0\r", "got a line break"),
     ("payload mass=1.0", "--set: 'payload mass' is not a field name"),
-    ("model=foo.toml", "model: unknown model 'foo.toml'"),
+    ("model=foo.toml", "model: unknown model '/"),  # the path made absolute, the cwd's: '/.../foo.toml'
     ("model=3", "model: got 3"),
 ])
 def test_bad_set_values_are_refused(setting, needle, tmp_path, capsys):

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import hashlib
 import itertools
 import math
 import tomllib
@@ -116,11 +117,13 @@ class _Arm:
     limits_deg: tuple[tuple[float, float], ...]
     name: str = ""
     urdf: bool = False  # a URDF arm (MuJoCo can simulate it)
+    source_sha256: str = ""  # of the parameter file's text (a URDF arm's sidecar and URDF)
 
     @classmethod
     def of(cls, params: ArmParams) -> _Arm:
         lim = tuple((math.degrees(lo), math.degrees(hi)) for lo, hi in params.joint_limits)
-        return cls(params.dof, params.payload_max_kg, lim, params.name, params.tip is not None)
+        return cls(params.dof, params.payload_max_kg, lim, params.name, params.tip is not None,
+                   hashlib.sha256(params.source_text.encode()).hexdigest())
 
 
 _ARMS: dict[tuple, _Arm] = {}
@@ -152,6 +155,50 @@ def _check_mujoco_plant(arm: _Arm) -> None:
         raise ValidationError("simulation.plant", mujoco_plant.not_urdf(arm.name))
     if not mujoco_plant.installed():
         raise ValidationError("simulation.plant", mujoco_plant.MISSING)
+
+
+_FILE_DIGESTS: dict[tuple, str] = {}
+
+
+def _file_sha256(path: str) -> str:
+    """The SHA-256 of a file's bytes, read once per version of it (path, mtime, size, inode); "" if unreadable."""
+    try:
+        st = Path(path).stat()
+    except OSError:
+        return ""
+    key = (path, st.st_mtime_ns, st.st_size, st.st_ino)
+    if key not in _FILE_DIGESTS:
+        try:
+            _FILE_DIGESTS[key] = hashlib.sha256(read_input(Path(path))).hexdigest()
+        except ValidationError:
+            return ""
+    return _FILE_DIGESTS[key]
+
+
+def source_digests(scenario: Mapping[str, Any]) -> dict[str, str]:
+    """The SHA-256 of every file a resolved scenario names, by the field naming it.
+
+    Parameters
+    ----------
+    scenario : Mapping
+        A resolved scenario (:meth:`Scenario.to_dict`): its file paths absolute.
+
+    Returns
+    -------
+    dict
+        ``{"model": ..., "controller.controllers[1]": ...}`` for an arm file (its text and its
+        URDF's) and each estimator's ``file.py``; empty when it names none (a shipped arm,
+        registered estimators).
+    """
+    out = {}
+    model = scenario.get("model")
+    if isinstance(model, str) and model not in BUILTIN_MODELS:
+        out["model"] = _arm_of(model).source_sha256
+    names = scenario.get("controller", {}).get("controllers", ())
+    for i, c in enumerate(names):
+        if isinstance(c, str) and ".py:" in c:
+            out[f"controller.controllers[{i}]"] = _file_sha256(c.rpartition(":")[0])
+    return out
 
 
 # --- the tables ------------------------------------------------------------------------------
@@ -364,9 +411,7 @@ class Controller:
         )
         names = items("controller.controllers", self.controllers, min_len=1)
         for i, c in enumerate(names):
-            if isinstance(c, str) and ":" in c:
-                lookup(c)  # imports and checks it
-            else:
+            if not (isinstance(c, str) and ":" in c):  # a 'module:Class' is imported once every field has passed
                 one_of(f"controller.controllers[{i}]", c, allowed_controllers())
         if len(set(names)) != len(names):
             raise ValidationError("controller.controllers", f"lists a controller twice: {names}")
@@ -589,6 +634,9 @@ class Scenario:
                    "estimator": self.estimator._checked(arm, controller.controllers)}
         for name, table in checked.items():
             object.__setattr__(self, name, table)
+        for c in controller.controllers:  # last: importing the user's 'module:Class' runs its code
+            if ":" in c:
+                lookup(c)
         object.__setattr__(self, "estimators", self._checked_estimators(controller.controllers))
 
     def _checked_estimators(self, controllers: tuple[str, ...]) -> dict[str, dict[str, Any]]:
@@ -646,7 +694,8 @@ class Scenario:
         """
         if not isinstance(raw, Mapping):
             raise ValidationError("scenario", f"expected a table, got {type(raw).__name__}")
-        return cls._from_resolved(merge(_defaults(), _model_relative_to(raw, source) if source is not None else raw))
+        folder = Path.cwd() if source is None else Path(source).parent
+        return cls._from_resolved(merge(_defaults(), _rooted(raw, folder)))
 
     @classmethod
     def _from_resolved(cls, s: Mapping[str, Any]) -> Scenario:
@@ -770,27 +819,82 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ValidationError(str(p), f"not valid TOML: {exc}") from None
 
 
-def _model_relative_to(raw: Mapping[str, Any], source: str | Path) -> Mapping[str, Any]:
-    """``raw`` with relative paths taken relative to ``source``'s folder: a ``model`` parameter file, and
-    the ``file.py`` of a ``controller.controllers`` entry ``file.py:Class``."""
-    folder = Path(source).parent
+def _rooted_path(path: str, folder: Path) -> str:
+    """``path`` as an absolute, normalised path, a relative one taken relative to ``folder``."""
+    return str((folder / path).resolve())
+
+
+def _rooted(raw: Mapping[str, Any], folder: Path) -> Mapping[str, Any]:
+    """``raw`` with its file paths made absolute, relative ones taken relative to ``folder``.
+
+    The paths are a ``model`` parameter file (``.toml``, ``.urdf``) and the ``file.py`` of a
+    ``controller.controllers`` entry ``file.py:Class``.  Absolute and normalised, they name the
+    same files whatever the working directory (a Dask worker's, or a later run's) and however
+    they were spelled.
+
+    Parameters
+    ----------
+    raw : Mapping
+        A scenario's tables (unchecked).
+    folder : Path
+        The folder relative paths are relative to: the scenario file's, else the working directory.
+
+    Returns
+    -------
+    Mapping
+        ``raw`` itself when nothing changes, else a shallow copy.
+    """
     model = raw.get("model")
-    if isinstance(model, str) and model.endswith((".toml", ".urdf")) and not Path(model).is_absolute():
-        raw = {**raw, "model": str(folder / model)}
+    if isinstance(model, str) and model.endswith((".toml", ".urdf")):
+        raw = {**raw, "model": _rooted_path(model, folder)}
+
     def rooted(c: object) -> object:
         if not (isinstance(c, str) and ".py:" in c):
             return c
         path, _, cls = c.rpartition(":")
-        return c if Path(path).is_absolute() else f"{folder / path}:{cls}"
+        return f"{_rooted_path(path, folder)}:{cls}"
 
     ctl = raw.get("controller")
     names = ctl.get("controllers") if isinstance(ctl, Mapping) else None
-    if isinstance(names, list) and any(isinstance(c, str) and ".py:" in c for c in names):
+    if isinstance(names, (list, tuple)) and any(isinstance(c, str) and ".py:" in c for c in names):
         raw = {**raw, "controller": {**ctl, "controllers": [rooted(c) for c in names]}}
     options = raw.get("estimators")
     if isinstance(options, Mapping):  # [estimators."file.py:Class"] names the controller as the list does
         raw = {**raw, "estimators": {rooted(name): table for name, table in options.items()}}
     return raw
+
+
+def rooted_overrides(dotted: Mapping[str, Any], folder: Path) -> dict[str, Any]:
+    """Dotted overrides (``{"model": "arm.toml"}``, ``{"controller.controllers": [...]}``) with their file
+    paths made absolute as :func:`_rooted` does, relative ones taken relative to ``folder``.
+
+    Parameters
+    ----------
+    dotted : Mapping
+        Fields by dotted name.
+    folder : Path
+        The folder relative paths are relative to.
+
+    Returns
+    -------
+    dict
+        The same keys; values naming files rooted.
+    """
+    out = {}
+    for key, value in dotted.items():
+        parts = key.split(".")
+        rooted: Any = _rooted(_nest(parts, value), folder)
+        for p in parts:
+            rooted = rooted[p]
+        out[key] = rooted
+    return out
+
+
+def _nest(parts: list[str], value: Any) -> dict[str, Any]:
+    """``{"a": {"b": value}}`` for ``parts`` ``["a", "b"]``."""
+    for p in reversed(parts):
+        value = {p: value}
+    return value
 
 
 ScenarioSource = str | Path | Mapping[str, Any] | Scenario | None  # what parse_scenario reads
@@ -846,6 +950,7 @@ def parse_scenario(source: ScenarioSource = None, overrides: Mapping[str, Any] |
     Scenario
         Validated; :class:`~mmbc_casadi.errors.ValidationError` names the first bad field.
     """
+    folder = Path.cwd()
     if source is None:
         raw: Mapping[str, Any] = {}
     elif isinstance(source, Scenario):
@@ -854,12 +959,14 @@ def parse_scenario(source: ScenarioSource = None, overrides: Mapping[str, Any] |
         raw = source
     else:
         source = resolve_source(source)
-        raw = _model_relative_to(read_toml(source), source)
-    resolved = merge(_defaults(), raw)
+        raw, folder = read_toml(source), Path(source).parent
+    # file paths, in the file, its overrides and tables alike, are the file's folder's (else the cwd's), made
+    # absolute now: the scenario names the same files wherever it later runs
+    resolved = merge(_defaults(), _rooted(raw, folder))
     if tables:
-        resolved = merge(resolved, tables)
+        resolved = merge(resolved, _rooted(tables, folder))
     if overrides:
-        resolved = set_dotted(resolved, overrides)
+        resolved = set_dotted(resolved, rooted_overrides(overrides, folder))
     return Scenario._from_resolved(resolved)
 
 

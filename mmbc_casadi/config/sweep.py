@@ -26,7 +26,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from mmbc_casadi.config.scenario import Scenario, load_scenario, parse_scenario, read_toml, resolve_source, set_dotted
+from mmbc_casadi.config.scenario import (
+    Scenario,
+    load_scenario,
+    parse_scenario,
+    read_toml,
+    resolve_source,
+    rooted_overrides,
+    set_dotted,
+    source_digests,
+)
 from mmbc_casadi.errors import ValidationError, reject_unknown
 
 SWEEP_KEYS = ("base", "seeds", "axes", "description")
@@ -69,8 +78,15 @@ class Case:
 
 
 def case_id(scenario: Mapping[str, Any]) -> str:
-    """A stable 16-hex-digit id of a resolved scenario."""
-    return hashlib.sha256(json.dumps(scenario, sort_keys=True).encode()).hexdigest()[:16]
+    """A stable 16-hex-digit id of a resolved scenario and of the content of the files it names.
+
+    A scenario naming an arm file or an estimator's ``file.py`` gets a new id when one of those
+    files is edited (:func:`~mmbc_casadi.config.scenario.source_digests`), so a resumed sweep runs
+    its cases again; one naming no file keeps the id of its fields alone.
+    """
+    digests = source_digests(scenario)
+    data = scenario if not digests else {"scenario": scenario, "files": digests}
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def _is_number(v: Any) -> bool:
@@ -172,8 +188,8 @@ def load_sweep(source: str | Path | Mapping[str, Any], seeds: int | None = None,
     base_spec = raw.get("base", {})
     if isinstance(base_spec, str):
         base = load_scenario(folder / base_spec)
-    elif isinstance(base_spec, Mapping):
-        base = load_scenario(base_spec)
+    elif isinstance(base_spec, Mapping):  # its file paths are the sweep file's folder's, as a base file's are
+        base = Scenario.from_mapping(base_spec, source=None if isinstance(source, Mapping) else source).to_dict()
     else:
         raise ValidationError("base", "expected a scenario file name or a [base] table")
     n_seeds = raw.get("seeds", 1) if seeds is None else seeds
@@ -201,13 +217,14 @@ def load_sweep(source: str | Path | Mapping[str, Any], seeds: int | None = None,
     seen: dict[str, tuple] = {}
     for index in itertools.product(*(range(len(axes[k])) for k in names)):
         labels = {k: axes[k][i] for k, i in zip(names, index)}
+        values = rooted_overrides(labels, folder)  # the labels as written, the values naming files absolute
         try:
-            scenario = set_dotted(base, labels)
+            scenario = set_dotted(base, values)
         except ValidationError as exc:
             raise ValidationError(f"axes.{exc.field}", str(exc).split(": ", 1)[1]) from None
         for s in range(n_seeds):
             # the seed is the axis' (or the base's) unless the file asks for several seeds per case
-            overrides = labels if n_seeds == 1 else {**labels, SEED_FIELD: base["simulation"]["seed"] + s}
+            overrides = values if n_seeds == 1 else {**values, SEED_FIELD: base["simulation"]["seed"] + s}
             seeded = scenario if n_seeds == 1 else set_dotted(scenario, {SEED_FIELD: overrides[SEED_FIELD]})
             try:
                 resolved = load_scenario(seeded)

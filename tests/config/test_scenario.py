@@ -330,3 +330,18 @@ def test_a_move_through_via_points():
 def test_bad_via_points_are_named(overrides, message):
     with pytest.raises(ValidationError, match=message):
         parse_scenario(overrides=overrides)
+
+
+def test_a_set_plugin_path_is_the_scenario_files_folders(tmp_path, monkeypatch):
+    """A file path given as an override (``--set``) is relative to the scenario file, like the file's own, and made
+    absolute: a stranger est_v.py in the cwd is not the one named."""
+    from mmbc_casadi.config.scenario import parse_scenario
+
+    (tmp_path / "study").mkdir()
+    (tmp_path / "study" / "est_v.py").write_text("from mmbc_casadi.estimators.fixed import FixedEstimate\n\n\n"
+                                                 "class Est(FixedEstimate):\n    pass\n")
+    (tmp_path / "study" / "s.toml").write_text("")
+    (tmp_path / "est_v.py").write_text("raise RuntimeError('the stranger in the cwd')\n")
+    monkeypatch.chdir(tmp_path)
+    sc = parse_scenario("study/s.toml", {"controller.controllers": ["est_v.py:Est"]})
+    assert sc.controller.controllers == (f"{tmp_path / 'study' / 'est_v.py'}:Est",)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.resources
 import importlib.util
 import json
 import os
@@ -451,3 +452,52 @@ def test_a_shipped_sweep_is_named_from_anywhere(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     base, cases = sweep.load_sweep("fig3", quick=True)
     assert len(cases) == 2 and base["trajectory"]["duration_s"] == 1.5
+
+
+FIXED_PLUGIN = ("from mmbc_casadi.estimators.fixed import FixedEstimate\n\n\n"
+                "class Est(FixedEstimate):\n    fused_kernel = None\n")
+
+
+def _plugin_sweep(folder: Path, inline: bool) -> Path:
+    """A sweep file in ``folder`` naming ``est_v.py:Est`` (beside it) in its base, inline or in a base file."""
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "est_v.py").write_text(FIXED_PLUGIN)
+    table = '[base.controller]\ncontrollers = ["est_v.py:Est"]\n'
+    if not inline:
+        (folder / "base.toml").write_text('[controller]\ncontrollers = ["est_v.py:Est"]\n')
+        table = 'base = "base.toml"\n'
+    (folder / "s.toml").write_text(f'{table}[axes]\n"payload.mass_kg" = [1.0, 2.0]\n')
+    return folder / "s.toml"
+
+
+@pytest.mark.parametrize("inline", [True, False])
+def test_plugin_paths_are_the_sweep_files_folders_not_the_cwds(tmp_path, monkeypatch, inline):
+    """An inline [base]'s plugin path is the sweep file's folder's, as a base file's is: a stranger est_v.py in the
+    cwd is not imported, and the case names an absolute path (a Dask worker in another folder finds it)."""
+    _plugin_sweep(tmp_path / "study", inline)
+    (tmp_path / "est_v.py").write_text("raise RuntimeError('the stranger in the cwd')\n")
+    monkeypatch.chdir(tmp_path)
+    _, cases = sweep.load_sweep(Path("study") / "s.toml")
+    names = cases[0].resolve().controller.controllers
+    assert names == (f"{tmp_path / 'study' / 'est_v.py'}:Est",)
+    monkeypatch.chdir("/")
+    assert cases[1].resolve().controller.controllers == names
+
+
+def test_case_ids_follow_the_content_of_the_files_not_their_spelling(tmp_path, monkeypatch):
+    """Editing the plugin or the arm file gives new ids (a resume runs the cases again); naming the same sweep by
+    its absolute path, or from another folder, gives the same ids."""
+    path = _plugin_sweep(tmp_path / "study", inline=True)
+    arm = Path(str(importlib.resources.files("mmbc_casadi.arm.data") / "puma560.toml"))
+    (tmp_path / "study" / "arm.toml").write_text(arm.read_text())
+    path.write_text(path.read_text().replace("[base.controller]", '[base]\nmodel = "arm.toml"\n[base.controller]'))
+    monkeypatch.chdir(tmp_path / "study")
+    ids = [c.id for c in sweep.load_sweep("s.toml")[1]]
+    monkeypatch.chdir(tmp_path)
+    assert [c.id for c in sweep.load_sweep(path)[1]] == ids
+    assert [c.id for c in sweep.load_sweep(Path("study") / ".." / "study" / "s.toml")[1]] == ids
+    (tmp_path / "study" / "est_v.py").write_text(FIXED_PLUGIN + "# edited\n")
+    after_plugin = [c.id for c in sweep.load_sweep(path)[1]]
+    assert not set(after_plugin) & set(ids)
+    (tmp_path / "study" / "arm.toml").write_text(arm.read_text() + "\n# edited\n")
+    assert not set(c.id for c in sweep.load_sweep(path)[1]) & set(after_plugin)
