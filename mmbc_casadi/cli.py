@@ -109,15 +109,7 @@ def _simulate(args: argparse.Namespace) -> int:
         raise ValidationError("--log", f"{args.log!r} is not one of the scenario's controllers "
                               f"{scenario['controller']['controllers']}")
     result = simulate(scenario, engine=args.engine)
-    log = None if args.log is None else result.log(args.log)
-    written = result.write(args.out, replace=args.force)
-    if log is not None:
-        written.append(log.write(args.out / "log.csv"))
-    if args.plot:
-        import matplotlib.pyplot as plt
-
-        plt.close(result.plot(args.out / "plot.png"))
-        written.append(args.out / "plot.png")
+    written = result.write(args.out, replace=args.force, plot=args.plot, log=args.log)  # one set: all or nothing
     print(summary_table(result.metrics()))
     print(f"wrote {', '.join(str(p) for p in written)}")
     return 0
@@ -199,9 +191,12 @@ def summary_table(metrics: dict) -> str:
 def _reproduce(args: argparse.Namespace) -> int:
     import time
 
+    from mmbc_casadi.config.sweep import MAX_CASES
     from mmbc_casadi.files import check_output_folder
     from mmbc_casadi.studies.reproduce import claims_table, reproduce
 
+    if args.cases > MAX_CASES:
+        raise ValidationError("--cases", f"at most {MAX_CASES} (a sweep's limit), got {args.cases}")
     check_output_folder(args.out, "--out")
     t0 = time.perf_counter()
     outputs = reproduce(args.study, args.out, seeds=args.seeds, quick=args.quick, progress=not args.no_progress,
@@ -446,6 +441,21 @@ def _positive_int(text: str) -> int:
     return value
 
 
+MAX_SEEDS = 1000
+"""The most noise seeds per case ``mmbc reproduce --seeds`` runs: refused before any work beyond it."""
+
+
+def _at_most(limit: int) -> Any:
+    """An argparse type: an integer from 1 to ``limit``."""
+    def parse(text: str) -> int:
+        value = _positive_int(text)
+        if value > limit:
+            raise argparse.ArgumentTypeError(f"at most {limit}, got {value}")
+        return value
+
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
     from mmbc_casadi import __version__
 
@@ -493,12 +503,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("study", nargs="?", default="all",
                    choices=[*STUDIES, "all"])
     r.add_argument("--out", type=Path, default=Path("results"), help="output folder (default ./results)")
-    r.add_argument("--seeds", type=_positive_int, default=5, help="noise seeds per case (default 5)")
+    r.add_argument("--seeds", type=_at_most(MAX_SEEDS), default=5,
+                   help=f"noise seeds per case (default 5, at most {MAX_SEEDS})")
     r.add_argument("--seed", type=_non_negative_int, default=2,
                    help="generalization: the seed of the random scenarios (default 2, the test seed; 1 is the "
                         "training seed the defaults were chosen on)")
     r.add_argument("--cases", type=_positive_int, default=300,
-                   help="generalization: how many random scenarios (default 300)")
+                   help="generalization: how many random scenarios (default 300, at most a sweep's 100000 cases)")
     r.add_argument("--quick", action="store_true", help="one seed, first and last value of each axis (smoke test)")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     r.set_defaults(run=_reproduce)
@@ -529,11 +540,37 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _stdout_closed() -> bool:
+    """Whether standard output's reader has gone (``mmbc list | head -1``): its pipe reports an error."""
+    import select
+
+    try:
+        poll = select.poll()
+        poll.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(events & select.POLLERR for _, events in poll.poll(0))
+    except (OSError, ValueError, AttributeError):  # no file descriptor (a StringIO), no poll
+        return False
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run ``mmbc`` with ``argv`` (default ``sys.argv[1:]``); return the exit code (module docstring).
+
+    The working directory is put first on ``sys.path``, as ``python -m mmbc_casadi`` does, so a
+    scenario's ``module:Class`` imports the same module under both.  A reader that closes standard
+    output early (``| head``) ends the command quietly with its own exit code: the work is done.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
+    if os.getcwd() not in sys.path and "" not in sys.path:
+        sys.path.insert(0, os.getcwd())
     try:
         return int(args.run(args))
+    except BrokenPipeError as exc:
+        if not _stdout_closed():  # another pipe (a socket): a failed run
+            print(f"mmbc: error: BrokenPipeError: {exc}", file=sys.stderr)
+            return 1
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing more to flush at exit
+        return 0
     except ValidationError as exc:
         print(f"mmbc: error: {exc}", file=sys.stderr)
         return 2

@@ -146,3 +146,56 @@ def test_a_killed_writer_leaves_nothing_the_next_write_keeps(tmp_path):
         write_folder_atomic(tmp_path / "run", {"metrics.json": b"{1}"})
     write_folder_atomic(tmp_path / "run", {"metrics.json": b"{1}"}, replace=True)
     assert sorted(p.name for p in (tmp_path / "run").iterdir()) == ["metrics.json"]  # the set, never a mix
+
+
+def test_a_folder_does_not_shadow_a_shipped_name(tmp_path, monkeypatch):
+    """After 'mmbc simulate fig2 --out fig2', 'fig2' in that folder is still the shipped scenario."""
+    from pathlib import Path
+
+    from mmbc_casadi.config.scenario import resolve_source, shipped_files
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "fig2").mkdir()
+    assert resolve_source("fig2") == shipped_files()["fig2"]
+    (tmp_path / "fig2").rmdir()
+    (tmp_path / "fig2").write_text("")  # a file of that name is the user's, and wins
+    assert resolve_source("fig2") == Path("fig2")
+
+
+@pytest.mark.parametrize(("args", "needle"), [
+    (["--cases", "5000000"], "--cases: at most 100000 (a sweep's limit), got 5000000"),
+    (["--seeds", "10000000"], "argument --seeds: at most 1000, got 10000000"),
+])
+def test_reproduce_refuses_huge_counts_before_any_work(tmp_path, args, needle):
+    res = mmbc("reproduce", "generalization", "--out", str(tmp_path / "o"), *args)
+    assert res.returncode == 2 and needle in res.stderr and res.stderr.count("\n") == 1, res.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_reader_that_closes_the_pipe_early_is_not_a_failure():
+    """'mmbc list | head -1': the reader has what it wants; exit 0, nothing on stderr."""
+    proc = subprocess.Popen([sys.executable, "-m", "mmbc_casadi", "list"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, cwd=tempfile.gettempdir())
+    proc.stdout.close()  # before the command prints anything
+    assert proc.wait(timeout=120) == 0
+    assert proc.stderr.read() == b""
+
+
+def test_module_class_imports_from_the_cwd_under_the_mmbc_script(tmp_path):
+    """'module:Class' finds a module in the working directory under the installed 'mmbc' script, as under
+    'python -m mmbc_casadi' (whose sys.path starts with the cwd)."""
+    import shutil
+    from pathlib import Path
+
+    script = Path(sys.executable).parent / "mmbc"
+    if not script.exists():
+        script = Path(shutil.which("mmbc") or "")
+    (tmp_path / "cwd_est.py").write_text("from mmbc_casadi.estimators.fixed import FixedEstimate\n\n\n"
+                                         "class Est(FixedEstimate):\n    pass\n")
+    (tmp_path / "s.toml").write_text("[payload]\nmass_kg = -1.0\n")  # refused after the plugin is found
+    res = subprocess.run([str(script), "simulate", "s.toml", "--out", "o", "--set",
+                          'controller.controllers=["cwd_est:Est"]', "--set", "payload.mass_kg=1.0", "--set",
+                          "simulation.duration_s=1.0", "--set", "trajectory.duration_s=0.9"],
+                         capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert "cwd_est:Est" in json.loads((tmp_path / "o" / "metrics.json").read_text())["controllers"]

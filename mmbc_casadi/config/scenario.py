@@ -923,10 +923,11 @@ def resolve_source(source: str | Path) -> Path:
     """A file path as given, or a shipped file's path for a bare name such as ``"fig4"`` (or ``"fig4.toml"``).
 
     A file that exists at ``source`` always wins; otherwise a name without a folder that matches a shipped
-    file (:func:`shipped_files`) gives that file, so shipped studies can be named from any folder.
+    file (:func:`shipped_files`) gives that file, so shipped studies can be named from any folder, also one
+    holding a folder of that name (``mmbc simulate fig2 --out fig2`` makes one).
     """
     path = Path(source)
-    if path.exists() or path.parent != Path():
+    if (path.exists() and not path.is_dir()) or path.parent != Path():
         return path
     return shipped_files().get(path.name.removesuffix(".toml"), path)
 

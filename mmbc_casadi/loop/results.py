@@ -9,6 +9,8 @@ import csv
 import io
 import json
 import math
+import os
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -308,14 +310,17 @@ class Result:
         from mmbc_casadi.loop.plotting import run_figure, save_figure
 
         if path is not None:
+            if not isinstance(path, (str, os.PathLike)):
+                raise ValidationError("path", f"expected a file path or None, got {type(path).__name__} {path!r:.60}")
             check_output_file(path, "path")
         fig = run_figure(self)
         if path is not None:
             save_figure(fig, Path(path))
         return fig
 
-    def write(self, out: Path, replace: bool = False) -> list[Path]:
-        """Write ``metrics.json`` and ``timeseries.csv`` into the folder ``out``, as one set.
+    def write(self, out: Path, replace: bool = False, plot: bool = False, log: str | None = None) -> list[Path]:
+        """Write ``metrics.json`` and ``timeseries.csv`` (and ``plot.png``, ``log.csv``) into the folder ``out``, as
+        one set.
 
         Both files are written into a temporary folder beside ``out``, renamed to ``out`` at the
         end (:func:`mmbc_casadi.files.write_folder_atomic`): a reader sees the previous set or the
@@ -328,6 +333,10 @@ class Result:
         replace : bool
             Replace an existing, non-empty ``out`` as a whole, when it holds only a run's files
             (:data:`RUN_FILES`); else it must be missing or empty.
+        plot : bool
+            Also write ``plot.png`` (:meth:`plot`), in the same set: a figure that fails leaves nothing written.
+        log : str, optional
+            Also write ``log.csv``, this controller's run as a recorded run (:meth:`log`), in the same set.
 
         Returns
         -------
@@ -341,7 +350,27 @@ class Result:
             is a symlink, a file, a device, under a file or unwritable; or it is not empty and ``replace`` is
             False; or it holds anything but a run's regular files.
         """
+        if not isinstance(out, (str, os.PathLike)):
+            raise ValidationError("out", f"expected a folder path, got {type(out).__name__} {out!r:.60}")
         check_replaceable_folder(out, RUN_FILES, replace, "out", "replace=True")
         files = {"metrics.json": (json.dumps(self.metrics(), indent=2) + "\n").encode(),
                  "timeseries.csv": self.timeseries_csv().encode()}
+        if log is not None:
+            files["log.csv"] = self.log(log).csv().encode()
+        if plot:
+            files["plot.png"] = self._png()
         return write_folder_atomic(Path(out), files, replace=replace)
+
+    def _png(self) -> bytes:
+        """:meth:`plot`'s figure as PNG bytes (drawn and saved as every figure of the package is)."""
+        import matplotlib.pyplot as plt
+
+        from mmbc_casadi.loop.plotting import run_figure, save_figure
+
+        fig = run_figure(self)
+        try:
+            with tempfile.TemporaryDirectory() as tmp:
+                (path,) = save_figure(fig, Path(tmp) / "plot.png")
+                return path.read_bytes()
+        finally:
+            plt.close(fig)

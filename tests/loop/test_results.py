@@ -193,3 +193,30 @@ def test_write_replaces_only_a_runs_own_files(short, tmp_path):
     with pytest.raises(mmbc_casadi.ValidationError, match=r"holds what a run does not write \(timeseries.csv\)"):
         short.write(run, replace=True)
     assert (run / "timeseries.csv").is_symlink()
+
+
+@pytest.mark.parametrize("bad", [5, 1.5, b"out", ["out"]])
+def test_write_and_plot_refuse_a_path_that_is_not_one(short, bad):
+    from mmbc_casadi.errors import ValidationError
+
+    with pytest.raises(ValidationError, match=r"^out: expected a folder path, got "):
+        short.write(bad)
+    with pytest.raises(ValidationError, match=r"^path: expected a file path or None, got "):
+        short.plot(bad)
+
+
+def test_a_failing_plot_leaves_none_of_the_runs_files(short, tmp_path, monkeypatch):
+    """plot.png is part of the set write() renames into place: a figure that fails leaves no folder."""
+    from mmbc_casadi.loop import plotting
+
+    def broken(result):
+        raise RuntimeError("no figure")
+
+    monkeypatch.setattr(plotting, "run_figure", broken)
+    with pytest.raises(RuntimeError, match="no figure"):
+        short.write(tmp_path / "run", plot=True)
+    assert not (tmp_path / "run").exists() and not list(tmp_path.iterdir())
+    monkeypatch.undo()
+    written = short.write(tmp_path / "run", plot=True)
+    assert sorted(p.name for p in written) == ["metrics.json", "plot.png", "timeseries.csv"]
+    assert (tmp_path / "run" / "plot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
