@@ -27,6 +27,7 @@ import casadi as ca
 from mmbc_casadi.arm.params import ArmParams, load_params
 from mmbc_casadi.arm.symbolic import build
 from mmbc_casadi.kernels.expressions import linearization
+from mmbc_casadi.validate import arm_source, boolean, optional_text
 
 
 @dataclass(frozen=True)
@@ -123,7 +124,8 @@ def casadi_model(arm: str | Path | ArmParams = "puma560", *, tip: str | None = N
     ValidationError
         An unknown arm or a bad arm file.
     """
-    params = arm if isinstance(arm, ArmParams) else load_params(arm, tip=tip)
+    params = arm if isinstance(arm, ArmParams) else load_params(arm_source("arm", arm), tip=optional_text("tip", tip))
+    friction = boolean("friction", friction)
     sym = build(params)
     n = params.dof
     kp, kv, qw = (ca.SX.sym(name, n) for name in ("kp", "kv", "qw"))

@@ -15,11 +15,15 @@ from mmbc_casadi.arm.params import ArmParams, load_params
 from mmbc_casadi.errors import SimulationError, ValidationError, did_you_mean
 from mmbc_casadi.kernels.declaration import KERNELS_BY_NAME
 from mmbc_casadi.runtime.loader import BACKENDS, KernelSet, load_kernels
-from mmbc_casadi.validate import number, one_of, vector
+from mmbc_casadi.validate import arm_source, boolean, number, one_of, optional_text, vector
 
 # Public argument names of kernel ports.
 _API_NAME = {"qd": "qdot", "qdd": "qddot", "friction_scale": "friction"}
 
+MAX_DRIFT_S = 3600.0
+"""The longest run :meth:`Model.energy_drift` makes (s)."""
+MAX_DRIFT_STEPS = 1_000_000
+"""The most steps :meth:`Model.energy_drift` takes."""
 MAX_STEP_S = 1.0
 """s; the longest ``dt`` (or RK4 sub-step ``h``) the API integrates over: the period of the slowest sample rate."""
 
@@ -93,7 +97,7 @@ class Model:
             if port == "payload":
                 buf[:] = number("payload", value, 0.0, self.params.payload_max_kg, unit="kg")
             elif port == "friction_scale":
-                buf[:] = 1.0 if value else 0.0
+                buf[:] = 1.0 if boolean("friction", value) else 0.0
             elif port in _STEP_PORTS:
                 buf[:] = number(name, value, 0.0, MAX_STEP_S, open_low=True, unit="s")
             elif buf.size == 1:
@@ -139,7 +143,8 @@ class Model:
         for port, buf in k.inp.items():
             name = _API_NAME.get(port, port)
             raw = args[name]
-            value = np.array(float(bool(raw))) if port == "friction_scale" else np.asarray(raw, dtype=float)
+            value = (np.array(float(boolean("friction", raw))) if port == "friction_scale"
+                     else np.asarray(raw, dtype=float))
             if not np.all(np.isfinite(value)):
                 raise ValidationError(name, "must be finite")
             if port == "payload" and not (np.all(value >= 0) and np.all(value <= self.params.payload_max_kg)):
@@ -547,11 +552,22 @@ class Model:
             The largest deviation of the total energy from its initial value (J).
         e0 : float
             The initial total energy (J).
+
+        Raises
+        ------
+        ValidationError
+            Before any step: ``seconds`` not in (0, :data:`MAX_DRIFT_S`] s, ``dt`` not in (0, ``MAX_STEP_S``] s,
+            more than :data:`MAX_DRIFT_STEPS` steps, or a bad ``q``, ``qdot`` or ``payload``.
         """
+        seconds = number("seconds", seconds, 0.0, MAX_DRIFT_S, open_low=True, unit="s")
+        dt = number("dt", dt, 0.0, MAX_STEP_S, open_low=True, unit="s")
+        if seconds / dt > MAX_DRIFT_STEPS:
+            raise ValidationError("dt", f"{seconds:g} s in steps of {dt:g} s is more than {MAX_DRIFT_STEPS} steps; "
+                                  "take a larger dt or fewer seconds")
         e0 = sum(self.energy(q, qdot, payload))
         drift = 0.0
         tau = np.zeros(self.n)
-        for _ in range(round(seconds / dt)):
+        for _ in range(max(round(seconds / dt), 1)):
             q, qdot = self.plant_step(q, qdot, tau, payload, dt, friction=False)
             drift = max(drift, abs(sum(self.energy(q, qdot, payload)) - e0))
         return drift, e0
@@ -620,9 +636,7 @@ def load_model(name: str | Path = "puma560", backend: str = "auto", *, tip: str 
     KernelError
         No working compiler with ``backend="compiled"``; or generated kernels that are missing or stale.
     """
-    if not isinstance(name, (str, Path)):
-        raise ValidationError("name", f"expected a model name or a parameter file path, got {type(name).__name__} "
-                              f"{name!r}")
     one_of("backend", backend, BACKENDS)
-    params = load_params(name, tip=tip)
+    params = load_params(arm_source("name", name), tip=optional_text("tip", tip))
     return Model(params, load_kernels(params, backend))
+

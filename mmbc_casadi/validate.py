@@ -11,14 +11,16 @@ This module is the bottom layer: it imports only the standard library, numpy and
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from mmbc_casadi.errors import ValidationError, did_you_mean
 
-__all__ = ["boolean", "integer", "items", "number", "numbers", "one_of", "vector"]
+__all__ = ["arm_source", "boolean", "integer", "items", "number", "numbers", "one_of", "optional_text", "vector"]
 
 
 def _got(value: object) -> str:
@@ -81,8 +83,15 @@ def number(field: str, value: object, low: float = -math.inf, high: float = math
     if not math.isfinite(x):
         raise ValidationError(field, f"must be finite, got {x}")
     if x < low or x > high or (open_low and x == low) or (open_high and x == high):
-        raise ValidationError(field, f"must be {_bounds(low, high, open_low, open_high, unit)}, got {x:g}")
+        raise ValidationError(field, f"must be {_bounds(low, high, open_low, open_high, unit)}, got {_shown(x)}")
     return x
+
+
+def _shown(x: float) -> str:
+    """``x`` as ``%g`` writes it when that is exact (``-1``, ``2.5``), else every digit it needs (``10.000001``):
+    a value just past a bound never reads as the bound."""
+    short = f"{x:g}"
+    return short if float(short) == x else repr(x)
 
 
 def integer(field: str, value: object, low: float = -math.inf, high: float = math.inf) -> int:
@@ -124,8 +133,47 @@ def boolean(field: str, value: object) -> bool:
     ValidationError
         ``expected true or false, got 'yes'``.
     """
+    if isinstance(value, np.bool_):
+        return bool(value)
     if not isinstance(value, bool):
-        raise ValidationError(field, f"expected true or false, got {value!r}")
+        raise ValidationError(field, f"expected true or false, got {value!r:.60}")
+    return value
+
+
+MAX_PATH_CHARS = 4096
+"""The longest path a name argument may be (Linux's PATH_MAX); each part at most 255 characters (NAME_MAX)."""
+
+
+def arm_source(field: str, value: object) -> str | Path:
+    """An arm named by a built-in name or a parameter file path (``str`` or ``os.PathLike``), checked for its type
+    and length before any file is touched.
+
+    Raises
+    ------
+    ValidationError
+        ``expected a model name or a parameter file path, got int 5``, or a path too long to exist.
+    """
+    if isinstance(value, os.PathLike) and not isinstance(value, Path):
+        value = os.fspath(value)
+    if not isinstance(value, (str, Path)):
+        raise ValidationError(field, f"expected a model name or a parameter file path, got {_got(value)}")
+    text = str(value)
+    if len(text) > MAX_PATH_CHARS or any(len(part) > 255 for part in Path(text).parts):
+        raise ValidationError(field, f"a path of {len(text)} characters ({text[:40]}...) is too long to name a file "
+                              f"(at most {MAX_PATH_CHARS}, 255 a part)")
+    return value
+
+
+def optional_text(field: str, value: object) -> str | None:
+    """``value`` if it is a string or None (a URDF link's name, say).
+
+    Raises
+    ------
+    ValidationError
+        ``expected a string or None, got int 5``.
+    """
+    if value is not None and not isinstance(value, str):
+        raise ValidationError(field, f"expected a string or None, got {_got(value)}")
     return value
 
 

@@ -84,3 +84,17 @@ def test_the_readme_minimum_torque_example_solves():
     quintic = sum(float(ca.sumsqr(arm.inverse_dynamics(q[:, 0] + dq * s[k], dq * sd[k], dq * sdd[k], 2.0)))
                   for k in range(21)) / 20
     assert out["cost"] < quintic, (out["cost"], quintic)
+
+
+@pytest.mark.parametrize(("kwargs", "needle"), [
+    ({"arm": None}, r"^arm: expected a model name or a parameter file path, got NoneType None"),
+    ({"arm": 5}, r"^arm: expected a model name or a parameter file path, got int 5"),
+    ({"arm": ["puma560"]}, r"^arm: expected a model name or a parameter file path, got list"),
+    ({"arm": b"puma560"}, r"^arm: expected a model name or a parameter file path, got bytes"),
+    ({"arm": "ur5", "tip": 5}, r"^tip: expected a string or None, got int 5"),
+    ({"friction": "no"}, r"^friction: expected true or false, got 'no'"),
+    ({"friction": None}, r"^friction: expected true or false, got None"),
+])
+def test_bad_arguments_are_validation_errors(kwargs, needle):
+    with pytest.raises(ValidationError, match=needle):
+        casadi_model(**kwargs)

@@ -171,3 +171,46 @@ def test_one_urdf_at_three_tips_has_three_sets_of_kernels(tmp_path, monkeypatch)
             assert len(got[tip]) == dof, tip
             np.testing.assert_allclose(got[tip], want[tip], rtol=1e-12, atol=1e-12, err_msg=tip)
     assert abs(want["panda_hand"][1] - want["panda_link8"][1]) > 1.0  # the hand's weight on joint 2, N m
+
+
+@pytest.mark.parametrize(("call", "needle"), [
+    (lambda: mmbc_casadi.load_model("a" * 5000 + ".toml"), r"^name: a path of 5005 characters .* is too long"),
+    (lambda: mmbc_casadi.load_model("puma560", tip=5), r"^tip: expected a string or None, got int 5"),
+    (lambda: mmbc_casadi.load_model(5), r"^name: expected a model name or a parameter file path, got int 5"),
+])
+def test_load_model_refuses_bad_arguments_with_validation_errors(call, needle):
+    with pytest.raises(ValidationError, match=needle):
+        call()
+
+
+@pytest.mark.parametrize(("kwargs", "needle"), [
+    ({"seconds": -1}, r"^seconds: must be in \(0, 3600\] s, got -1"),
+    ({"seconds": math.inf}, r"^seconds: must be finite, got inf"),
+    ({"seconds": 1e300}, r"^seconds: must be in \(0, 3600\] s"),
+    ({"dt": 0.0}, r"^dt: must be in \(0, 1\] s, got 0"),
+    ({"dt": math.nan}, r"^dt: must be finite, got nan"),
+    ({"seconds": 3600.0, "dt": 1e-6}, r"^dt: 3600 s in steps of 1e-06 s is more than 1000000 steps"),
+])
+def test_energy_drift_refuses_bad_lengths(model, kwargs, needle):
+    with pytest.raises(ValidationError, match=needle):
+        model.energy_drift(np.zeros(3), np.zeros(3), 0.0, **kwargs)
+
+
+@pytest.mark.parametrize("flag", ["no", None, 0, 1.0])
+def test_friction_must_be_a_bool(model, flag):
+    """friction="no" used to mean friction on, None off."""
+    with pytest.raises(ValidationError, match=r"^friction: expected true or false"):
+        model.inverse_dynamics(np.zeros(3), np.zeros(3), np.zeros(3), 0.0, friction=flag)
+    with pytest.raises(ValidationError, match=r"^friction: expected true or false"):
+        model.along("inverse_dynamics", q=np.zeros(3), qdot=np.zeros(3), qddot=np.zeros(3), payload=0.0,
+                    friction=flag)
+    assert np.all(model.friction(np.ones(3), friction=np.bool_(False)) == 0.0)
+
+
+def test_a_value_just_past_a_bound_is_not_shown_as_the_bound():
+    from mmbc_casadi.validate import number
+
+    with pytest.raises(ValidationError, match=r"must be in \[0, 10\] kg, got 10\.000001$"):
+        number("payload.mass_kg", 10.000001, 0.0, 10.0, unit="kg")
+    with pytest.raises(ValidationError, match=r"must be in \[0, 10\] kg, got -1$"):
+        number("payload.mass_kg", -1, 0.0, 10.0, unit="kg")

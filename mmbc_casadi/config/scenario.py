@@ -714,6 +714,26 @@ class Scenario:
         """
         return _plain(self, recorded=True)
 
+    def check_arm(self, params: ArmParams, field: str = "model") -> None:
+        """Refuse an arm other than the scenario's ``model`` (a model loaded from another file, or another arm).
+
+        Parameters
+        ----------
+        params : ArmParams
+            The arm's parameters (``Model.params``).
+        field : str
+            The argument the message names.
+
+        Raises
+        ------
+        ValidationError
+            The arm's parameter file text or joint count differ from the scenario's model's.
+        """
+        arm = _arm_of(self.model)
+        if params.dof != arm.n or hashlib.sha256(params.source_text.encode()).hexdigest() != arm.source_sha256:
+            raise ValidationError(field, f"the arm {params.name!r} ({params.dof} joints) is not the scenario's "
+                                  f"model {self.model!r} ({arm.n} joints); load that one, or set the scenario's model")
+
     def with_overrides(self, dotted: Mapping[str, Any]) -> Scenario:
         """A validated copy with fields replaced by dotted name.
 

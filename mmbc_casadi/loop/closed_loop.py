@@ -9,6 +9,7 @@ sample one compiled call).  Errors are desired minus actual position, e = q_des 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -85,12 +86,16 @@ def simulate(scenario: Scenario | Mapping[str, Any] | str | Path | None = None, 
     if plant is not None:
         dotted["simulation.plant"] = plant
     sc = scenario if isinstance(scenario, Scenario) and not dotted else parse_scenario(scenario, dotted)
-    model = model or load_model(sc.model)
+    if model is None:
+        model = load_model(sc.model)
+    else:
+        sc.check_arm(model.params)
     sim, ctl = sc.simulation, sc.controller
     estimators = {name: lookup(name) for name in ctl.controllers}
     t, desired = desired_motion(sc)
     dt, steps = 1.0 / sim.sample_rate_hz, len(t) - 1
     check_torque_feasible(model, sc, t, *desired)
+    warn_beyond_bank(sc)
     if engine == "auto":
         engine = "python" if fused.unsupported(sc, estimators) else "fused"
     elif engine == "fused":
@@ -131,6 +136,23 @@ def check_torque_feasible(model: Model, scenario: Scenario, t: np.ndarray, q: np
         k, i = (int(v) for v in over[0])
         raise ValidationError("trajectory", f"joint {i + 1} needs {abs(tau[k, i]):.1f} N m at t = {t[k]:.3f} s with "
                               f"{a:g} kg, above its limit of {limit[i]:g} N m; slow the move or lighten the payload")
+
+
+BANK_CONTROLLERS = ("mmbc", "mmbc-centroid")
+"""The controllers whose estimate, in the absolute reading, lies within ``estimator.bank_kg``."""
+
+
+def warn_beyond_bank(sc: Scenario) -> None:
+    """Warn when a payload of the run is heavier than the bank's top hypothesis (absolute reading): MMBC's estimate
+    cannot pass that hypothesis, so the run measures the bank's range, not the estimator."""
+    est = sc.estimator
+    if est.reading != "absolute" or not set(BANK_CONTROLLERS) & set(sc.controller.controllers):
+        return
+    heaviest, top = max([sc.payload.mass_kg] + [e.mass_kg for e in sc.payload.events]), max(est.bank_kg)
+    if heaviest > top:
+        warnings.warn(f"the payload reaches {heaviest:g} kg, above the bank's top hypothesis {top:g} kg: MMBC's "
+                      f"estimate stops at {top:g} kg; give estimator.bank_kg hypotheses up to {heaviest:g} kg",
+                      UserWarning, stacklevel=3)
 
 
 def check_saturation(name: str, t: np.ndarray, tau: np.ndarray, limit: np.ndarray) -> None:

@@ -156,6 +156,11 @@ class Controller:
         if name not in scenario.controller.controllers:
             raise ValidationError("estimator", f"{name!r} is not one of the scenario's controllers "
                                   f"{list(scenario.controller.controllers)}")
+        if model is not None:
+            if not isinstance(model, Model):
+                raise ValidationError("model", f"expected a Model (load_model(...)) or None, got "
+                                      f"{type(model).__name__}")
+            scenario.check_arm(model.params)
         t, desired = desired_motion(scenario)
         return cls._for_run(model or load_model(scenario.model), lookup(name), scenario, t, desired, gains, None,
                             payload_schedule(scenario.payload, t), fused)

@@ -74,6 +74,13 @@ class Run:
     qd_des: np.ndarray | None = None  # rad/s
     qdd_des: np.ndarray | None = None  # rad/s^2
 
+    def __repr__(self) -> str:
+        """One line: the controller, its samples and joints, its final estimate and RMS errors (not its arrays)."""
+        rms = np.degrees(np.sqrt(np.mean(self.error ** 2, axis=0)))
+        return (f"Run({self.controller!r}, {len(self.t)} samples over {self.t[-1]:.3f} s, {self.q.shape[1]} joints, "
+                f"final a_hat {float(self.payload_estimate[-1]):.3f} kg, RMS error (deg) "
+                f"[{', '.join(f'{v:.4f}' for v in rms)}])")
+
     @property
     def error(self) -> np.ndarray:
         """e = q_des - q (rad)."""
@@ -150,6 +157,13 @@ class Result:
     scenario: Any
     gains: Gains
     runs: dict[str, Run] = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        """A few lines: the scenario's arm and payload, then each run's :meth:`Run.__repr__`."""
+        sc = self.scenario
+        head = (f"Result(model {sc.model!r}, payload {sc.payload.mass_kg:g} kg, {len(self.runs)} controller"
+                f"{'s' if len(self.runs) != 1 else ''}")
+        return head + "".join(f"\n  {run!r}" for run in self.runs.values()) + ")"
 
     def metrics(self) -> dict[str, Any]:
         """The run's numbers, as written to ``metrics.json``.

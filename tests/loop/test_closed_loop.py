@@ -196,3 +196,21 @@ def test_a_run_saturated_most_of_the_time_is_a_failed_run(model, monkeypatch):
     with pytest.raises(SimulationError, match=rf"^smbc: the torque saturated in {sat} of 285 samples \(more than "
                        r"20%\), the first at t = [\d.]+ s \(joint \d\)"):
         mmbc_casadi.simulate(model=model, **kw)
+
+
+def test_a_model_of_another_arm_is_named_as_the_model(model):
+    """simulate("fig2", model=<the UR5>) names ``model``, not the ``q`` the user never passed."""
+    from mmbc_casadi.errors import ValidationError
+
+    ur5 = mmbc_casadi.load_model("ur5")
+    with pytest.raises(ValidationError, match=r"^model: the arm 'ur5' \(6 joints\) is not the scenario's model "
+                                              r"'puma560' \(3 joints\)"):
+        mmbc_casadi.simulate("fig2", model=ur5)
+    with pytest.raises(ValidationError, match=r"^model: the arm 'ur5'"):
+        mmbc_casadi.Controller.from_scenario(mmbc_casadi.parse_scenario("fig2"), model=ur5)
+
+
+def test_a_payload_above_the_banks_top_hypothesis_is_warned(model):
+    with pytest.warns(UserWarning, match=r"the payload reaches 8 kg, above the bank's top hypothesis 5 kg"):
+        mmbc_casadi.simulate(model=model, payload__mass_kg=8.0, controller__controllers=["mmbc"],
+                             simulation__duration_s=1.0, trajectory__duration_s=1.0, trajectory__end_deg=[10, -80, 80])

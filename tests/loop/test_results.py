@@ -220,3 +220,10 @@ def test_a_failing_plot_leaves_none_of_the_runs_files(short, tmp_path, monkeypat
     written = short.write(tmp_path / "run", plot=True)
     assert sorted(p.name for p in written) == ["metrics.json", "plot.png", "timeseries.csv"]
     assert (tmp_path / "run" / "plot.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_result_and_run_have_a_short_repr(short):
+    text = repr(short)
+    assert len(text.splitlines()) == 2 and len(text) < 400, text
+    assert text.startswith("Result(model 'puma560', payload 2.3 kg, 1 controller\n  Run('smbc', ")
+    assert "RMS error (deg) [" in repr(short.runs["smbc"])
