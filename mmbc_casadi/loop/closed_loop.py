@@ -126,9 +126,23 @@ def desired_motion(sc: Scenario) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarr
 
 def check_torque_feasible(model: Model, scenario: Scenario, t: np.ndarray, q: np.ndarray, qd: np.ndarray,
                           qdd: np.ndarray) -> None:
-    """Reject a trajectory whose inverse dynamics exceed a joint's torque limit (heaviest payload)."""
+    """Reject a trajectory whose inverse dynamics exceed a joint's torque limit (heaviest payload).
+
+    The desired motion ``q``, ``qd``, ``qdd`` at the samples ``t`` is checked, and the scenario's profile
+    between them too, at the plant's RK4 sub-steps (``simulation.substeps`` a period): a move of a
+    period or two has its peak between two samples.
+    """
     a = max([scenario.payload.mass_kg] + [e.mass_kg for e in scenario.payload.events])
     limit = model.params.array("torque_limit_nm")
+    move = t[t <= scenario.trajectory.duration_s + t[1] - t[0]] if len(t) > 1 else t  # after it, at rest
+    fine = np.linspace(0.0, move[-1], (len(move) - 1) * scenario.simulation.substeps + 1)
+    for times, desired in ((t, (q, qd, qdd)), (fine, scenario.trajectory.motion().table(fine))):
+        _check_torque(model, scenario, a, limit, times, *desired)
+
+
+def _check_torque(model: Model, scenario: Scenario, a: float, limit: np.ndarray, t: np.ndarray, q: np.ndarray,
+                  qd: np.ndarray, qdd: np.ndarray) -> None:
+    """:func:`check_torque_feasible` at the times ``t`` (s): the first joint and time above its limit (N m)."""
     (tau,) = model.along("inverse_dynamics", q=q, qdot=qd, qddot=qdd, payload=a,
                          friction=scenario.simulation.friction)
     over = np.argwhere(np.abs(tau) > limit)

@@ -214,3 +214,13 @@ def test_a_payload_above_the_banks_top_hypothesis_is_warned(model):
     with pytest.warns(UserWarning, match=r"the payload reaches 8 kg, above the bank's top hypothesis 5 kg"):
         mmbc_casadi.simulate(model=model, payload__mass_kg=8.0, controller__controllers=["mmbc"],
                              simulation__duration_s=1.0, trajectory__duration_s=1.0, trajectory__end_deg=[10, -80, 80])
+
+
+def test_a_move_whose_peak_torque_falls_between_samples_is_refused(model):
+    """A move over about one period: its samples are at rest or nearly, its peak between them."""
+    from mmbc_casadi.errors import ValidationError
+
+    with pytest.raises(ValidationError, match=r"^trajectory: joint \d needs .* N m at t = 0\.00\d s .* above its "
+                                              r"limit"):
+        mmbc_casadi.simulate(model=model, trajectory__duration_s=1.0 / 142, trajectory__end_deg=[90, -90, 90],
+                             simulation__duration_s=0.5)
