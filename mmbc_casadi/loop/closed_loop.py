@@ -25,7 +25,7 @@ from mmbc_casadi.model import Model, load_model
 from mmbc_casadi.sim.controller import design_gains, desired_terms
 from mmbc_casadi.sim.plant import draw_torque_noise, payload_schedule
 
-__all__ = ["ENGINES", "LOCK_TOLERANCE_KG", "Result", "Run", "check_diverged", "check_saturation",
+__all__ = ["ENGINES", "LOCK_TOLERANCE_KG", "BankRangeWarning", "Result", "Run", "check_diverged", "check_saturation",
            "check_torque_feasible", "simulate"]
 
 MAX_JOINT_SPEED = 50.0
@@ -152,6 +152,10 @@ def _check_torque(model: Model, scenario: Scenario, a: float, limit: np.ndarray,
                               f"{a:g} kg, above its limit of {limit[i]:g} N m; slow the move or lighten the payload")
 
 
+class BankRangeWarning(UserWarning):
+    """A payload of the run is above the bank's top hypothesis: MMBC's estimate cannot reach it."""
+
+
 BANK_CONTROLLERS = ("mmbc", "mmbc-centroid")
 """The controllers whose estimate, in the absolute reading, lies within ``estimator.bank_kg``."""
 
@@ -166,7 +170,7 @@ def warn_beyond_bank(sc: Scenario) -> None:
     if heaviest > top:
         warnings.warn(f"the payload reaches {heaviest:g} kg, above the bank's top hypothesis {top:g} kg: MMBC's "
                       f"estimate stops at {top:g} kg; give estimator.bank_kg hypotheses up to {heaviest:g} kg",
-                      UserWarning, stacklevel=3)
+                      BankRangeWarning, stacklevel=3)
 
 
 def check_saturation(name: str, t: np.ndarray, tau: np.ndarray, limit: np.ndarray) -> None:

@@ -11,6 +11,7 @@ metrics dicts (a :class:`Result`'s, or a sweep case's ``metrics.json`` through
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -21,7 +22,7 @@ from mmbc_casadi.config.scenario import load_scenario, parse_scenario, scenario_
 from mmbc_casadi.config.sweep import Case, load_sweep
 from mmbc_casadi.errors import SimulationError
 from mmbc_casadi.files import write_atomic
-from mmbc_casadi.loop.closed_loop import LOCK_TOLERANCE_KG, Result, simulate
+from mmbc_casadi.loop.closed_loop import LOCK_TOLERANCE_KG, BankRangeWarning, Result, simulate
 from mmbc_casadi.model import Model, load_model
 from mmbc_casadi.studies import STUDIES, figures, generalization
 from mmbc_casadi.studies.outputs import Claim, StudyOutput
@@ -378,7 +379,9 @@ def future(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> 
     def measure(over: dict) -> dict:
         ratio, err = [], []
         for sc in scenarios:
-            m = simulate(sc.with_overrides(over), model=model).metrics()
+            with warnings.catch_warnings():  # small banks below the ensemble's payloads: what the study measures
+                warnings.simplefilter("ignore", BankRangeWarning)
+                m = simulate(sc.with_overrides(over), model=model).metrics()
             ratio.append(_j2(m, "mmbc", "rms_error_deg") / _j2(m, "smbc-informed", "rms_error_deg"))
             err.append(abs(m["controllers"]["mmbc"]["payload_estimate_kg"]["final"] - sc.payload.mass_kg))
         f2 = simulate(parse_scenario(fig2_sc, over), model=model).metrics()["controllers"]["mmbc"]

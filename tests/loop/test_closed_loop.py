@@ -211,7 +211,9 @@ def test_a_model_of_another_arm_is_named_as_the_model(model):
 
 
 def test_a_payload_above_the_banks_top_hypothesis_is_warned(model):
-    with pytest.warns(UserWarning, match=r"the payload reaches 8 kg, above the bank's top hypothesis 5 kg"):
+    from mmbc_casadi.loop.closed_loop import BankRangeWarning
+
+    with pytest.warns(BankRangeWarning, match=r"the payload reaches 8 kg, above the bank's top hypothesis 5 kg"):
         mmbc_casadi.simulate(model=model, payload__mass_kg=8.0, controller__controllers=["mmbc"],
                              simulation__duration_s=1.0, trajectory__duration_s=1.0, trajectory__end_deg=[10, -80, 80])
 
