@@ -589,10 +589,17 @@ def run(what: str, as_json: Path | None) -> int:
               f"{example['payload_estimate_final']:.4f} kg, lock {example['lock_time_s']:.3f} s, "
               f"joint-2 RMS {example['rms_e2_deg']:.4f} deg\n")
     if what in ("controller", "all"):
-        from mmbc_casadi.studies.bench_controller import controller_figures, format_controller_table
+        from mmbc_casadi.studies.bench_controller import (
+            c_controller_figures,
+            controller_figures,
+            format_c_controller_table,
+            format_controller_table,
+        )
 
         res["controller_step_us"] = controller_figures()
         print(format_controller_table(res["controller_step_us"]) + "\n")
+        res["c_controller_step_ns"] = c_controller_figures()
+        print(format_c_controller_table(res["c_controller_step_ns"]) + "\n")
     if what in ("runs", "all"):
         runs = run_figures(model, vm_model)
         res["run_ms"] = runs

@@ -9,11 +9,17 @@ steps, with the whole run's mean, and the two ways' ratio of medians from the sa
 
 from __future__ import annotations
 
+import json
+import shlex
+import subprocess
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
 from mmbc_casadi.config.scenario import parse_scenario, scenario_file
+from mmbc_casadi.files import shipped
 from mmbc_casadi.loop.closed_loop import simulate
 from mmbc_casadi.loop.controller import Controller
 from mmbc_casadi.model import load_model
@@ -23,6 +29,9 @@ ARMS = {"puma560": "fig2", "ur5": "ur5-fig2", "panda": "panda-fig2"}
 
 REPEATS = 5
 """Replays of the run per arm (the first, warming the caches, is not counted)."""
+
+C_STEPS = 100_000
+"""Steps of the C controller timed per arm (the recorded run cycled)."""
 
 
 def controller_figures(arms: dict[str, str] = ARMS, repeats: int = REPEATS) -> dict[str, dict[str, dict[str, float]]]:
@@ -67,4 +76,67 @@ def format_controller_table(figures: dict[str, dict[str, dict[str, float]]]) -> 
         for way, f in ways.items():
             lines.append(f"| {arm} | {f['K']} | {way} | {f['mean_us']:.1f} | {f['median_us']:.1f} | {f['p99_us']:.1f} "
                          f"| {f['max_us']:.1f} | {f['steps']} | {f'{ratio:.1f}x' if way == 'fused' else ''} |")
+    return "\n".join(lines)
+
+
+def c_controller_figures(arms: dict[str, str] = ARMS, steps: int = C_STEPS) -> dict[str, dict[str, float]]:
+    """Per arm: the C controller's step (``codegen/mmbc_controller.c``) timed ``steps`` times over a recorded run.
+
+    The program (``codegen/controller_bench.c``) is built with the configured C compiler at -O2 against the arm's
+    compiled kernel library and the ``mmbc export-c`` header of its figure-2 controller.
+
+    Returns
+    -------
+    dict
+        ``{arm: {"steps", "mean_ns", "median_ns", "p99_ns", "p999_ns", "max_ns"}}``.
+
+    Raises
+    ------
+    CompileError
+        No C compiler, or the program does not build.
+    """
+    from mmbc_casadi.loop.export_c import CONTROLLER_SOURCES, config_header
+    from mmbc_casadi.runtime import compiler
+    from mmbc_casadi.runtime.loader import generated_folder
+
+    cc = compiler.find_compiler()
+    if cc is None:
+        raise compiler.CompileError("no C compiler found")
+    out = {}
+    csrc = shipped("_csrc", "codegen")
+    for arm, name in arms.items():
+        sc = parse_scenario(scenario_file(f"{name}.toml"), {"controller.controllers": ["mmbc"]})
+        model = load_model(sc.model, backend="compiled")
+        run = simulate(sc, model=model, engine="python").runs["mmbc"]
+        rows = np.hstack([run.q_measured, run.q_des, run.qd_des, run.qdd_des])  # type: ignore[list-item]
+        ctrl = Controller.from_scenario(sc, model=model)
+        with tempfile.TemporaryDirectory() as tmp:
+            folder = Path(tmp)
+            (folder / "mmbc_config.h").write_text(config_header(ctrl, name))
+            for source in (*CONTROLLER_SOURCES, "controller_bench.c"):
+                (folder / source).write_bytes((csrc / source).read_bytes())
+            base = f"mmbc_{model.params.name}.h"
+            (folder / base).write_bytes((generated_folder(model.params) / base).read_bytes())
+            exe = folder / "controller_bench"
+            library = Path(str(model.kernels.library))
+            cmd = [*shlex.split(cc), "-O2", "-I", str(folder), str(folder / "controller_bench.c"),
+                   str(folder / "mmbc_controller.c"), str(library), f"-Wl,-rpath,{library.parent}", "-o", str(exe),
+                   "-lm"]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise compiler.CompileError(f"controller_bench.c: {proc.stderr.strip()[-400:]}")
+            np.ascontiguousarray(rows, dtype=float).tofile(folder / "samples.bin")
+            res = subprocess.run([str(exe), str(folder / "samples.bin"), str(steps)], capture_output=True,
+                                 text=True, check=True)
+            out[arm] = json.loads(res.stdout.strip().splitlines()[-1])
+    return out
+
+
+def format_c_controller_table(figures: dict[str, dict[str, float]]) -> str:
+    """The C figures as a Markdown table (microseconds)."""
+    lines = ["| C controller_step, MMBC K = 3 | median (us) | p99 (us) | p99.9 (us) | max (us) | mean (us) | steps |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
+    for arm, f in figures.items():
+        lines.append(f"| {arm} | {f['median_ns'] / 1e3:.2f} | {f['p99_ns'] / 1e3:.2f} | {f['p999_ns'] / 1e3:.2f} "
+                     f"| {f['max_ns'] / 1e3:.1f} | {f['mean_ns'] / 1e3:.2f} | {f['steps']} |")
     return "\n".join(lines)

@@ -91,3 +91,14 @@ def test_the_controller_step_figures():
         assert 0 < f["median_us"] <= f["p99_us"] <= f["max_us"]
     table = format_controller_table(figures)
     assert "| puma560 | 3 | fused |" in table and "| puma560 | 3 | kernels |" in table
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="needs cc")
+def test_the_c_controller_step_figures():
+    """mmbc bench controller: the C controller's steps over a recorded run, timed one by one (a distribution)."""
+    from mmbc_casadi.studies.bench_controller import c_controller_figures, format_c_controller_table
+
+    figures = c_controller_figures({"puma560": "fig2"}, steps=2000)
+    f = figures["puma560"]
+    assert f["steps"] == 2000 and 0 < f["median_ns"] <= f["p99_ns"] <= f["p999_ns"] <= f["max_ns"]
+    assert "| puma560 |" in format_c_controller_table(figures)
