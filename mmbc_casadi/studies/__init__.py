@@ -1,4 +1,5 @@
 """What is built on the loop: ``mmbc reproduce`` (studies, figures) and ``mmbc bench``."""
 
-STUDIES = ("fig2", "fig3", "fig4", "trajectories", "estimators", "compare", "future", "generalization", "ur5")
+STUDIES = ("fig2", "fig3", "fig4", "trajectories", "estimators", "compare", "future", "generalization", "ur5",
+           "via-points")
 """The studies of ``mmbc reproduce``, in the order ``all`` runs them (here, so the CLI lists them without imports)."""

@@ -511,10 +511,59 @@ def ur5(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> Stu
     return StudyOutput("ur5", table, claims, files)
 
 
+def _locked_until(run: Any, start_s: float, until_s: float) -> float | None:
+    """The first time from which ``run``'s estimate stays within LOCK_TOLERANCE_KG of the true payload up to
+    ``until_s`` (s), looking from ``start_s`` on; None if it never does."""
+    window = (run.t >= start_s) & (run.t < until_s)
+    miss = np.abs(run.payload_estimate[window] - run.payload_true[window]) > LOCK_TOLERANCE_KG
+    if not miss.any():
+        return float(run.t[window][0])
+    last = int(np.flatnonzero(miss)[-1])
+    t = run.t[window]
+    return float(t[last + 1]) if last + 1 < len(t) else None
+
+
+def via_points(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
+    """MMBC on a planner's motion: ``via-points.toml``, a move through two via poses with the payload dropped
+    mid-motion (the claims of figures 2 and 4 on a trajectory that is not rest to rest between two poses)."""
+    scenarios, results, files = _seeded_study("via-points", out, model, seeds, quick, progress,
+                                              "Via points: two via poses, 2.3 kg dropped at 1.3 s",
+                                              zoom=("mmbc", "smbc-informed"))
+    drop = scenarios[0]["payload"]["events"][0]["time_s"]
+    ms = [r.metrics() for r in results]
+    locks = [_locked_until(r.runs["mmbc"], 0.0, drop) for r in results]
+    worst_lock = None if None in locks else max(locks)  # type: ignore[type-var]
+    rec = [m["controllers"]["mmbc"]["events"][0]["recovery_time_s"] for m in ms]
+    worst_rec = None if None in rec else max(rec)  # type: ignore[type-var]
+    rms = np.array([[_j2(m, c, "rms_error_deg") for c in ("mmbc", "smbc-informed", "smbc")] for m in ms])
+    r_inf, r_smbc = rms[:, 0] / rms[:, 1], rms[:, 0] / rms[:, 2]
+    n = len(ms)
+    claims = [
+        Claim("via-points", "(via points) the Δ-MMAE locks onto the payload by 0.4 s on a planner's motion",
+              f"within {LOCK_TOLERANCE_KG} kg of 2.3 kg from {_fmt(worst_lock, ' s')} until the drop (worst of "
+              f"{n} seeds)", worst_lock is not None and worst_lock <= 0.4),
+        Claim("via-points", "(via points) a drop in mid-motion is followed rapidly",
+              f"within {LOCK_TOLERANCE_KG} kg {_fmt(worst_rec, ' s')} after the drop at {drop:g} s (worst of {n} "
+              "seeds)", worst_rec is not None and worst_rec <= 0.3),
+        Claim("via-points", "(via points) MMBC tracks close to the informed SMBC, far better than the SMBC that "
+              "keeps 2.3 kg", f"joint-2 RMS: MMBC / informed = {r_inf.mean():.2f} (worst {r_inf.max():.2f}), "
+              f"MMBC / SMBC(â = 2.3) = {r_smbc.mean():.3f} (worst {r_smbc.max():.3f})",
+              bool(np.all(r_inf <= 1.5) and np.all(r_smbc <= 0.3))),
+    ]
+    table = _controller_table(ms)
+    files.append(_summary(out, "Via points: a planner's motion with a payload drop",
+                          f"`mmbc reproduce via-points`: `via-points.toml` (start, two via poses at 0.9 and 1.8 s, "
+                          f"end at 2.6 s; a C2 spline at rest at both ends), {n} seed(s) from "
+                          f"{scenarios[0]['simulation']['seed']}; the figure shows the first.  Means over seeds.",
+                          table, claims))
+    return StudyOutput("via-points", table, claims, files)
+
+
 RUNNERS: dict[str, Callable[..., StudyOutput]] = {"fig2": fig2, "fig3": fig3, "fig4": fig4,
                                                   "trajectories": trajectories, "estimators": estimators,
                                                   "compare": compare, "future": future,
-                                                  "generalization": generalization.study, "ur5": ur5}
+                                                  "generalization": generalization.study, "ur5": ur5,
+                                                  "via-points": via_points}
 
 
 def reproduce(which: str, out: Path, seeds: int = 5, quick: bool = False, progress: bool = True,
