@@ -16,7 +16,7 @@ ARM := mmbc_puma560
 EXAMPLE := $(BUILD)/closed_loop_example
 ROBOT := $(BUILD)/robot_loop_example
 KERNELS := $(GENERATED)/$(ARM).c
-HEADERS := $(GENERATED)/$(ARM).h $(GENERATED)/example_params.h
+HEADERS := $(GENERATED)/$(ARM).h $(GENERATED)/example_params.h example_motion.h
 
 .PHONY: run example robot warnings clean
 
@@ -27,7 +27,7 @@ example: $(EXAMPLE)
 
 $(EXAMPLE): closed_loop_example.c $(KERNELS) $(HEADERS)
 	@mkdir -p $(BUILD)
-	$(CC) $(CFLAGS) -I$(GENERATED) closed_loop_example.c $(KERNELS) -o $@ -lm
+	$(CC) $(CFLAGS) -I$(GENERATED) -I. closed_loop_example.c $(KERNELS) -o $@ -lm
 
 robot: $(ROBOT)
 	$(abspath $(ROBOT))

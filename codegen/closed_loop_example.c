@@ -21,6 +21,7 @@
 
 #include "mmbc_puma560.h"
 #include "example_params.h"
+#include "example_motion.h"
 
 #define N N_DOF
 #define CAT(a, b) a##b
@@ -58,21 +59,6 @@ static double now_s(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC, &ts);
   return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
-static void quintic(double t, double *q, double *qd, double *qdd) {
-  for (int j = 0; j < N; ++j) {
-    double d = END[j] - START[j];
-    if (t <= 0.0 || t >= DURATION) {
-      q[j] = t <= 0.0 ? START[j] : END[j];
-      qd[j] = qdd[j] = 0.0;
-      continue;
-    }
-    double s = t / DURATION;
-    q[j] = START[j] + d * (10 * s * s * s - 15 * s * s * s * s + 6 * s * s * s * s * s);
-    qd[j] = d / DURATION * (30 * s * s - 60 * s * s * s + 30 * s * s * s * s);
-    qdd[j] = d / (DURATION * DURATION) * (60 * s - 180 * s * s + 120 * s * s * s);
-  }
 }
 
 int main(void) {

@@ -14,23 +14,9 @@
 #include <stdlib.h>
 
 #include "example_params.h"
+#include "example_motion.h"
 #include "mmbc_config.h"
 #include "mmbc_controller.h"
-
-static void quintic(double t, double *q, double *qd, double *qdd) {
-  for (int j = 0; j < MMBC_N; ++j) {
-    double d = END[j] - START[j];
-    if (t <= 0.0 || t >= DURATION) {
-      q[j] = t <= 0.0 ? START[j] : END[j];
-      qd[j] = qdd[j] = 0.0;
-      continue;
-    }
-    double s = t / DURATION;
-    q[j] = START[j] + d * (10 * s * s * s - 15 * s * s * s * s + 6 * s * s * s * s * s);
-    qd[j] = d / DURATION * (30 * s * s - 60 * s * s * s + 30 * s * s * s * s);
-    qdd[j] = d / (DURATION * DURATION) * (60 * s - 180 * s * s + 120 * s * s * s);
-  }
-}
 
 /* The stand-in robot: one kernel call, with work buffers of its own (allocated once). */
 typedef struct {

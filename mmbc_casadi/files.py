@@ -1,8 +1,11 @@
-"""Files the package reads, writes and ships: capped reads of regular files, output checks made before any
-work, atomic writes of one file or of a set of files, and the folders shipped beside the code."""
+"""Files the package reads, writes and ships: capped reads of regular files (and of CSV tables of numbers),
+output checks made before any work, atomic writes of one file or of a set of files, and the folders shipped beside
+the code."""
 
 from __future__ import annotations
 
+import csv
+import io
 import os
 import shutil
 import stat
@@ -89,6 +92,53 @@ def read_input(path: str | Path, limit: int = MAX_INPUT_BYTES) -> bytes:
     if len(data) > limit:
         raise ValidationError(str(p), f"larger than the {limit} bytes allowed")
     return data
+
+
+def read_csv_numbers(path: str | Path) -> tuple[list[str], list[list[float]]]:
+    """A CSV file of numbers with a header row: its column names and rows (:func:`read_input`'s checks first).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+
+    Returns
+    -------
+    header : list of str
+        The column names, stripped.
+    rows : list of list of float
+        Every row after the header, each as long as the header; every value a finite float.
+
+    Raises
+    ------
+    ValidationError
+        An unreadable or non-UTF-8 file, no header, a row of another length, a value that is not a finite
+        number: naming the file, the row (1-based, the header is row 1) and the column.
+    """
+    p = Path(path)
+    try:
+        text = read_input(p).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValidationError(str(p), f"not UTF-8 text (byte {exc.start})") from None
+    lines = list(csv.reader(io.StringIO(text)))
+    if not lines:
+        raise ValidationError(str(p), "empty: expected a header row")
+    header = [h.strip() for h in lines[0]]
+    rows = []
+    for r, line in enumerate(lines[1:], start=2):
+        if len(line) != len(header):
+            raise ValidationError(f"{p}: row {r}", f"has {len(line)} values, the header {len(header)}")
+        row = []
+        for c, cell in enumerate(line):
+            try:
+                value = float(cell)
+            except ValueError:
+                raise ValidationError(f"{p}: row {r}, column {header[c]}", f"not a number: {cell!r}") from None
+            if value - value != 0.0:
+                raise ValidationError(f"{p}: row {r}, column {header[c]}", "not finite")
+            row.append(value)
+        rows.append(row)
+    return header, rows
 
 
 def _kind(mode: int) -> str:

@@ -15,7 +15,6 @@ estimator over one (:meth:`Controller.observe`), with the gains designed as the 
 
 from __future__ import annotations
 
-import csv
 import io
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from mmbc_casadi.errors import ValidationError
-from mmbc_casadi.files import check_output_file, read_input, write_atomic
+from mmbc_casadi.files import check_output_file, read_csv_numbers, write_atomic
 from mmbc_casadi.loop.controller import Controller
 from mmbc_casadi.model import Model
 from mmbc_casadi.sim.controller import Gains
@@ -96,31 +95,14 @@ class Log:
             fewer than two rows, or times not from 0 at a constant rate.
         """
         p = Path(path)
-        try:
-            text = read_input(p).decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise ValidationError(str(p), f"not UTF-8 text (byte {exc.start})") from None
-        rows = list(csv.reader(io.StringIO(text)))
+        header, rows = read_csv_numbers(p)
         expected = log_columns(n)
-        if not rows or [h.strip() for h in rows[0]] != expected:
-            got = ", ".join(rows[0][:4]) + ", ..." if rows else "nothing"
+        if header != expected:
             raise ValidationError(str(p), f"expected the header {', '.join(expected[:3])}, ... ({len(expected)} "
-                                  f"columns for {n} joints), got {got}")
-        if len(rows) < 3:
-            raise ValidationError(str(p), f"expected at least two samples, got {len(rows) - 1}")
-        values = np.empty((len(rows) - 1, len(expected)))
-        for r, row in enumerate(rows[1:], start=2):
-            if len(row) != len(expected):
-                raise ValidationError(f"{p}: row {r}", f"has {len(row)} values, the header {len(expected)}")
-            for c, cell in enumerate(row):
-                try:
-                    values[r - 2, c] = float(cell)
-                except ValueError:
-                    raise ValidationError(f"{p}: row {r}, column {expected[c]}", f"not a number: {cell!r}") from None
-        bad = ~np.isfinite(values)
-        if bad.any():
-            r, c = (int(v) for v in np.argwhere(bad)[0])
-            raise ValidationError(f"{p}: row {r + 2}, column {expected[c]}", "not finite")
+                                  f"columns for {n} joints), got {', '.join(header[:4])}, ...")
+        if len(rows) < 2:
+            raise ValidationError(str(p), f"expected at least two samples, got {len(rows)}")
+        values = np.array(rows)
         t = values[:, 0]
         steps = np.diff(t)
         if t[0] != 0.0 or steps.min() <= 0 or steps.max() - steps.min() > RATE_TOLERANCE * steps.mean():

@@ -19,15 +19,13 @@ continuously differentiable, and a sampled quintic or cubic is reproduced exactl
 
 from __future__ import annotations
 
-import csv
-import io
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from mmbc_casadi.errors import ValidationError
-from mmbc_casadi.files import read_input
+from mmbc_casadi.files import read_csv_numbers
 
 PROFILES = ("quintic", "cubic")
 
@@ -142,14 +140,7 @@ class Trajectory:
             An unreadable file, a missing or unknown column, or a bad value, naming the row and column.
         """
         p = Path(path)
-        try:
-            text = read_input(p).decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise ValidationError(str(p), f"not UTF-8 text (byte {exc.start})") from None
-        rows = list(csv.reader(io.StringIO(text)))
-        if not rows:
-            raise ValidationError(str(p), "empty: expected a header row t_s, q1_deg, ...")
-        header = [h.strip() for h in rows[0]]
+        header, rows = read_csv_numbers(p)
         n = sum(1 for h in header if h.startswith("q") and h.endswith("_deg") and h[1:-4].isdigit())
         groups = {"q": [f"q{j}_deg" for j in range(1, n + 1)], "qd": [f"qd{j}_deg_s" for j in range(1, n + 1)],
                   "qdd": [f"qdd{j}_deg_s2" for j in range(1, n + 1)]}
@@ -160,15 +151,7 @@ class Trajectory:
                                       f"optionally qd<j>_deg_s and qdd<j>_deg_s2")
         if "t_s" not in header or n == 0:
             raise ValidationError(str(p), "expected the columns t_s and q1_deg, ...")
-        values = np.empty((len(rows) - 1, len(header)))
-        for r, row in enumerate(rows[1:], start=2):
-            if len(row) != len(header):
-                raise ValidationError(f"{p}: row {r}", f"has {len(row)} values, the header {len(header)}")
-            for c, cell in enumerate(row):
-                try:
-                    values[r - 2, c] = float(cell)
-                except ValueError:
-                    raise ValidationError(f"{p}: row {r}, column {header[c]}", f"not a number: {cell!r}") from None
+        values = np.array(rows).reshape(len(rows), len(header))
 
         def columns(group: str) -> np.ndarray | None:
             names = groups[group]

@@ -97,7 +97,9 @@ def build_c_program(program: str, headers: dict[str, str], folder: Path, opt: st
     for name, text in headers.items():
         (folder / name).write_text(text)
     src = folder / program
-    src.write_bytes(shipped("_csrc", "codegen").joinpath(program).read_bytes())
+    csrc = shipped("_csrc", "codegen")
+    src.write_bytes(csrc.joinpath(program).read_bytes())
+    (folder / "example_motion.h").write_bytes(csrc.joinpath("example_motion.h").read_bytes())  # the examples' move
     exe = folder / Path(program).stem
     flags = [f for f in compiler.compiler_flags() if f not in ("-shared", "-fPIC")] if opt is None else [opt]
     cmd = [*shlex.split(cc), *flags, "-I", str(folder), str(src), str(folder / "kernel.c"), "-o", str(exe), "-lm"]

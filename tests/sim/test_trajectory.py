@@ -95,7 +95,7 @@ def test_a_csv_file_is_read_in_degrees(tmp_path):
     ("t_s,q1_deg\n0,0\n0.1\n", r"move\.csv: row 3: has 1 values, the header 2"),
     ("t_s,q1_deg\n0.1,0\n0.2,1\n", r"move\.csv: trajectory\.t: must start at 0 s, got 0\.1"),
     ("t_s,q1_deg\n0,0\n0,1\n", r"move\.csv: trajectory\.t: must increase: sample 1 at 0 s follows 0 s"),
-    ("t_s,q1_deg\n0,0\n0.1,nan\n", r"move\.csv: trajectory\.q: sample 1 is not finite"),
+    ("t_s,q1_deg\n0,0\n0.1,nan\n", r"move\.csv: row 3, column q1_deg: not finite"),
     ("", r"move\.csv: empty"),
 ])
 def test_bad_csv_files_are_named(tmp_path, text, message):
