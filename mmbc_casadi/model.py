@@ -8,6 +8,7 @@ Angles in radians in the paper's convention (ready pose = (0, -pi/2, pi/2)), SI 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -82,6 +83,15 @@ class Model:
         self.params = params
         self.kernels = kernels
         self.n = params.dof
+        self._workspace: dict[str, Any] = {}  # this Model's own bindings of the kernels it has called
+
+    def copy(self) -> Model:
+        """A Model of the same arm and library with a workspace of its own: one per thread.
+
+        A Model's methods write into buffers it owns (its workspace, as Pinocchio's ``Data``), so two
+        Models, even of one arm, never share a buffer; one Model is not to be called from two threads at once.
+        """
+        return Model(self.params, self.kernels)
 
     @property
     def backend(self) -> str:
@@ -89,7 +99,10 @@ class Model:
         return self.kernels.backend
 
     def _call(self, kernel: str, **args: object) -> list[np.ndarray]:
-        k = self.kernels[kernel]
+        k = self._workspace.get(kernel)
+        if k is None:
+            self.kernels[kernel]  # an unknown name raises here, as before
+            k = self._workspace[kernel] = self.kernels.fresh(kernel)
         _check_kernel_args(kernel, list(k.inp), args)
         for port, buf in k.inp.items():
             name = _API_NAME.get(port, port)

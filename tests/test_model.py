@@ -214,3 +214,41 @@ def test_a_value_just_past_a_bound_is_not_shown_as_the_bound():
         number("payload.mass_kg", 10.000001, 0.0, 10.0, unit="kg")
     with pytest.raises(ValidationError, match=r"must be in \[0, 10\] kg, got -1$"):
         number("payload.mass_kg", -1, 0.0, 10.0, unit="kg")
+
+
+def test_two_threads_on_one_arm_each_with_its_own_model(model):
+    """Each Model owns its kernel buffers (a workspace, as Pinocchio's Data): two threads, each with a copy of one
+    arm's Model, compute gravity and mass matrices at different states at once and get the single-threaded values."""
+    import sys
+    import threading
+
+    rng = np.random.default_rng(5)
+    states = [rng.uniform(-1.5, 1.5, (200, 3)) for _ in range(2)]
+    expected = [[(model.gravity(q, 1.0), model.mass_matrix(q, 1.0)) for q in qs] for qs in states]
+    got: list[list] = [[], []]
+
+    def work(i: int) -> None:
+        mine = model.copy()
+        for _ in range(5):
+            got[i] = [(mine.gravity(q, 1.0), mine.mass_matrix(q, 1.0)) for q in states[i]]
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(2)]
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # switch threads as often as possible: shared buffers would be overwritten mid-call
+    try:
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+    finally:
+        sys.setswitchinterval(interval)
+    for i in range(2):
+        for (g, m), (g0, m0) in zip(got[i], expected[i]):
+            np.testing.assert_array_equal(g, g0)
+            np.testing.assert_array_equal(m, m0)
+    a, b = model.copy(), model.copy()  # the property the threads rely on: no buffer is shared
+    a.gravity(states[0][0], 1.0)
+    b.gravity(states[1][0], 1.0)
+    qa, qb = a._workspace["gravity"].inp["q"], b._workspace["gravity"].inp["q"]
+    assert not np.shares_memory(qa, qb)
+    np.testing.assert_array_equal(qa, states[0][0])  # b's call left a's input alone
