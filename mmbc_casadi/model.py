@@ -90,6 +90,11 @@ class Model:
 
         A Model's methods write into buffers it owns (its workspace, as Pinocchio's ``Data``), so two
         Models, even of one arm, never share a buffer; one Model is not to be called from two threads at once.
+
+        Returns
+        -------
+        Model
+            The same parameters and kernel library, an empty workspace.
         """
         return Model(self.params, self.kernels)
 
