@@ -39,7 +39,7 @@ a chain of n revolute joints took 7 s (n = 3), 13 s (6), 30 s (9) and 33 s (12, 
 and 84 s (24 MB of C) at n = 16, before the C compiler's own time; every arm shipped has at most 7."""
 
 _TOP_KEYS = {"name", "description", "gravity_m_s2", "coulomb_smoothing_rad_s", "payload", "joints"}
-_PAYLOAD_KEYS = {"link", "offset_m", "max_kg"}
+_PAYLOAD_KEYS = {"link", "offset_m", "max_kg", "rated_kg"}
 
 
 @dataclass(frozen=True)
@@ -110,6 +110,15 @@ class ArmParams:
     source_text: str  # the parameter file's text (and its URDF's): part of the kernels' content hash
     payload_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)  # the centroid offset's direction, in frame i
     tip: str | None = None  # a URDF arm's last link (the chain runs from the root to it); None for a DH arm
+    payload_rated_kg: float | None = None  # the arm's rated payload (kg), at most payload_max_kg; None = max
+
+    @property
+    def rated_payload_kg(self) -> float:
+        """The arm's rated payload (kg): ``payload.rated_kg`` of its file, else ``payload.max_kg``.
+
+        The default bank spans it (0, half, all) and the generalization study draws payloads up to it.
+        """
+        return self.payload_max_kg if self.payload_rated_kg is None else self.payload_rated_kg
 
     @property
     def dof(self) -> int:
@@ -281,9 +290,17 @@ def parse_params(text: str, origin: str = "<string>") -> ArmParams:
         joints=joints,
         payload_link=link,
         payload_offset_m=tuple(numbers("payload.offset_m", pay.get("offset_m", [0.0, 0.0, 0.0]), 3)),  # type: ignore[arg-type]
-        payload_max_kg=_number("payload.max_kg", pay.get("max_kg", 10.0), "positive"),
+        payload_max_kg=(most := _number("payload.max_kg", pay.get("max_kg", 10.0), "positive")),
         source_text=text,
+        payload_rated_kg=rated_payload(pay, most),
     )
+
+
+def rated_payload(payload: dict[str, Any], max_kg: float) -> float | None:
+    """``payload.rated_kg`` of an arm file's ``[payload]`` table, in (0, max_kg] kg; None where it is absent."""
+    if "rated_kg" not in payload:
+        return None
+    return number("payload.rated_kg", payload["rated_kg"], 0.0, max_kg, open_low=True, unit="kg")
 
 
 BUILTIN_MODELS = ("puma560", "ur5", "panda")

@@ -11,6 +11,7 @@ friction of the real arm) comes from a small TOML *sidecar* beside it (``data/ur
     [payload]
     offset_m = [0.0, 0.0, 0.0]         # point mass at the tip frame's origin, offset in the tip frame
     max_kg = 5.0
+    rated_kg = 5.0                     # the rated payload (default: max_kg): the default bank spans it
     [joints.shoulder_pan_joint]        # by URDF joint name; every key optional
     rotor_inertia_kg_m2 = 0.0          # link side, J_m G^2
     viscous_nm_s_rad = 0.0             # link side; default: <dynamics damping>, else 0
@@ -59,6 +60,7 @@ from mmbc_casadi.arm.params import (
     OriginPlacement,
     arm_name,
     check_joint_count,
+    rated_payload,
     read_text,
     urdf_source_text,
 )
@@ -82,7 +84,7 @@ _SIDECAR_KEYS = {"name", "description", "urdf", "tip", "gravity_m_s2", "coulomb_
                  "payload", "joints"}
 _SIDECAR_JOINT_KEYS = {"rotor_inertia_kg_m2", "viscous_nm_s_rad", "coulomb_nm", "encoder_counts_per_deg",
                        "torque_limit_nm", "limits_deg"}
-_PAYLOAD_KEYS = {"offset_m", "max_kg"}
+_PAYLOAD_KEYS = {"offset_m", "max_kg", "rated_kg"}
 _MOVING = ("revolute", "continuous")
 
 
@@ -483,10 +485,11 @@ def build_params(urdf_text: str, urdf_origin: str, tip: str | None, sidecar: Sid
         joints=tuple(joints),
         payload_link=len(joints),
         payload_offset_m=tuple(float(v) for v in tip_t[:3, 3] + rot_tip @ offset),  # type: ignore[arg-type]
-        payload_max_kg=number("payload.max_kg", payload.get("max_kg", 10.0), 0.0, open_low=True),
+        payload_max_kg=(most := number("payload.max_kg", payload.get("max_kg", 10.0), 0.0, open_low=True)),
         source_text=urdf_source_text(sidecar.text if sidecar is not None else "", urdf_origin, urdf_text),
         payload_axis=tuple(float(v) for v in rot_tip[:, 2]),  # type: ignore[arg-type]
         tip=tip,
+        payload_rated_kg=rated_payload(payload, most),
     )
 
 

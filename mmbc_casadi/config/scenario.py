@@ -118,12 +118,21 @@ class _Arm:
     name: str = ""
     urdf: bool = False  # a URDF arm (MuJoCo can simulate it)
     source_sha256: str = ""  # of the parameter file's text (a URDF arm's sidecar and URDF)
+    rated_kg: float = 5.0  # the rated payload: the default bank spans it
 
     @classmethod
     def of(cls, params: ArmParams) -> _Arm:
         lim = tuple((math.degrees(lo), math.degrees(hi)) for lo, hi in params.joint_limits)
         return cls(params.dof, params.payload_max_kg, lim, params.name, params.tip is not None,
-                   hashlib.sha256(params.source_text.encode()).hexdigest())
+                   hashlib.sha256(params.source_text.encode()).hexdigest(), params.rated_payload_kg)
+
+
+def default_bank(rated_kg: float) -> tuple[float, float, float]:
+    """The bank a scenario gets when it sets no ``estimator.bank_kg``: 0, half and all of the rated payload (kg).
+
+    The paper's 0 / 2.5 / 5 kg on the PUMA-560 (``rated_kg = 5``), 0 / 1.5 / 3 kg on the Panda.
+    """
+    return (0.0, rated_kg / 2.0, rated_kg)
 
 
 _ARMS: dict[tuple, _Arm] = {}
@@ -425,7 +434,9 @@ class EstimatorSpec:
     """``[estimator]``: the Delta-MMAE bank (and the mmbc-centroid bank)."""
 
     bank_kg: tuple[float, ...] = field(
-        default=(0.0, 2.5, 5.0), metadata=_doc("the filters' payload hypotheses (kg), absolute or variations"))
+        default=(), metadata=_doc("the filters' payload hypotheses (kg), absolute or variations; [] = 0, half and "
+                                  "all of the arm's rated payload (payload.rated_kg: 0, 2.5, 5 kg on the PUMA-560, "
+                                  "0, 1.5, 3 kg on the Panda)"))
     probability_floor: float = field(
         default=1e-3, metadata=_doc("lower bound on every hypothesis probability, in (0, 1/K)"))
     reading: Reading = field(
@@ -485,8 +496,9 @@ class EstimatorSpec:
         if reading == "absolute" and direction != "none":
             raise ValidationError("estimator.direction", f"{direction!r} is only used with reading = 'incremental'; "
                                   "the absolute reading needs direction = 'none'")
-        bank = _hypotheses("estimator.bank_kg", self.bank_kg, 0.0 if reading == "absolute" else -arm.max_kg,
-                           arm.max_kg, "kg")
+        unset = isinstance(self.bank_kg, (list, tuple)) and not self.bank_kg
+        bank = _hypotheses("estimator.bank_kg", default_bank(arm.rated_kg) if unset else self.bank_kg,
+                           0.0 if reading == "absolute" else -arm.max_kg, arm.max_kg, "kg")
         floor = number("estimator.probability_floor", self.probability_floor, 0.0, 1.0, open_low=True)
         if floor >= 1.0 / len(bank):
             raise ValidationError("estimator.probability_floor", f"must be below 1/K = {1 / len(bank):.4g} for "

@@ -42,3 +42,17 @@ def test_an_unreadable_or_oversized_parameter_file_is_a_validation_error(tmp_pat
     dangling.symlink_to(tmp_path / "nowhere.toml")
     with pytest.raises(ValidationError, match=r"gone\.toml: cannot read: No such file or directory"):
         load_params(dangling)
+
+
+def test_each_arm_names_its_rated_payload():
+    """The rated payload (the default bank's span): the sidecars' datasheet values, the PUMA's paper bank."""
+    assert {name: load_params(name).rated_payload_kg for name in ("puma560", "ur5", "panda")} == {
+        "puma560": 5.0, "ur5": 5.0, "panda": 3.0}
+
+
+def test_the_rated_payload_is_at_most_the_largest_and_defaults_to_it():
+    without = PUMA.replace("rated_kg = 5.0", "", 1)
+    assert parse_params(without).rated_payload_kg == parse_params(without).payload_max_kg == 10.0
+    with pytest.raises(ValidationError) as err:
+        parse_params(PUMA.replace("rated_kg = 5.0", "rated_kg = 12.0", 1))
+    assert str(err.value) == "payload.rated_kg: must be in (0, 10] kg, got 12"

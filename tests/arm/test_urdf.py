@@ -184,6 +184,7 @@ def test_bad_urdfs_are_one_line_naming_the_element(tmp_path, text, tip, message)
     ('name = "two link"\ntip = "tool"\n', "name: must be an identifier"),
     ('tip = "tool"\n[payload]\noffset_m = [0, 0]\n', "payload.offset_m: expected 3 values, got 2"),
     ('tip = "tool"\nbelow_tip_kg = -0.5\n', "below_tip_kg: must be >= 0"),
+    ('tip = "tool"\n[payload]\nmax_kg = 4.0\nrated_kg = 4.5\n', "payload.rated_kg: must be in (0, 4] kg, got 4.5"),
 ])
 def test_bad_sidecars_are_one_line(tmp_path, sidecar, message):
     with pytest.raises(ValidationError, match=message.replace("(", r"\(")), warnings.catch_warnings():

@@ -345,3 +345,16 @@ def test_a_set_plugin_path_is_the_scenario_files_folders(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     sc = parse_scenario("study/s.toml", {"controller.controllers": ["est_v.py:Est"]})
     assert sc.controller.controllers == (f"{tmp_path / 'study' / 'est_v.py'}:Est",)
+
+
+def test_a_scenario_without_a_bank_gets_the_arm_s_rated_span():
+    """0, half and all of the rated payload: the paper's 0 / 2.5 / 5 kg on the PUMA, 0 / 1.5 / 3 kg on the Panda
+    (whose scenario without a bank was refused: 5 kg is above its 3 kg)."""
+    assert parse_scenario().estimator.bank_kg == (0.0, 2.5, 5.0)
+    assert parse_scenario(SCENARIOS / "ur5-fig2.toml").estimator.bank_kg == (0.0, 2.5, 5.0)
+    panda = load_scenario(SCENARIOS / "panda-fig2.toml")
+    del panda["estimator"]["bank_kg"]
+    assert parse_scenario(panda).estimator.bank_kg == (0.0, 1.5, 3.0)
+    assert parse_scenario(panda, overrides={"estimator.bank_kg": [0, 1, 2]}).estimator.bank_kg == (0.0, 1.0, 2.0)
+    with pytest.raises(ValidationError, match=r"estimator.bank_kg\[2\]: must be in \[0, 3\] kg, got 5"):
+        parse_scenario(panda, overrides={"estimator.bank_kg": [0, 2.5, 5]})
