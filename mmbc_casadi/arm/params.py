@@ -88,6 +88,7 @@ class Joint:
     limits_rad: tuple[float, float]  # paper angles
     paper_sign: int
     paper_offset_rad: float
+    velocity_limit_rad_s: float = math.inf  # the joint's speed limit (a URDF's <limit velocity>); inf: none given
 
     @property
     def quantum_rad(self) -> float:

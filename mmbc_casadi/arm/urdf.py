@@ -571,7 +571,16 @@ def _joint(joint: Any, origin: str, t: np.ndarray, axis: np.ndarray, mass: float
         limits_rad=(lo, hi),
         paper_sign=1,
         paper_offset_rad=0.0,
+        velocity_limit_rad_s=_velocity(joint, origin),
     )
+
+
+def _velocity(joint: Any, origin: str) -> float:
+    """The speed limit (rad/s): the URDF's ``<limit velocity>``; absent or 0 (as ``effort`` = 0): none, inf."""
+    velocity = getattr(joint.limit, "velocity", None)
+    if not velocity:
+        return math.inf
+    return number(f"{origin}: joint {joint.name!r} <limit velocity>", velocity, 0.0, open_low=True, unit="rad/s")
 
 
 def load(path: Path, tip: str | None = None) -> ArmParams:

@@ -3,6 +3,7 @@ the payload at the tip), and a one-line error naming the element for each kind o
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import casadi as ca
@@ -389,3 +390,15 @@ def test_a_chain_longer_than_max_joints_is_refused_before_any_work(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         assert load_params(_write(tmp_path, _chain(MAX_JOINTS)), tip=f"l{MAX_JOINTS}").dof == MAX_JOINTS
+
+
+def test_a_joint_s_speed_limit_is_the_urdf_s_limit_velocity(tmp_path):
+    """``<limit velocity>`` (rad/s) is the joint's speed limit, 0 reads as none; a negative one is refused."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert load_params(_write(tmp_path, BASE, SIDECAR)).array("velocity_limit_rad_s").tolist() == [2.0, 2.0]
+        none = load_params(_write(tmp_path, BASE.replace('velocity="2"', 'velocity="0"', 1), SIDECAR))
+    assert none.array("velocity_limit_rad_s").tolist() == [math.inf, 2.0]
+    assert load_params("ur5").array("velocity_limit_rad_s").tolist() == [3.15] * 3 + [3.2] * 3
+    assert _refused(tmp_path, BASE.replace('velocity="2"', 'velocity="-1"', 1), None, SIDECAR) == (
+        "arm.urdf: joint 'j1' <limit velocity>: must be > 0 rad/s, got -1")
