@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from mmbc_casadi.errors import MMBCError, ValidationError
-from mmbc_casadi.studies import STUDIES
+from mmbc_casadi.studies import GENERALIZATION_ARMS, STUDIES
 
 FIELD_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*")
 """A ``--set`` field: dotted names of letters, digits and underscores."""
@@ -195,12 +195,16 @@ def _reproduce(args: argparse.Namespace) -> int:
     from mmbc_casadi.files import check_output_folder
     from mmbc_casadi.studies.reproduce import claims_table, reproduce
 
-    if args.cases > MAX_CASES:
+    if args.cases is not None and args.cases > MAX_CASES:
         raise ValidationError("--cases", f"at most {MAX_CASES} (a sweep's limit), got {args.cases}")
     check_output_folder(args.out, "--out")
+    if args.arm is not None and args.study not in ("generalization", "all"):
+        raise ValidationError("--arm", f"only the generalization study draws on an arm, not {args.study!r} "
+                                       "(mmbc reproduce ur5, mmbc reproduce panda: figures 2 and 4 on those arms)")
     t0 = time.perf_counter()
     outputs = reproduce(args.study, args.out, seeds=args.seeds, quick=args.quick, progress=not args.no_progress,
-                        generalization_seed=args.seed, generalization_cases=args.cases)
+                        generalization_seed=args.seed, generalization_cases=args.cases,
+                        generalization_arm=args.arm or "puma560")
     print(claims_table(outputs))
     print(f"wrote {args.out}/{{{','.join(o.name for o in outputs)}}} in {time.perf_counter() - t0:.1f} s")
     return 0
@@ -508,8 +512,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=_non_negative_int, default=2,
                    help="generalization: the seed of the random scenarios (default 2, the test seed; 1 is the "
                         "training seed the defaults were chosen on)")
-    r.add_argument("--cases", type=_positive_int, default=300,
-                   help="generalization: how many random scenarios (default 300, at most a sweep's 100000 cases)")
+    r.add_argument("--cases", type=_positive_int, default=None,
+                   help="generalization: how many random scenarios (default 300 on the PUMA-560, 150 on the UR5 "
+                        "and the Panda; at most a sweep's 100000 cases)")
+    r.add_argument("--arm", default=None, choices=[*GENERALIZATION_ARMS, "all"],
+                   help="generalization: the arm whose random scenarios are drawn, payloads up to its rated payload "
+                        "(default puma560; another arm writes OUT/generalization-ARM; all: the three)")
     r.add_argument("--quick", action="store_true", help="one seed, first and last value of each axis (smoke test)")
     r.add_argument("--no-progress", action="store_true", help="no progress bars")
     r.set_defaults(run=_reproduce)

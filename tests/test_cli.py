@@ -199,3 +199,13 @@ def test_module_class_imports_from_the_cwd_under_the_mmbc_script(tmp_path):
                          capture_output=True, text=True, cwd=tmp_path, timeout=600)
     assert res.returncode == 0, res.stderr
     assert "cwd_est:Est" in json.loads((tmp_path / "o" / "metrics.json").read_text())["controllers"]
+
+
+def test_an_arm_for_a_study_that_draws_on_none_is_refused_before_running(tmp_path, capsys):
+    """``--arm`` picks the generalization study's arm; with another study it is refused, exit 2, nothing written."""
+    from mmbc_casadi import cli
+
+    assert cli.main(["reproduce", "fig2", "--arm", "ur5", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--arm: only the generalization study draws on an arm, not 'fig2'" in err
+    assert not (tmp_path / "o").exists()

@@ -1,15 +1,19 @@
 """``mmbc reproduce generalization``: the estimators on random moves and payloads no one tuned them for.
 
-N scenarios are drawn from a seed (:func:`draw_scenarios`): a rest-to-rest quintic move between
-two poses drawn uniformly inside the joint limits (10 deg margin), 1-2 s long, followed by a
-0.5 s hold; a payload of 0-5 kg; one third static, one third dropping to a lower mass drawn
-uniformly, one third picking up a higher one, at a time drawn uniformly over the middle 70 %
-of the move; a noise seed.  The start pose is continuous, so where it falls inside an
-encoder count is uniform too.  A draw whose inverse dynamics exceed a torque limit with its
-heaviest payload is drawn again.  MMBC always starts from a_hat = 0.
+N scenarios of one arm (``--arm``: :data:`ARMS`) are drawn from a seed (:func:`draw_scenarios`): a
+rest-to-rest quintic move between two poses drawn uniformly inside the joint limits (10 deg margin),
+1-2 s long, followed by a 0.5 s hold; a payload from 0 to the arm's rated payload
+(``payload.rated_kg``: 5 kg on the PUMA-560 and the UR5, 3 kg on the Panda); one third static, one
+third dropping to a lower mass drawn uniformly, one third picking up a higher one, at a time drawn
+uniformly over the middle 70 % of the move; a noise seed.  The start pose is continuous, so where it
+falls inside an encoder count is uniform too.  A draw whose desired speed exceeds a joint's speed
+limit (a URDF's ``<limit velocity>``; the PUMA-560's file gives none), or whose inverse dynamics
+exceed a torque limit with its heaviest payload, is drawn again.  MMBC always starts from a_hat = 0,
+with the arm's default bank (0, rated/2, rated).
 
 Every draw runs the SMBC with a_hat = 0 and the informed SMBC (the references), each
-estimator variant of :data:`VARIANTS` and the comparators, through the sweep machinery
+estimator variant of the arm (:data:`VARIANTS` on the PUMA-560, :data:`ARM_VARIANTS` of them on
+the others) and the comparators, through the sweep machinery
 (one case per draw and group of controllers, resumable, on a process pool).  The measures:
 
 * lock time (static cases): the first time after which |a_hat - a| <= 0.3 kg to the end;
@@ -20,7 +24,7 @@ estimator variant of :data:`VARIANTS` and the comparators, through the sweep mac
 * the RMS ratio to the informed SMBC, joint 2;
 * the hold phase's mean |a_hat - a| and mean a_hat - a (kg).
 
-Defaults are chosen on :data:`TRAIN_SEED` and reported on :data:`TEST_SEED` (the default).
+Defaults are chosen on :data:`TRAIN_SEED` and reported on :data:`TEST_SEED` (the default), on every arm.
 """
 
 from __future__ import annotations
@@ -42,6 +46,8 @@ from mmbc_casadi.files import write_atomic
 from mmbc_casadi.loop.closed_loop import check_torque_feasible, desired_motion
 from mmbc_casadi.loop.plotting import style as style_of
 from mmbc_casadi.model import Model
+from mmbc_casadi.sim.trajectory import Trajectory
+from mmbc_casadi.studies import GENERALIZATION_ARMS
 from mmbc_casadi.studies.sweeps import load_results, run_sweep
 
 TRAIN_SEED = 1
@@ -90,8 +96,29 @@ VARIANTS: dict[str, dict[str, Any]] = {
 """Estimator variants, by name: scenario overrides of the ``estimator`` table."""
 
 
+ARMS = GENERALIZATION_ARMS
+"""The arms of ``mmbc reproduce generalization --arm``: the PUMA-560 (the default) and the two URDF arms."""
+
+ARM_VARIANTS = ("mmbc", "previous default")
+"""The variants the arms other than the PUMA-560 run: the default estimator and the one before this study (the
+PUMA-560 runs all of :data:`VARIANTS`).  Fewer variants keep the three-arm study within its time."""
+
+ARM_CASES = {"puma560": DEFAULT_CASES, "ur5": 150, "panda": 150}
+"""Scenarios drawn per arm by default."""
+
+MAX_TRIES_PER_DRAW = 10_000
+"""Draws tried per feasible scenario before the study gives up (the UR5 needs about 140, its speed limits)."""
+
+
+def variants_of(model: Model) -> dict[str, dict[str, Any]]:
+    """The estimator variants the study runs on ``model``'s arm (:data:`VARIANTS`, or :data:`ARM_VARIANTS` of it)."""
+    if model.params.name == "puma560":
+        return VARIANTS
+    return {name: VARIANTS[name] for name in ARM_VARIANTS}
+
+
 def draw_scenarios(seed: int, n: int, model: Model) -> list[dict[str, Any]]:
-    """``n`` random scenarios (as override mappings), the same for the same seed.
+    """``n`` random scenarios (as override mappings), the same for the same seed and arm.
 
     Parameters
     ----------
@@ -100,33 +127,51 @@ def draw_scenarios(seed: int, n: int, model: Model) -> list[dict[str, Any]]:
     n : int
         How many.
     model : Model
-        The arm (joint limits, and the torque check of each draw).
+        The arm: its joint limits (deg), speed limits (rad/s), rated payload (kg), and the torque check of each
+        draw.
 
     Returns
     -------
     list of dict
-        Dotted-name overrides of the default scenario, each feasible.
+        Dotted-name overrides of the default scenario (``model`` names the arm), each feasible.
     """
-    lim = np.degrees(model.params.joint_limits)
+    params = model.params
+    lim = np.degrees(params.joint_limits)
     lo, hi = lim[:, 0] + LIMIT_MARGIN_DEG, lim[:, 1] - LIMIT_MARGIN_DEG
+    rated = params.rated_payload_kg
     rng = np.random.default_rng(seed)
     out: list[dict[str, Any]] = []
+    tries = 0
     while len(out) < n:
+        tries += 1
+        if tries > MAX_TRIES_PER_DRAW * (len(out) + 1):
+            raise ValidationError("generalization", f"{params.name}: only {len(out)} feasible scenarios of {n} in "
+                                  f"{tries - 1} draws (speed, torque or scenario checks)")
         kind = len(out) % 3  # 0 static, 1 drop, 2 pick-up
         start, end = rng.uniform(lo, hi), rng.uniform(lo, hi)
         move = float(rng.uniform(1.0, 2.0))
-        mass = float(rng.uniform(0.0, 5.0))
+        mass = float(rng.uniform(0.0, rated))
         events = []
         if kind:
-            new = float(rng.uniform(0.0, mass) if kind == 1 else rng.uniform(mass, 5.0))
+            new = float(rng.uniform(0.0, mass) if kind == 1 else rng.uniform(mass, rated))
             events = [{"time_s": round(float(rng.uniform(0.15, 0.85)) * move, 4), "mass_kg": new}]
-        over = {"trajectory.start_deg": start.tolist(), "trajectory.end_deg": end.tolist(),
+        over = {"model": params.name, "trajectory.start_deg": start.tolist(), "trajectory.end_deg": end.tolist(),
                 "trajectory.duration_s": move, "simulation.duration_s": round(move + HOLD_S, 6),
                 "simulation.seed": int(rng.integers(1_000_000)), "payload.mass_kg": mass, "payload.events": events,
                 "controller.initial_estimate_kg": 0.0, "controller.fixed_estimate_kg": 0.0}
-        if _feasible(over, model):
+        if _within_speed(start, end, move, params.array("velocity_limit_rad_s")) and _feasible(over, model):
             out.append(over)
     return out
+
+
+def _within_speed(start_deg: np.ndarray, end_deg: np.ndarray, move_s: float, limit_rad_s: np.ndarray) -> bool:
+    """Whether the rest-to-rest move from ``start_deg`` to ``end_deg`` in ``move_s`` keeps every joint's speed within
+    its limit (rad/s; inf: none), checked before the scenario is built (most of a URDF arm's wide draws fail it)."""
+    if not np.isfinite(limit_rad_s).any():
+        return True
+    move = Trajectory.rest_to_rest(np.radians(start_deg), np.radians(end_deg), move_s)
+    _, qd, _ = move.table(np.array([move_s / 2]))  # a rest-to-rest profile is fastest at mid-move
+    return bool(np.all(np.abs(qd[0]) <= limit_rad_s))
 
 
 def _feasible(over: Mapping[str, Any], model: Model) -> bool:
@@ -140,11 +185,11 @@ def _feasible(over: Mapping[str, Any], model: Model) -> bool:
     return True
 
 
-def cases_of(draws: list[dict[str, Any]]) -> list[Case]:
-    """One case per draw and group: the references and the comparators together, each variant alone."""
+def cases_of(draws: list[dict[str, Any]], variants: Mapping[str, dict[str, Any]] = VARIANTS) -> list[Case]:
+    """One case per draw and group: the references and the comparators together, each of ``variants`` alone."""
     groups = {"references": (list(REFERENCES) + list(COMPARATORS), {}),
-              **{name: (["mmbc"], over) for name, over in VARIANTS.items()}}
-    base = load_scenario()
+              **{name: (["mmbc"], over) for name, over in variants.items()}}
+    base: dict[str, Any] = {}  # the defaults, resolved with each draw's arm
     cases = []
     for i, draw in enumerate(draws):
         for group, (controllers, over) in groups.items():
@@ -158,15 +203,17 @@ def _rms_all(m: dict) -> float:
     return math.sqrt(sum(j["rms_error_deg"] ** 2 for j in m["joints"]))
 
 
-def measures(results: list[tuple[Case, dict]], draws: list[dict[str, Any]]) -> dict[str, dict[str, list]]:
-    """Per estimator (variant or comparator): each measure's values over the draws (None where undefined)."""
+def measures(results: list[tuple[Case, dict]], draws: list[dict[str, Any]],
+             variants: Mapping[str, dict[str, Any]] = VARIANTS) -> dict[str, dict[str, list]]:
+    """Per estimator (one of ``variants`` or a comparator): each measure's values over the draws (None where
+    undefined)."""
     by_draw: dict[int, dict[str, dict]] = {}
     for case, metrics in results:
         group = case.labels["group"]
         for name, m in metrics["controllers"].items():
-            key = group if group in VARIANTS else name
+            key = group if group in variants else name
             by_draw.setdefault(case.labels["draw"], {})[key] = m
-    names = [*VARIANTS, *COMPARATORS]
+    names = [*variants, *COMPARATORS]
     out: dict[str, dict[str, list]] = {n: {k: [] for k in ("lock_s", "follow_s", "kind", "recovery_j2",
                                                          "recovery_all", "rms_ratio_j2", "hold_abs_kg",
                                                          "hold_bias_kg")} for n in names}
@@ -236,7 +283,7 @@ def run(out: Path, model: Model, seed: int = TEST_SEED, n: int = DEFAULT_CASES, 
     out : Path
         The study's folder (its ``cases/`` resume).
     model : Model
-        The PUMA-560.
+        The arm (:data:`ARMS`); it runs :func:`variants_of` it.
     seed : int
         The draw's seed.
     n : int
@@ -251,11 +298,12 @@ def run(out: Path, model: Model, seed: int = TEST_SEED, n: int = DEFAULT_CASES, 
     Returns
     -------
     dict
-        ``{"seed", "cases", "estimators": summarize(...)}``.
+        ``{"arm", "seed", "cases", "estimators": summarize(...)}``.
     """
     out = Path(out)
     draws = draw_scenarios(seed, n, model)
-    cases = cases_of(draws)
+    variants = variants_of(model)
+    cases = cases_of(draws, variants)
     workers = workers or os.cpu_count() or 1
     if workers > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -265,12 +313,13 @@ def run(out: Path, model: Model, seed: int = TEST_SEED, n: int = DEFAULT_CASES, 
     if outcome["failed"]:
         first = next(iter(outcome["failed"].items()))
         raise RuntimeError(f"{len(outcome['failed'])} generalization cases failed, e.g. {first[0]}: {first[1]}")
-    per = measures(load_results(out, cases), draws)
-    summary = {"seed": seed, "cases": n, "estimators": summarize(per)}
+    per = measures(load_results(out, cases), draws, variants)
+    summary = {"arm": model.params.name, "seed": seed, "cases": n, "estimators": summarize(per)}
     write_atomic(out / "summary.json", (json.dumps(summary, indent=2) + "\n").encode())
     if figure:
         role = {TEST_SEED: " (the test seed)", TRAIN_SEED: " (the training seed)"}.get(seed, "")
-        cdf_figure(per, out / "generalization", f"{n} random scenarios, seed {seed}{role}")
+        arm = "" if model.params.name == "puma560" else f"{model.params.name}: "
+        cdf_figure(per, out / "generalization", f"{arm}{n} random scenarios, seed {seed}{role}")
     return summary
 
 
@@ -363,26 +412,34 @@ def table(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def study_name(arm: str) -> str:
+    """The study's name and folder for ``arm``: ``generalization`` on the PUMA-560, ``generalization-<arm>`` else."""
+    return "generalization" if arm == "puma560" else f"generalization-{arm}"
+
+
 def claims(summary: dict[str, Any]) -> list[Any]:
     """The targets, measured for the default estimator (``mmbc``)."""
     from mmbc_casadi.studies.outputs import Claim
 
     e = summary["estimators"]["mmbc"]
+    arm = summary.get("arm", "puma560")
     where = f"{summary['cases']} random scenarios, seed {summary['seed']}"
+    where = where if arm == "puma560" else f"{arm}, {where}"
+    name = study_name(arm)
     lock, follow = e["lock_within_0_4_s"], e["follow_within_0_3_s"]
     rj2, rall, hold = e["recovery_j2"], e["recovery_all"], e["hold_abs_kg"]
     rec_ok = all(d["median"] is not None and d["median"] >= 0.95 and d["p10"] >= 0.85 for d in (rj2, rall))
     return [
-        Claim("generalization", "(not a claim of the paper) a static payload is locked within 0.4 s in at least "
+        Claim(name, "(not a claim of the paper) a static payload is locked within 0.4 s in at least "
               "95 % of cases", f"{_pct(lock)} static cases ({where})", lock["share"] >= 0.95),
-        Claim("generalization", "(not a claim of the paper) a payload change is followed within 0.3 s in at least "
+        Claim(name, "(not a claim of the paper) a payload change is followed within 0.3 s in at least "
               "90 % of cases, whatever the new mass", f"{_pct(follow)} changes; drops "
               f"{100 * e['follow_drop_within_0_3_s']['share']:.0f} %, pick-ups "
               f"{100 * e['follow_pick-up_within_0_3_s']['share']:.0f} % ({where})", follow["share"] >= 0.90),
-        Claim("generalization", "(not a claim of the paper) recovery of the informed SMBC's tracking: median at "
+        Claim(name, "(not a claim of the paper) recovery of the informed SMBC's tracking: median at "
               "least 0.95, 10th percentile at least 0.85", f"joint 2: median {_d(rj2, 'median')}, p10 "
               f"{_d(rj2, 'p10')}; all joints: median {_d(rall, 'median')}, p10 {_d(rall, 'p10')} ({where})", rec_ok),
-        Claim("generalization", "(not a claim of the paper) hold-phase abs(â − a) has a median of 0.1 kg or less",
+        Claim(name, "(not a claim of the paper) hold-phase abs(â − a) has a median of 0.1 kg or less",
               f"median {_d(hold, 'median')} kg ({where})", hold["median"] is not None and hold["median"] <= 0.1),
     ]
 
@@ -418,23 +475,32 @@ def informed_table(model: Model, seeds: int) -> str:
 
 
 def study(out: Path, model: Model, seeds: int, quick: bool, progress: bool, seed: int = TEST_SEED,
-          n: int = DEFAULT_CASES) -> Any:
-    """``mmbc reproduce generalization``: :func:`run`, its table, claims and ``summary.md``."""
+          n: int | None = None) -> Any:
+    """``mmbc reproduce generalization [--arm NAME]``: :func:`run` on ``model``'s arm, its table, claims and
+    ``summary.md`` (``n`` scenarios, default :data:`ARM_CASES` of the arm; the PUMA-560's adds figure 2's
+    comparison with the informed SMBC)."""
     from mmbc_casadi.studies.outputs import StudyOutput
 
+    arm = model.params.name
+    n = ARM_CASES.get(arm, DEFAULT_CASES) if n is None else n
     n = min(n, QUICK_CASES) if quick else n
     summary = run(out, model, seed=seed, n=n, progress=progress)
     text = table(summary)
     found = claims(summary)
-    intro = (f"{n} random scenarios drawn from seed {seed} (defaults chosen on seed {TRAIN_SEED}); the draw and "
-             "the measures are described in `mmbc_casadi/studies/generalization.py`.  Lock and follow times: the "
+    chosen = (f"defaults chosen on seed {TRAIN_SEED}" if arm == "puma560" else
+              f"payloads 0-{model.params.rated_payload_kg:g} kg, its rated payload; the defaults were chosen on the "
+              f"PUMA-560's seed {TRAIN_SEED}, none on this arm")
+    intro = (f"{n} random scenarios drawn from seed {seed} ({chosen}); the draw "
+             "and the measures are described in `mmbc_casadi/studies/generalization.py`.  Lock and follow times: the "
              "first time after which abs(â − a) ≤ 0.3 kg to the end of the run (from t = 0, or from the change).")
-    lines = [f"# Generalization: {n} random moves and payloads", "", intro, "", text, "",
+    title = "" if arm == "puma560" else f" on the {arm}"
+    lines = [f"# Generalization{title}: {n} random moves and payloads", "", intro, "", text, "",
              "| paper's claim | measured | holds |", "|---|---|---|"]
     lines += [f"| {c.paper} | {c.measured} | {'yes' if c.holds else 'no'} |" for c in found]
-    lines += ["", "## When MMBC beats the informed SMBC", "",
-              f"Figure 2's case (2.3 kg, {1 if quick else seeds} noise seeds):", "",
-              informed_table(model, 1 if quick else seeds)]
+    if arm == "puma560":
+        lines += ["", "## When MMBC beats the informed SMBC", "",
+                  f"Figure 2's case (2.3 kg, {1 if quick else seeds} noise seeds):", "",
+                  informed_table(model, 1 if quick else seeds)]
     write_atomic(out / "summary.md", ("\n".join(lines) + "\n").encode())
     files = [out / "summary.md", out / "summary.json", out / "generalization.png", out / "generalization.svg"]
-    return StudyOutput("generalization", text, found, files)
+    return StudyOutput(study_name(arm), text, found, files)

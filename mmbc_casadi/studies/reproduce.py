@@ -462,39 +462,39 @@ def _rms_all(metrics: dict, controller: str) -> float:
     return float(np.sqrt(sum(j["rms_error_deg"] ** 2 for j in metrics["controllers"][controller]["joints"])))
 
 
+ARM_LABELS = {"ur5": "UR5", "panda": "Panda"}
+"""The URDF arms of ``mmbc reproduce ur5`` and ``mmbc reproduce panda``, by name, as their tables name them."""
+
+
 def ur5(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
     """Figures 2 and 4 on a UR5 (``ur5-fig2.toml``, ``ur5-fig4.toml``): the paper's claims on another arm."""
     del model  # the PUMA's: this study loads its own arm
-    arm = load_model("ur5")
-    _, still, files = _seeded_study("ur5-fig2", out / "fig2", arm, seeds, quick, progress,
-                                    "UR5, figure 2: 2.3 kg payload, MMBC starts at â = 0",
+    return arm_study("ur5", out, seeds, quick, progress)
+
+
+def panda(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> StudyOutput:
+    """Figures 2 and 4 on a Franka Emika Panda (``panda-fig2.toml``, ``panda-fig4.toml``), as :func:`ur5`."""
+    del model  # the PUMA's: this study loads its own arm
+    return arm_study("panda", out, seeds, quick, progress)
+
+
+def arm_study(arm: str, out: Path, seeds: int, quick: bool, progress: bool) -> StudyOutput:
+    """Figures 2 and 4 on the URDF arm ``arm`` (``<arm>-fig2.toml``, ``<arm>-fig4.toml``): the paper's claims measured
+    on another arm, over ``seeds`` noise seeds (one with ``quick``); writes ``out/`` and returns the claims."""
+    label = ARM_LABELS[arm]
+    model = load_model(arm)
+    fig2_file, fig4_file = (load_scenario(scenario_file(f"{arm}-fig{k}.toml")) for k in (2, 4))
+    mass, (event,) = fig2_file["payload"]["mass_kg"], fig4_file["payload"]["events"]
+    dropped_kg = fig4_file["payload"]["mass_kg"]
+    _, still, files = _seeded_study(f"{arm}-fig2", out / "fig2", model, seeds, quick, progress,
+                                    f"{label}, figure 2: {mass:g} kg payload, MMBC starts at â = 0",
                                     zoom=("mmbc", "smbc-informed"))
-    drop = load_scenario(scenario_file("ur5-fig4.toml"))["payload"]["events"][0]["time_s"]
-    _, dropped, more = _seeded_study("ur5-fig4", out / "fig4", arm, seeds, quick, progress,
-                                     f"UR5, figure 4: 2.3 kg dropped at {drop:g} s", figure=out / "ur5")
+    _, dropped, more = _seeded_study(f"{arm}-fig4", out / "fig4", model, seeds, quick, progress,
+                                     f"{label}, figure 4: {dropped_kg:g} kg dropped at {event['time_s']:g} s",
+                                     figure=out / arm)
     files += more
     ms, ms4 = [r.metrics() for r in still], [r.metrics() for r in dropped]
-    ratio = np.array([_rms_all(m, "mmbc") / _rms_all(m, "smbc-informed") for m in ms])
-    blind = np.array([_rms_all(m, "mmbc") / _rms_all(m, "smbc") for m in ms])
-    locks = [m["controllers"]["mmbc"]["payload_estimate_kg"]["lock_time_s"] for m in ms]
-    worst_lock = None if None in locks else max(locks)  # type: ignore[type-var]
-    rec = [m["controllers"]["mmbc"]["events"][0]["recovery_time_s"] for m in ms4]
-    worst_rec = None if None in rec else max(rec)  # type: ignore[type-var]
-    ratio4 = np.array([_rms_all(m, "mmbc") / _rms_all(m, "smbc-informed") for m in ms4])
-    n = len(ms)
-    claims = [
-        Claim("ur5", "(UR5, figure 2) the Δ-MMAE locks onto the payload by 0.4 s",
-              f"within {LOCK_TOLERANCE_KG} kg of 2.3 kg from {_fmt(worst_lock, ' s')} on (worst of {n} seeds)",
-              worst_lock is not None and worst_lock <= 0.4),
-        Claim("ur5", "(UR5, figure 2) MMBC tracks close to the informed SMBC, far better than the SMBC without "
-              "payload information", f"all-joint RMS: MMBC / informed = {ratio.mean():.2f} (worst {ratio.max():.2f}), "
-              f"MMBC / SMBC(â = 0) = {blind.mean():.3f} (worst {blind.max():.3f})",
-              bool(ratio.max() <= 1.5 and blind.max() <= 0.3)),
-        Claim("ur5", "(UR5, figure 4) the payload drop is followed rapidly, tracking kept",
-              f"within {LOCK_TOLERANCE_KG} kg {_fmt(worst_rec, ' s')} after the drop (worst of {n} seeds); all-joint "
-              f"RMS MMBC / informed = {ratio4.mean():.2f} (worst {ratio4.max():.2f})",
-              worst_rec is not None and worst_rec <= 0.3 and bool(ratio4.max() <= 1.5)),
-    ]
+    claims = _arm_claims(arm, label, ms, ms4)
     lines = ["| controller | figure 2: all-joint RMS (deg) | figure 2: joint-2 RMS (deg) "
              "| figure 4: all-joint RMS (deg) | figure 4: joint-2 RMS (deg) |", "|---|---:|---:|---:|---:|"]
     for c in ms[0]["controllers"]:
@@ -503,12 +503,38 @@ def ur5(out: Path, model: Model, seeds: int, quick: bool, progress: bool) -> Stu
         lines.append(f"| {c} | " + " | ".join(f"{v:.4f}" for v in cells) + " |")
     table = "\n".join(lines)
     detail = "## Figure 2\n\n" + _controller_table(ms) + "\n\n## Figure 4\n\n" + _controller_table(ms4)
-    files.append(_summary(out, "Figures 2 and 4 on a UR5", f"`mmbc reproduce ur5`: `ur5-fig2.toml` and "
-                          f"`ur5-fig4.toml` (the URDF's angles), {n} seed(s); the figures (`ur5.png`: figure 4, "
-                          "`fig2/ur5-fig2.png`) show the first.  All-joint "
+    files.append(_summary(out, f"Figures 2 and 4 on a {label}", f"`mmbc reproduce {arm}`: `{arm}-fig2.toml` and "
+                          f"`{arm}-fig4.toml` (the URDF's angles), {len(ms)} seed(s); the figures (`{arm}.png`: "
+                          f"figure 4, `fig2/{arm}-fig2.png`) show the first.  All-joint "
                           "RMS = the root of the joints' squared RMS errors summed.  Means over seeds.",
                           table + "\n\n" + detail, claims))
-    return StudyOutput("ur5", table, claims, files)
+    return StudyOutput(arm, table, claims, files)
+
+
+def _arm_claims(arm: str, label: str, ms: list[dict], ms4: list[dict]) -> list[Claim]:
+    """Figures 2 and 4's claims measured on the metrics of an arm's seeds (``ms``: figure 2, ``ms4``: figure 4)."""
+    ratio = np.array([_rms_all(m, "mmbc") / _rms_all(m, "smbc-informed") for m in ms])
+    blind = np.array([_rms_all(m, "mmbc") / _rms_all(m, "smbc") for m in ms])
+    locks = [m["controllers"]["mmbc"]["payload_estimate_kg"]["lock_time_s"] for m in ms]
+    worst_lock = None if None in locks else max(locks)  # type: ignore[type-var]
+    rec = [m["controllers"]["mmbc"]["events"][0]["recovery_time_s"] for m in ms4]
+    worst_rec = None if None in rec else max(rec)  # type: ignore[type-var]
+    ratio4 = np.array([_rms_all(m, "mmbc") / _rms_all(m, "smbc-informed") for m in ms4])
+    mass = ms[0]["scenario"]["payload"]["mass_kg"]
+    n = len(ms)
+    return [
+        Claim(arm, f"({label}, figure 2) the Δ-MMAE locks onto the payload by 0.4 s",
+              f"within {LOCK_TOLERANCE_KG} kg of {mass:g} kg from {_fmt(worst_lock, ' s')} on (worst of {n} seeds)",
+              worst_lock is not None and worst_lock <= 0.4),
+        Claim(arm, f"({label}, figure 2) MMBC tracks close to the informed SMBC, far better than the SMBC without "
+              "payload information", f"all-joint RMS: MMBC / informed = {ratio.mean():.2f} (worst {ratio.max():.2f}), "
+              f"MMBC / SMBC(â = 0) = {blind.mean():.3f} (worst {blind.max():.3f})",
+              bool(ratio.max() <= 1.5 and blind.max() <= 0.3)),
+        Claim(arm, f"({label}, figure 4) the payload drop is followed rapidly, tracking kept",
+              f"within {LOCK_TOLERANCE_KG} kg {_fmt(worst_rec, ' s')} after the drop (worst of {n} seeds); all-joint "
+              f"RMS MMBC / informed = {ratio4.mean():.2f} (worst {ratio4.max():.2f})",
+              worst_rec is not None and worst_rec <= 0.3 and bool(ratio4.max() <= 1.5)),
+    ]
 
 
 def _locked_until(run: Any, start_s: float, until_s: float) -> float | None:
@@ -563,22 +589,30 @@ RUNNERS: dict[str, Callable[..., StudyOutput]] = {"fig2": fig2, "fig3": fig3, "f
                                                   "trajectories": trajectories, "estimators": estimators,
                                                   "compare": compare, "future": future,
                                                   "generalization": generalization.study, "ur5": ur5,
-                                                  "via-points": via_points}
+                                                  "via-points": via_points, "panda": panda}
 
 
 def reproduce(which: str, out: Path, seeds: int = 5, quick: bool = False, progress: bool = True,
               generalization_seed: int = generalization.TEST_SEED,
-              generalization_cases: int = generalization.DEFAULT_CASES) -> list[StudyOutput]:
+              generalization_cases: int | None = None, generalization_arm: str = "puma560") -> list[StudyOutput]:
     """Run the studies named by ``which`` (one of STUDIES or ``all``) into ``out/<study>/``.
 
-    ``generalization_seed`` and ``generalization_cases`` are the generalization study's draw.
+    ``generalization_seed`` and ``generalization_cases`` are the generalization study's draw (cases: default
+    :data:`generalization.ARM_CASES` of the arm), ``generalization_arm`` its arm (:data:`generalization.ARMS`, or
+    ``"all"``); an arm other than the PUMA-560 writes ``out/generalization-<arm>/``.
     """
     model = load_model("puma560")
     names = STUDIES if which == "all" else (which,)
-    extra = {"generalization": {"seed": generalization_seed, "n": generalization_cases}}
+    arms = generalization.ARMS if generalization_arm == "all" else (generalization_arm,)
     outputs = []
     for name in tqdm(names, desc="studies", disable=not progress or len(names) == 1):
-        outputs.append(RUNNERS[name](Path(out) / name, model, seeds, quick, progress, **extra.get(name, {})))
+        if name != "generalization":
+            outputs.append(RUNNERS[name](Path(out) / name, model, seeds, quick, progress))
+            continue
+        for arm in arms:
+            outputs.append(generalization.study(Path(out) / generalization.study_name(arm),
+                                                model if arm == "puma560" else load_model(arm), seeds, quick,
+                                                progress, seed=generalization_seed, n=generalization_cases))
     return outputs
 
 
