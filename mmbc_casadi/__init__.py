@@ -19,7 +19,7 @@ _LAZY = {
     "simulate": "loop.closed_loop", "Result": "loop.results", "Run": "loop.results",
     "Controller": "loop.controller", "Trajectory": "sim.trajectory", "ControlSettings": "config.settings",
     "Gains": "sim.controller", "design_gains": "sim.controller",
-    "Estimator": "estimators.base", "register": "estimators.base",
+    "Estimator": "estimators.base", "register": "estimators.registry",
     "MMBCError": "errors", "ValidationError": "errors", "KernelError": "errors", "SimulationError": "errors",
     "KernelBackendWarning": "runtime.loader",
 }

@@ -387,7 +387,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 def _bench(args: argparse.Namespace) -> int:
     from mmbc_casadi.files import check_output_file
-    from mmbc_casadi.studies import bench
+    from mmbc_casadi.studies import bench_run
 
     if args.json is not None:
         check_output_file(args.json, "--json")
@@ -397,7 +397,7 @@ def _bench(args: argparse.Namespace) -> int:
         from mmbc_casadi.studies import linearization
 
         return linearization.run(args.json, args.figure)
-    return bench.run(args.what, args.json)
+    return bench_run.run(args.what, args.json)
 
 
 def _non_negative_int(text: str) -> int:

@@ -1,4 +1,5 @@
-"""The package's layers: imports run one way, the kernel declaration needs no CasADi, loading needs no model."""
+"""The package's layers: imports run one way, no two modules import each other (through any chain), the kernel
+declaration needs no CasADi, loading needs no model."""
 
 from __future__ import annotations
 
@@ -59,6 +60,90 @@ def test_imports_run_down_the_layers(path):
     for line, module in imports(path):
         other = layer_of(module)
         assert RANK[other] <= RANK[own], f"{path.relative_to(PACKAGE)}:{line} imports {module} (a higher layer)"
+
+
+def module_name(path: Path) -> str:
+    """``.../mmbc_casadi/sim/plant.py`` -> ``mmbc_casadi.sim.plant``; a package's ``__init__.py`` -> the package."""
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _type_checking_lines(tree: ast.Module) -> set[int]:
+    """The lines of every ``if TYPE_CHECKING:`` block: imports for annotations alone, never run."""
+    lines: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and isinstance(node.test, ast.Name) and node.test.id == "TYPE_CHECKING":
+            for child in node.body:
+                lines.update(range(child.lineno, (child.end_lineno or child.lineno) + 1))
+    return lines
+
+
+def runtime_imports(path: Path, known: set[str]) -> set[str]:
+    """The package's modules ``path`` imports when run, function-level imports included.
+
+    ``from package import name`` is an import of the module ``package.name`` when there is one, else of the
+    package; imports under ``if TYPE_CHECKING:`` are left out (they run only in a type checker).
+    """
+    tree = ast.parse(path.read_text(), str(path))
+    skip = _type_checking_lines(tree)
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if getattr(node, "lineno", None) in skip:
+            continue
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "mmbc_casadi":
+            subs = {f"{node.module}.{a.name}" for a in node.names} & known
+            found |= subs
+            if len(subs) < len(node.names):
+                found.add(node.module)
+        elif isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name.split(".")[0] == "mmbc_casadi"}
+    return found & known
+
+
+def import_graph() -> dict[str, set[str]]:
+    """Every module of the package and the modules it imports when run."""
+    paths = {module_name(p): p for p in PACKAGE.rglob("*.py")}
+    return {name: runtime_imports(path, set(paths)) - {name} for name, path in paths.items()}
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan's algorithm), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = [stack.pop()]
+            while component[-1] != v:
+                component.append(stack.pop())
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_import_cycles():
+    found = cycles(import_graph())
+    assert not found, "modules that import each other (through a chain): " + "; ".join(" <-> ".join(c) for c in found)
+
+
+def test_the_cycle_finder_finds_a_function_level_cycle():
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert cycles(graph) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
 
 
 def test_every_module_has_a_layer():

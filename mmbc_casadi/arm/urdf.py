@@ -54,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from mmbc_casadi.arm.params import (
+from mmbc_casadi.arm.core import (
     ArmParams,
     Joint,
     OriginPlacement,

@@ -30,7 +30,7 @@ import numpy as np
 from mmbc_casadi.arm.params import BUILTIN_MODELS, ArmParams, load_params
 from mmbc_casadi.errors import ValidationError, did_you_mean, reject_unknown
 from mmbc_casadi.estimators import delta_mmae as dm
-from mmbc_casadi.estimators.base import estimator_options, lookup, registered
+from mmbc_casadi.estimators.base import estimator_options
 from mmbc_casadi.estimators.delta_mmae import (
     DIRECTIONS,
     ESTIMATES,
@@ -45,6 +45,7 @@ from mmbc_casadi.estimators.delta_mmae import (
     Reading,
     StartCovariance,
 )
+from mmbc_casadi.estimators.registry import lookup, registered
 from mmbc_casadi.files import read_input
 from mmbc_casadi.kernels.declaration import WINDOWS
 from mmbc_casadi.sim import mujoco_plant

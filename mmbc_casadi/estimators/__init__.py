@@ -4,6 +4,7 @@
 controller name, :func:`lookup` finds one (importing ``"module:Class"`` names).
 """
 
-from mmbc_casadi.estimators.base import Estimator, Sample, Setup, lookup, register, registered
+from mmbc_casadi.estimators.base import Estimator, Sample, Setup
+from mmbc_casadi.estimators.registry import lookup, register, registered
 
 __all__ = ["Estimator", "Sample", "Setup", "lookup", "register", "registered"]

@@ -1,4 +1,4 @@
-"""The one interface of every payload estimator, and the registry from controller name to class.
+"""The one interface of every payload estimator (the registry is :mod:`mmbc_casadi.estimators.registry`).
 
 An estimator turns the tracking error into the payload estimate that eq. (18) uses.  The
 loop calls :meth:`Estimator.update` once per control sample from the second on (the first
@@ -30,13 +30,10 @@ the loop imports and registers it itself.
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -134,7 +131,8 @@ class Estimator(ABC):
     Attributes
     ----------
     name : str
-        The controller name it is registered under (class attribute, set by :func:`register`).
+        The controller name it is registered under (class attribute: a built-in's own, a plug-in's set by
+        :func:`~mmbc_casadi.estimators.registry.register`).
     estimate : float
         The payload estimate a_hat (kg) that eq. (18) uses from this sample on.
     offset_estimate : float
@@ -285,98 +283,3 @@ def estimator_options(cls: type[Estimator], given: object, field: str) -> Any:
         raise
     except (TypeError, ValueError) as exc:
         raise ValidationError(field, str(exc)) from None
-
-
-_REGISTRY: dict[str, type[Estimator]] = {}
-E = TypeVar("E", bound=type[Estimator])
-
-
-def register(name: str) -> Callable[[E], E]:
-    """Class decorator: make an :class:`Estimator` subclass available under controller ``name``.
-
-    Parameters
-    ----------
-    name : str
-        The name scenarios use in ``controller.controllers``.
-
-    Returns
-    -------
-    callable
-        The decorator; it returns the class unchanged but for its ``name``.
-
-    Raises
-    ------
-    ValueError
-        If ``name`` is taken by another class, or the class is not an Estimator.
-    """
-
-    def decorate(cls: E) -> E:
-        if not (isinstance(cls, type) and issubclass(cls, Estimator)):
-            raise ValueError(f"register({name!r}): {cls!r} is not an Estimator subclass")
-        other = _REGISTRY.get(name)
-        if other is not None and other is not cls and other.__qualname__ != cls.__qualname__:
-            raise ValueError(f"register({name!r}): the name is taken by {other.__module__}.{other.__qualname__}")
-        cls.name = name
-        _REGISTRY[name] = cls
-        return cls
-
-    return decorate
-
-
-def registered() -> tuple[str, ...]:
-    """Names of every registered controller, built-in ones first."""
-    _load_builtins()
-    return tuple(_REGISTRY)
-
-
-def lookup(name: str, folder: Path | None = None) -> type[Estimator]:
-    """The class registered as ``name``, importing ``"module:Class"`` or ``"file.py:Class"`` names first.
-
-    Parameters
-    ----------
-    name : str
-        A registered name, or ``module:Class`` / ``path/to/file.py:Class`` (a path relative to ``folder``).
-    folder : Path, optional
-        Where relative file paths are resolved (the scenario file's folder); default the working directory.
-
-    Returns
-    -------
-    type
-        The Estimator subclass.
-
-    Raises
-    ------
-    ValidationError
-        If nothing is registered under ``name`` or the import fails (field ``controller.controllers``).
-    """
-    _load_builtins()
-    if name in _REGISTRY:
-        return _REGISTRY[name]
-    field = "controller.controllers"
-    if ":" not in name:
-        raise ValidationError(field, f"unknown controller {name!r}{did_you_mean(name, _REGISTRY)}; "
-                                     f"allowed: {', '.join(_REGISTRY)}, or 'module:Class'")
-    where, _, attr = name.rpartition(":")
-    try:
-        if where.endswith(".py"):
-            path = (folder or Path.cwd()) / where
-            spec = importlib.util.spec_from_file_location(f"mmbc_user_{path.stem}", path)
-            if spec is None or spec.loader is None or not path.is_file():
-                raise ImportError(f"no file {path}")
-            module = importlib.util.module_from_spec(spec)
-            spec.loader.exec_module(module)
-        else:
-            module = importlib.import_module(where)
-        cls = getattr(module, attr)
-    except (Exception, SystemExit) as exc:  # the user's code (an exit too): report it in one line
-        raise ValidationError(field, f"cannot load {name!r}: {type(exc).__name__}: {exc}") from None
-    if not (isinstance(cls, type) and issubclass(cls, Estimator)):
-        raise ValidationError(field, f"{name!r} is not an mmbc_casadi.estimators.Estimator subclass")
-    if "name" not in vars(cls):  # its own name, never the one of the built-in it subclasses
-        register(name)(cls)
-    return cls
-
-
-def _load_builtins() -> None:
-    """Import the built-in estimators (their modules register them)."""
-    from mmbc_casadi.estimators import centroid, comparators, delta_mmae, fixed  # noqa: F401

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from mmbc_casadi.estimators.base import Estimator, Sample, Setup, register
+from mmbc_casadi.estimators.base import Estimator, Sample, Setup
 from mmbc_casadi.estimators.delta_mmae import BankPosterior, filter_constants
 from mmbc_casadi.model import Model
 from mmbc_casadi.sim.controller import Gains
 
 
-@register("mmbc-centroid")
 class CentroidMMAE(Estimator):
     """A bank over payload mass and centre-of-mass offset.
 
@@ -45,6 +44,8 @@ class CentroidMMAE(Estimator):
     measured_joints : list of int, optional
         Joints (1-based) whose encoders feed the bank.
     """
+
+    name = "mmbc-centroid"  # its registry name (estimators.registry)
 
     uses_offset = True
 

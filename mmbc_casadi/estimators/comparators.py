@@ -23,13 +23,12 @@ import math
 import numpy as np
 
 from mmbc_casadi.errors import SimulationError
-from mmbc_casadi.estimators.base import Estimator, Sample, Setup, register
+from mmbc_casadi.estimators.base import Estimator, Sample, Setup
 from mmbc_casadi.estimators.delta_mmae import filter_constants
 from mmbc_casadi.model import Model
 from mmbc_casadi.sim.controller import Gains
 
 
-@register("slotine-li")
 class SlotineLi(Estimator):
     """Slotine-Li adaptive controller with a payload-mass estimate (its own torque law).
 
@@ -48,6 +47,8 @@ class SlotineLi(Estimator):
     dt : float
         Control period (s): the adaptation law is integrated by Euler steps.
     """
+
+    name = "slotine-li"  # its registry name (estimators.registry)
 
     @classmethod
     def from_setup(cls, setup: Setup) -> SlotineLi:
@@ -102,7 +103,6 @@ class SlotineLi(Estimator):
         return tau
 
 
-@register("akf")
 class AugmentedKF(Estimator):
     """A Kalman filter on the tracking error augmented with the payload as a random-walk state.
 
@@ -127,6 +127,8 @@ class AugmentedKF(Estimator):
     measured_joints : list of int, optional
         Joints (1-based) whose encoders feed the filter.
     """
+
+    name = "akf"  # its registry name (estimators.registry)
 
     @classmethod
     def from_setup(cls, setup: Setup) -> AugmentedKF:
@@ -183,7 +185,6 @@ class AugmentedKF(Estimator):
         return self.estimate
 
 
-@register("imm")
 class IMM(Estimator):
     """Interacting multiple models over the bank's hypotheses (absolute reading, F and G at a_hat).
 
@@ -208,6 +209,8 @@ class IMM(Estimator):
     measured_joints : list of int, optional
         Joints (1-based) whose encoders feed the bank.
     """
+
+    name = "imm"  # its registry name (estimators.registry)
 
     @classmethod
     def from_setup(cls, setup: Setup) -> IMM:

@@ -41,7 +41,7 @@ import numpy as np
 
 from mmbc_casadi.arm.params import ArmParams
 from mmbc_casadi.errors import SimulationError, ValidationError
-from mmbc_casadi.estimators.base import Estimator, Sample, Setup, register
+from mmbc_casadi.estimators.base import Estimator, Sample, Setup
 from mmbc_casadi.kernels.declaration import MAX_BANK_SIZE, WINDOWS
 from mmbc_casadi.model import Model
 from mmbc_casadi.sim.controller import Gains
@@ -329,7 +329,6 @@ class BankPosterior:
             xhat_new[...] = xhat
 
 
-@register("mmbc")
 class DeltaMMAE(Estimator):
     """The Delta-MMAE bank of the paper (see the module docstring for the readings).
 
@@ -396,6 +395,8 @@ class DeltaMMAE(Estimator):
     residuals : ndarray, shape (K, n)
         Each filter's residual z - H x- (rad) at the last update.
     """
+
+    name = "mmbc"  # its registry name (estimators.registry)
 
     fused_kernel = "mmbc"
 

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from mmbc_casadi.errors import ValidationError
-from mmbc_casadi.estimators.base import Estimator, Sample, Setup, register
+from mmbc_casadi.estimators.base import Estimator, Sample, Setup
 
 
-@register("smbc")
 class FixedEstimate(Estimator):
     """The SMBC: eq. (18) with a constant payload estimate.
 
@@ -17,6 +16,8 @@ class FixedEstimate(Estimator):
     estimate_kg : float
         The estimate used throughout (kg); 0 is the paper's worst case.
     """
+
+    name = "smbc"  # its registry name (estimators.registry)
 
     fused_kernel = "smbc"
 
@@ -33,7 +34,6 @@ class FixedEstimate(Estimator):
         return self.estimate
 
 
-@register("smbc-informed")
 class Informed(Estimator):
     """The informed SMBC: eq. (18) with the true payload, its mass and centre-of-mass offset.
 
@@ -47,6 +47,8 @@ class Informed(Estimator):
     offset_m : float
         The true centre-of-mass offset (m), used by eq. (18).
     """
+
+    name = "smbc-informed"  # its registry name (estimators.registry)
 
     fused_kernel = "smbc-informed"
     uses_offset = True

@@ -18,15 +18,16 @@ import numpy as np
 
 from mmbc_casadi.config.scenario import Scenario, parse_scenario
 from mmbc_casadi.errors import SimulationError, ValidationError
-from mmbc_casadi.estimators.base import lookup
+from mmbc_casadi.estimators.registry import lookup
 from mmbc_casadi.loop import fused, python_engine
+from mmbc_casadi.loop.motion import desired_motion
 from mmbc_casadi.loop.results import LOCK_TOLERANCE_KG, Result, Run
 from mmbc_casadi.model import Model, load_model
 from mmbc_casadi.sim.controller import design_gains, desired_terms
 from mmbc_casadi.sim.plant import draw_torque_noise, payload_schedule
 
 __all__ = ["ENGINES", "LOCK_TOLERANCE_KG", "BankRangeWarning", "Result", "Run", "check_diverged", "check_saturation",
-           "check_torque_feasible", "simulate"]
+           "check_torque_feasible", "desired_motion", "simulate"]
 
 MAX_JOINT_SPEED = 50.0
 """rad/s; beyond it the simulation is declared diverged."""
@@ -114,14 +115,6 @@ def simulate(scenario: Scenario | Mapping[str, Any] | str | Path | None = None, 
                                 logs.saturated, logs.offset, q_measured=logs.q_meas, qd_des=desired[1],
                                 qdd_des=desired[2])
     return result
-
-
-def desired_motion(sc: Scenario) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """The sample times (s) of ``sc``'s run and the desired position (rad), velocity (rad/s) and
-    acceleration (rad/s^2) at each, every array one row per sample."""
-    sim, tr = sc.simulation, sc.trajectory
-    t = np.arange(round(sim.duration_s * sim.sample_rate_hz) + 1) * (1.0 / sim.sample_rate_hz)
-    return t, tr.motion().table(t)
 
 
 def check_torque_feasible(model: Model, scenario: Scenario, t: np.ndarray, q: np.ndarray, qd: np.ndarray,

@@ -27,7 +27,8 @@ import numpy as np
 from mmbc_casadi.config.scenario import Scenario
 from mmbc_casadi.config.settings import ControlSettings
 from mmbc_casadi.errors import MMBCError, SimulationError, ValidationError
-from mmbc_casadi.estimators.base import Estimator, Sample, Setup, estimator_options, lookup, register
+from mmbc_casadi.estimators.base import Estimator, Sample, Setup, estimator_options
+from mmbc_casadi.estimators.registry import lookup, register
 from mmbc_casadi.model import Model
 from mmbc_casadi.sim.controller import ControlLaw, Gains, design_gains, desired_terms
 from mmbc_casadi.sim.plant import payload_schedule
@@ -146,7 +147,7 @@ class Controller:
             With the scenario's settings and desired motion; the informed SMBC is told the
             scenario's payload.
         """
-        from mmbc_casadi.loop.closed_loop import desired_motion  # the scenario's sampled motion, one definition
+        from mmbc_casadi.loop.motion import desired_motion  # the scenario's sampled motion, one definition
         from mmbc_casadi.model import load_model
 
         if not isinstance(scenario, Scenario):
