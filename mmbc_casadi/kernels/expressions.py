@@ -22,6 +22,7 @@ from mmbc_casadi.arm.linalg import (
     symmetric,
 )
 from mmbc_casadi.arm.symbolic import SymbolicArm
+from mmbc_casadi.errors import KernelError
 from mmbc_casadi.kernels.declaration import (
     INPUTS,
     KERNELS_BY_NAME,
@@ -178,7 +179,7 @@ def _function(name: str, ins: list, outs: list, n: int) -> ca.Function:
     for o, (port, rows, cols) in zip(outs, k.outputs):
         expect = (dim(rows, n, k.bank_size), dim(cols, n, k.bank_size))
         if o.shape != expect:
-            raise AssertionError(f"kernel {k.name}: output {port} is {o.shape}, declared {expect}")
+            raise KernelError(f"kernel {k.name}: output {port} is {o.shape}, declared {expect}")
     return ca.Function(name, ins, outs, list(k.inputs), [o[0] for o in k.outputs], {"cse": True})
 
 

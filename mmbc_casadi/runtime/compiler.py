@@ -30,7 +30,7 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-from mmbc_casadi.errors import ValidationError
+from mmbc_casadi.errors import KernelError, ValidationError
 from mmbc_casadi.files import remove_dead_writers
 
 DEFAULT_FLAGS = ("-O1", "-fPIC", "-shared")
@@ -223,8 +223,8 @@ def library_path(source: bytes, cc: str, flags: tuple[str, ...], stem: str, fold
     return folder / f"{stem}-{h}" / f"{stem}.so"
 
 
-class CompileError(RuntimeError):
-    pass
+class CompileError(KernelError):
+    """The kernel library could not be compiled or cached (a KernelError, so an MMBCError and a RuntimeError)."""
 
 
 class CacheWriteError(CompileError):

@@ -41,6 +41,7 @@ from mmbc_casadi.kernels.declaration import (
 )
 from mmbc_casadi.kernels.fingerprint import c_basename, inputs_hash
 from mmbc_casadi.runtime import compiler
+from mmbc_casadi.validate import one_of
 
 if TYPE_CHECKING:
     from mmbc_casadi.kernels.expressions import KernelBuilder
@@ -839,8 +840,7 @@ def load_kernels(params: ArmParams, backend: str = "auto") -> KernelSet:
     ``"auto"`` (C, falling back to the VM with one warning when no compiler works).
     One set per (model, backend) is kept per process.
     """
-    if backend not in BACKENDS:
-        raise KernelError(f"backend: unknown {backend!r}; allowed: {', '.join(BACKENDS)}")
+    one_of("backend", backend, BACKENDS)  # the same ValidationError as load_model's
     key = (inputs_hash(params), backend)
     if key in _CACHE:
         return _CACHE[key]

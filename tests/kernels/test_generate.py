@@ -162,3 +162,15 @@ def test_only_the_shipped_bank_sizes_are_in_the_generated_c():
     assert {k.name for k in ON_DEMAND} == {f"bank_update_k{k}" for k in BANK_SIZES} - shipped
     c_text = codegen.render_on_demand("bank_update_k4").decode()
     assert "mmbc_common_bank_update_k4(" in c_text and "mmbc_puma560" not in c_text
+
+
+def test_an_expression_of_the_wrong_shape_is_a_kernel_error():
+    """The check of each output against the declaration is a real check (a KernelError), not an assert."""
+    import casadi as ca
+    import pytest
+
+    from mmbc_casadi.errors import KernelError
+    from mmbc_casadi.kernels.expressions import _function
+
+    with pytest.raises(KernelError, match=r"^kernel measure: output \w+ is \(99, 1\), declared \(3, 1\)"):
+        _function("measure", [], [ca.SX.sym("x", 99)] * 2, 3)

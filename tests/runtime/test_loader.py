@@ -560,3 +560,27 @@ def test_the_analysis_kernels_are_built_on_first_use_checked_and_found_again(tmp
     monkeypatch.setattr(runtime, "_ANALYSIS_LIBS", {})
     with pytest.raises(KernelError, match=r"mmbc_puma560_analysis\.c differs from what the model 'puma560' generates"):
         model.kernels.fresh("energy")
+
+
+def test_a_bad_backend_is_one_validation_error_through_either_door():
+    """load_kernels and load_model refuse an unknown backend with the same error type and message."""
+    from mmbc_casadi.arm.params import load_params
+    from mmbc_casadi.errors import ValidationError
+    from mmbc_casadi.model import load_model
+    from mmbc_casadi.runtime.loader import load_kernels
+
+    messages = []
+    for door in (lambda: load_kernels(load_params("puma560"), "gpu"), lambda: load_model("puma560", "gpu")):
+        with pytest.raises(ValidationError, match=r"^backend: got 'gpu'") as info:
+            door()
+        messages.append(str(info.value))
+    assert messages[0] == messages[1]
+
+
+def test_a_compile_error_is_a_kernel_error():
+    """Under MMBCError like every error of the package, and still a RuntimeError for old callers."""
+    from mmbc_casadi.errors import KernelError, MMBCError
+    from mmbc_casadi.runtime.compiler import CacheWriteError, CompileError
+
+    assert issubclass(CacheWriteError, CompileError) and issubclass(CompileError, KernelError)
+    assert issubclass(CompileError, MMBCError) and issubclass(CompileError, RuntimeError)
