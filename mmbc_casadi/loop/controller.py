@@ -186,7 +186,6 @@ class Controller:
         ctl = settings.controller
         self.model, self.settings, self.dt = model, settings, settings.dt
         self._cls, self.options = cls, options
-        self._t = t
         self._q_des, self._qd_des, self._qdd_des = desired
         self.samples = len(t)
         if gains is None:
