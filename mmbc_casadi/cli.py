@@ -129,8 +129,10 @@ def _estimate(args: argparse.Namespace) -> int:
                                   "options.FIELD for the estimator's own options")
         tables.setdefault(table, {})[name] = value
     options = tables.pop("options", None)
+    from mmbc_casadi.arm.params import load_params
+
+    log = Log.read(args.log, load_params(args.arm).dof)  # the input checked before the kernels are loaded
     model = load_model(args.arm)
-    log = Log.read(args.log, model.n)
     estimates = estimate_log(model, log, estimator=args.estimator, settings=tables, options=options,
                              friction=not args.no_friction)
     files = {"estimate.csv": estimates.csv().encode()}
