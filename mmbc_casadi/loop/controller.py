@@ -186,14 +186,15 @@ class Controller:
         ctl = settings.controller
         self.model, self.settings, self.dt = model, settings, settings.dt
         self._cls, self.options = cls, options
-        self._q_des, self._qd_des, self._qdd_des = desired
+        self._q_des, self._qd_des, self._qdd_des = (np.ascontiguousarray(a, dtype=float) for a in desired)
         self.samples = len(t)
         if gains is None:
             gains = design_gains(model, self._q_des, ctl.natural_frequency_rad_s, ctl.damping_ratio, self.dt)
         elif not isinstance(gains, Gains):
             raise ValidationError("gains", f"expected Gains (design_gains(...)) or None, got {type(gains).__name__}")
         self.gains = gains
-        self._yp_des, self._tau_des0 = desired_terms(model, *desired, settings.friction) if terms is None else terms
+        terms = desired_terms(model, *desired, settings.friction) if terms is None else terms
+        self._yp_des, self._tau_des0 = (np.ascontiguousarray(a, dtype=float) for a in terms)
         truth = None
         if true_payload_kg is not None:
             truth = np.broadcast_to(np.asarray(true_payload_kg, dtype=float), t.shape).copy()
@@ -262,10 +263,15 @@ class Controller:
                                         **fused.mmbc_constants(self.model, est, self.gains, self.dt,
                                                                self.settings.friction))
         s = self._sample
-        for port, array in (("q_prev", s.q), ("qd_prev", s.qd), ("tau_prev", s.tau), ("q_des_prev", s.q_des),
-                            ("qd_des_prev", s.qd_des), ("yp_prev", s.yp_des), ("tau_des0_prev", s.tau_des0),
-                            ("yp_des", s.yp_des_next), ("tau_des0", s.tau_des0_next), ("q_meas", self._q)):
+        for port, array in (("q_prev", s.q), ("qd_prev", s.qd), ("tau_prev", s.tau), ("q_meas", self._q)):
             step.point(port, array)
+        # the desired motion and its terms: rows of the controller's tables, aimed at (no copy) every sample
+        self._aim_now = [step.aimer(port, table) for port, table in (
+            ("q_des", self._q_des), ("qd_des", self._qd_des), ("qdd_des", self._qdd_des), ("yp_des", self._yp_des),
+            ("tau_des0", self._tau_des0))]
+        self._aim_before = [step.aimer(port, table) for port, table in (
+            ("q_des_prev", self._q_des), ("qd_des_prev", self._qd_des), ("yp_prev", self._yp_des),
+            ("tau_des0_prev", self._tau_des0))]
         start = fused.mmbc_start(self.model, est)
         inp = step.inp
         inp["log_p"][:], inp["support"][:], inp["best"][:] = start["log_p"], start["support"], start["best"]
@@ -416,9 +422,10 @@ class Controller:
         """Sample k >= 1 as the fused step: the velocity estimate, the bank's update and eq. (18) in one call."""
         k = self._checked_measurement(q_meas)
         step = self._step
-        step.point("q_des", self._q_des[k])
-        step.point("qd_des", self._qd_des[k])
-        step.point("qdd_des", self._qdd_des[k])
+        for aim in self._aim_now:
+            aim(k)
+        for aim in self._aim_before:
+            aim(k - 1)
         step()
         if step.out["valid"][0] != 1.0:
             raise SimulationError(f"{self._cls.name}: sample {k} (t = {k * self.dt:.4f} s): a filter gave a "
@@ -514,7 +521,11 @@ class Controller:
         sample, nxt = self._sample, min(k + 1, self.samples - 1)
         self._q_prev[:] = self._q
         self._first[0] = 0.0
-        sample.q[:], sample.qd[:], sample.tau[:], sample.qdd_des[:] = self._q, self._qd, tau_applied, self._qdd_des[k]
+        sample.q[:], sample.qd[:], sample.tau[:] = self._q, self._qd, tau_applied
+        if self.fused:  # the fused step reads the desired motion's rows itself
+            self.sample = k + 1
+            return
+        sample.qdd_des[:] = self._qdd_des[k]
         sample.q_des[:], sample.qd_des[:] = self._q_des[k], self._qd_des[k]
         sample.yp_des[:], sample.tau_des0[:] = self._yp_des[k], self._tau_des0[k]  # type: ignore[index]
         sample.yp_des_next[:], sample.tau_des0_next[:] = self._yp_des[nxt], self._tau_des0[nxt]  # type: ignore[index]

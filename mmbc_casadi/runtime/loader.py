@@ -117,6 +117,26 @@ class CompiledKernel:
         table[i] = array.ctypes.data
         arrays[port] = array
 
+    def aimer(self, port: str, log: np.ndarray) -> Any:
+        """A function ``f(k)`` that points ``port`` at row ``k`` of ``log`` (a C-contiguous float64 array, each row
+        the port's value): one address written per call, no array made (the per-sample pointing of a loop).
+
+        Raises
+        ------
+        KernelError
+            A log that is not C-contiguous float64.
+        """
+        if not log.flags.c_contiguous or log.dtype != np.float64:
+            raise KernelError(f"{self.name}.{port}: the log must be a C-contiguous float64 array")
+        table, i, arrays = self._slot[port]
+        arrays[port] = log  # kept alive with the kernel
+        base, stride = log.ctypes.data, log.strides[0]
+
+        def aim(k: int) -> None:
+            table[i] = base + k * stride
+
+        return aim
+
     def schedule(self, logs: dict[str, np.ndarray], first: int, last: int) -> None:
         """Call the kernel for k = first..last, each port in ``logs`` aimed at row k of its log.
 
