@@ -7,9 +7,6 @@ returns something: an annotation other than ``None``, or, without one, a ``retur
 value in its body.  A class documents its constructor's parameters in the class docstring; a
 dataclass may list its fields under "Attributes" instead.  The public methods of each listed
 class are checked too.
-
-An object whose docstring is still to be written is in ``PENDING`` and marked
-``xfail(strict=True)``: once its docstring is right the test fails, to say the mark must go.
 """
 
 from __future__ import annotations
@@ -26,12 +23,15 @@ CLASSES = ["mmbc_casadi.model.Model", "mmbc_casadi.loop.closed_loop.Result", "mm
            "mmbc_casadi.sim.plant.Plant", "mmbc_casadi.estimators.Estimator", "mmbc_casadi.estimators.Sample",
            "mmbc_casadi.estimators.Setup", "mmbc_casadi.estimators.delta_mmae.DeltaMMAE",
            "mmbc_casadi.estimators.delta_mmae.BankPosterior", "mmbc_casadi.estimators.centroid.CentroidMMAE",
-           "mmbc_casadi.config.scenario.Scenario"]
+           "mmbc_casadi.config.scenario.Scenario", "mmbc_casadi.loop.controller.Controller",
+           "mmbc_casadi.sim.trajectory.Trajectory", "mmbc_casadi.config.settings.ControlSettings",
+           "mmbc_casadi.loop.replay.Log", "mmbc_casadi.loop.replay.Estimates"]
 FUNCTIONS = ["mmbc_casadi.load_model", "mmbc_casadi.simulate", "mmbc_casadi.estimators.register",
-             "mmbc_casadi.estimators.lookup", "mmbc_casadi.config.scenario.parse_scenario"]
+             "mmbc_casadi.estimators.lookup", "mmbc_casadi.config.scenario.parse_scenario",
+             "mmbc_casadi.loop.replay.estimate_log", "mmbc_casadi.loop.export_c.config_header",
+             "mmbc_casadi.loop.export_c.export_files", "mmbc_casadi.estimators.base.estimator_options",
+             "mmbc_casadi.estimators.base.fused_family"]
 
-PENDING: set[str] = set()  # every listed object has its docstring
-"""Objects whose numpydoc docstring is still to be written."""
 
 
 def resolve(path: str) -> object:
@@ -140,16 +140,9 @@ def problems(obj: object) -> list[str]:
     return found
 
 
-PENDING_MARK = pytest.mark.xfail(strict=True, raises=AssertionError, reason="docstring pending")
-
-
-@pytest.mark.parametrize("path", [pytest.param(p, id=p, marks=[PENDING_MARK] if p in PENDING else []) for p in api()])
+@pytest.mark.parametrize("path", api())
 def test_docstring_matches_signature(path):
     assert problems(resolve(path)) == []
-
-
-def test_pending_names_are_in_the_list():
-    assert set(api()) >= PENDING
 
 
 # The checker itself, on docstrings made for it.

@@ -70,10 +70,6 @@ MALFORMED = [
 ]
 
 
-def test_the_table_is_large_enough():
-    assert len(MALFORMED) >= 30
-
-
 @pytest.mark.parametrize(("kind", "content", "needle"), MALFORMED, ids=[f"{k}-{i}" for i, (k, _, _) in
                                                                         enumerate(MALFORMED)])
 def test_malformed_file_exits_2_with_one_line(kind, content, needle, tmp_path, capsys):

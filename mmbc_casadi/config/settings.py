@@ -62,7 +62,18 @@ class ControlSettings:
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> ControlSettings:
-        """The settings of a (validated) scenario's controllers."""
+        """The settings of a scenario's controllers.
+
+        Parameters
+        ----------
+        scenario : Scenario
+            A validated scenario.
+
+        Returns
+        -------
+        ControlSettings
+            Its ``[controller]``, ``[estimator]`` and ``[comparators]`` tables, rate and friction switch.
+        """
         return cls(controller=scenario.controller, estimator=scenario.estimator, comparators=scenario.comparators,
                    sample_rate_hz=scenario.simulation.sample_rate_hz, friction=scenario.simulation.friction)
 

@@ -216,7 +216,7 @@ class Estimator(ABC):
         return None
 
 
-def fused_family(cls: type[Estimator]) -> str | None:
+def fused_family(estimator: type[Estimator]) -> str | None:
     """The fused kernel family that runs ``cls``: its own ``fused_kernel``, never an inherited one.
 
     A subclass of a built-in estimator that overrides ``update`` (or anything else) no longer does
@@ -224,7 +224,7 @@ def fused_family(cls: type[Estimator]) -> str | None:
 
     Parameters
     ----------
-    cls : type of Estimator
+    estimator : type of Estimator
         The estimator class.
 
     Returns
@@ -232,15 +232,15 @@ def fused_family(cls: type[Estimator]) -> str | None:
     str or None
         ``"mmbc"``, ``"smbc"``, ``"smbc-informed"``, or None (the Python engine only).
     """
-    return cls.__dict__.get("fused_kernel")
+    return estimator.__dict__.get("fused_kernel")
 
 
-def estimator_options(cls: type[Estimator], given: object, field: str) -> Any:
-    """The validated options of ``cls``: its ``Options`` built from ``given``.
+def estimator_options(estimator: type[Estimator], given: object, field: str) -> Any:
+    """The validated options of ``estimator``: its ``Options`` built from ``given``.
 
     Parameters
     ----------
-    cls : type of Estimator
+    estimator : type of Estimator
         The estimator.
     given : Options instance, Mapping, or None
         The options, or a mapping of their fields (a scenario's ``[estimators.<name>]`` table); None or
@@ -251,7 +251,7 @@ def estimator_options(cls: type[Estimator], given: object, field: str) -> Any:
     Returns
     -------
     object or None
-        An instance of ``cls.Options``; None for an estimator without options.
+        An instance of ``estimator.Options``; None for an estimator without options.
 
     Raises
     ------
@@ -261,10 +261,11 @@ def estimator_options(cls: type[Estimator], given: object, field: str) -> Any:
     """
     import dataclasses
 
-    options = cls.Options
+    options = estimator.Options
     if options is None:
         if given:
-            raise ValidationError(field, f"{cls.name or cls.__qualname__!r} takes no options of its own (its settings "
+            name = estimator.name or estimator.__qualname__
+            raise ValidationError(field, f"{name!r} takes no options of its own (its settings "
                                   "are the scenario's [controller], [estimator] and [comparators] tables)")
         return None
     if isinstance(given, options):

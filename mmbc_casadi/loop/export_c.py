@@ -106,10 +106,23 @@ CONTROLLER_SOURCES = ("mmbc_controller.h", "mmbc_controller.c")
 
 
 def export_files(ctrl: Controller, source: str = "") -> dict[str, bytes]:
-    """Everything a C build of ``ctrl`` needs, by file name: ``mmbc_config.h`` (:func:`config_header`), the C
-    controller's sources and the arm's generated kernels (``mmbc_<arm>.c``, ``.h``).
+    """Everything a C build of ``ctrl`` needs, by file name.
 
-    Build with ``cc -O2 -I. your_loop.c mmbc_controller.c mmbc_<arm>.c -lm`` (see codegen/README.md)."""
+    Build with ``cc -O2 -I. your_loop.c mmbc_controller.c mmbc_<arm>.c -lm`` (see codegen/README.md).
+
+    Parameters
+    ----------
+    ctrl : Controller
+        As for :func:`config_header`.
+    source : str
+        What it was made from, for the header's comment.
+
+    Returns
+    -------
+    dict of str to bytes
+        ``mmbc_config.h`` (:func:`config_header`, full precision), the C controller's sources and the arm's
+        generated kernels (``mmbc_<arm>.c``, ``.h``).
+    """
     from mmbc_casadi.files import shipped
     from mmbc_casadi.kernels.fingerprint import c_basename
     from mmbc_casadi.runtime.loader import generated_folder

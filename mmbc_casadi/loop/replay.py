@@ -62,7 +62,13 @@ class Log:
     qdd_des: np.ndarray
 
     def csv(self) -> str:
-        """The log as CSV text (degrees), every value to full precision."""
+        """The log as CSV text.
+
+        Returns
+        -------
+        str
+            The header of :func:`log_columns` and one row per sample (degrees, N m), every value to full precision.
+        """
         n = self.q_meas.shape[1]
         table = np.column_stack([self.t, np.degrees(self.q_meas), self.tau, np.degrees(self.q_des),
                                  np.degrees(self.qd_des), np.degrees(self.qdd_des)])
@@ -74,6 +80,16 @@ class Log:
 
     def write(self, path: str | Path) -> Path:
         """Write :meth:`csv` to ``path`` atomically (a reader sees the old file or the new one).
+
+        Parameters
+        ----------
+        path : str or Path
+            The file.
+
+        Returns
+        -------
+        Path
+            ``path``.
 
         Raises
         ------
@@ -87,6 +103,18 @@ class Log:
     @classmethod
     def read(cls, path: str | Path, n: int) -> Log:
         """Read a log of an ``n``-joint arm.
+
+        Parameters
+        ----------
+        path : str or Path
+            The CSV file (at most 1 MiB).
+        n : int
+            The arm's joints.
+
+        Returns
+        -------
+        Log
+            In SI units.
 
         Raises
         ------
@@ -133,7 +161,13 @@ class Estimates:
     bank_kg: tuple[float, ...] | None = None
 
     def csv(self) -> str:
-        """``t_s, payload_estimate_kg, p1, ...`` as CSV text."""
+        """The estimates as CSV text.
+
+        Returns
+        -------
+        str
+            ``t_s, payload_estimate_kg, p1, ...``, one row per sample, full precision.
+        """
         k = 0 if self.probabilities is None else self.probabilities.shape[1]
         table = np.column_stack([self.t, self.payload_estimate, *([] if k == 0 else [self.probabilities])])
         out = io.StringIO()

@@ -61,7 +61,17 @@ class Trajectory:
     ends_at_rest: bool
 
     def table(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Desired (q, qd, qdd) at each of ``times`` (s), each of shape (len(times), n).
+        """Desired (q, qd, qdd) at each of ``times`` (s).
+
+        Parameters
+        ----------
+        times : ndarray, shape (m,)
+            Times from 0 (s).
+
+        Returns
+        -------
+        q, qd, qdd : ndarray, each shape (m, n)
+            Position (rad), velocity (rad/s), acceleration (rad/s^2).
 
         Raises
         ------
@@ -71,7 +81,18 @@ class Trajectory:
         raise NotImplementedError
 
     def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Desired (q, qd, qdd) at time ``t`` (s), each of shape (n,)."""
+        """Desired (q, qd, qdd) at one time.
+
+        Parameters
+        ----------
+        t : float
+            The time (s).
+
+        Returns
+        -------
+        q, qd, qdd : ndarray, each shape (n,)
+            Position (rad), velocity (rad/s), acceleration (rad/s^2).
+        """
         q, qd, qdd = self.table(np.array([float(t)]))
         return q[0], qd[0], qdd[0]
 
@@ -83,7 +104,21 @@ class Trajectory:
 
     @staticmethod
     def rest_to_rest(start: np.ndarray, end: np.ndarray, duration: float, profile: str = "quintic") -> RestToRest:
-        """A move from ``start`` to ``end`` (rad) in ``duration`` s, at rest at both ends."""
+        """A move between two poses, at rest at both ends.
+
+        Parameters
+        ----------
+        start, end : ndarray, shape (n,)
+            The poses (rad).
+        duration : float
+            Move time (s); the end pose holds afterwards.
+        profile : {"quintic", "cubic"}
+            Zero velocity and acceleration at both ends, or zero velocity only.
+
+        Returns
+        -------
+        RestToRest
+        """
         return RestToRest(np.asarray(start, dtype=float), np.asarray(end, dtype=float), float(duration), profile)
 
     @staticmethod
@@ -134,6 +169,16 @@ class Trajectory:
         Columns: ``t_s``, ``q1_deg`` .. ``qn_deg``, and optionally ``qd1_deg_s`` .. ``qdn_deg_s`` and
         ``qdd1_deg_s2`` .. ``qddn_deg_s2`` (degrees in files, as in scenarios).
 
+        Parameters
+        ----------
+        path : str or Path
+            The file (at most 1 MiB).
+
+        Returns
+        -------
+        Sampled
+            As :meth:`from_arrays` makes it, in radians.
+
         Raises
         ------
         ValidationError
@@ -182,6 +227,11 @@ class Trajectory:
             From 0, strictly increasing, at least two.
         poses : ndarray, shape (m, n)
             Joint positions (rad).
+
+        Returns
+        -------
+        Sampled
+            The motion, at rest at ``times[0]`` and ``times[-1]``.
         """
         base = Trajectory.from_arrays(times, poses, np.zeros_like(np.asarray(poses, dtype=float)),
                                       np.zeros_like(np.asarray(poses, dtype=float)))

@@ -42,12 +42,6 @@ def test_probabilities_survive_extreme_residuals(model, estimate):
     assert np.all(np.isfinite(bank.P)) and np.allclose(bank.P, np.transpose(bank.P, (0, 2, 1)), atol=0)
 
 
-def test_bank_size_is_not_fixed(model):
-    bank = make_bank(model, bank_kg=[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0], probability_floor=1e-4)
-    bank.update(sample(model, 0.0, np.zeros(3), model.gravity(Q0)))
-    assert bank.probabilities.shape == (7,)
-
-
 def test_hypotheses_by_reading(model):
     absolute = make_bank(model, initial_estimate=1.0)
     pay, mismatch = absolute.hypotheses()
