@@ -21,9 +21,10 @@ C_KERNELS = ("control_law", "desired_terms", "actuate")
 """The kernels the C controller calls besides ``mmbc_step_k<K>``."""
 
 
-def _c(values: np.ndarray, digits: int | None = None) -> str:
+def c_initializer(values: np.ndarray, digits: int | None = None) -> str:
     """A C initializer of every value, column-major: to full precision, or to ``digits`` significant digits with
-    round-off below ``10**-digits`` of the largest value written as 0 (a header the same on every machine)."""
+    round-off below ``10**-digits`` of the largest value written as 0 (for constants computed by LAPACK or ``exp``,
+    whose last bits can differ between machines: a committed header the same wherever it is generated)."""
     flat = np.ravel(np.asarray(values, dtype=float), order="F")
     if digits is None:
         return "{" + ", ".join(repr(float(v)) for v in flat) + "}"
@@ -70,23 +71,26 @@ def config_header(ctrl: Controller, source: str = "", digits: int | None = None)
     start = fused.mmbc_start(model, est)
     kernels = [model.kernels[name] for name in (*C_KERNELS, f"mmbc_step_k{k}")]
     sizes = np.max([kern.work_sizes for kern in kernels], axis=0)
-    def c(values: np.ndarray) -> str:
-        return _c(values, digits)
+    def c(values: np.ndarray) -> str:  # a computed constant: rounded when asked
+        return c_initializer(values, digits)
 
     def one(value: np.ndarray | float) -> str:
         return c(np.atleast_1d(value))[1:-1]
 
+    exact = c_initializer  # a given constant: always every digit
     fields = {
         "dt": repr(ctrl.dt), "kp": c(ctrl.gains.kp), "kv": c(ctrl.gains.kv),
-        "limit": _c(model.params.array("torque_limit_nm")), "friction_scale": repr(float(const["friction_scale"][0])),
-        "a0": repr(float(ctrl.settings.controller.initial_estimate_kg)), "bank_kg": _c(const["bank_kg"]),
-        "fit": c(const["fit"]), "qw": _c(const["qw"]), "r_var": _c(const["r_var"]),
+        "limit": exact(model.params.array("torque_limit_nm")),
+        "friction_scale": repr(float(const["friction_scale"][0])),
+        "a0": repr(float(ctrl.settings.controller.initial_estimate_kg)), "bank_kg": exact(const["bank_kg"]),
+        "fit": c(const["fit"]), "qw": exact(const["qw"]), "r_var": exact(const["r_var"]),
         "floor_": repr(float(const["floor"][0])), "memory": one(const["memory"]),
         "window_memories": c(const["window_memories"]), "window_gamma": repr(float(const["window_gamma"][0])),
         "forcing": repr(float(const["forcing"][0])), "interpolate": repr(float(const["interpolate"][0])),
         "closed_loop": repr(float(const["closed_loop"][0])), "about_desired": repr(float(const["about_desired"][0])),
         "restart": repr(float(const["restart"][0])), "P0": c(start["P"]), "log_p0": c(start["log_p"]),
-        "support0": _c(start["support"]), "windows0": _c(start["windows"]), "best0": repr(float(start["best"][0])),
+        "support0": exact(start["support"]), "windows0": exact(start["windows"]),
+        "best0": repr(float(start["best"][0])),
     }
     arm = model.params.name
     lines = [f"/* mmbc_config.h: the C controller's sizes and constants{f' ({source})' if source else ''}: arm {arm},",

@@ -72,11 +72,7 @@ class Log:
         n = self.q_meas.shape[1]
         table = np.column_stack([self.t, np.degrees(self.q_meas), self.tau, np.degrees(self.q_des),
                                  np.degrees(self.qd_des), np.degrees(self.qdd_des)])
-        out = io.StringIO()
-        out.write(",".join(log_columns(n)) + "\n")
-        for row in table:
-            out.write(",".join(repr(float(v)) for v in row) + "\n")
-        return out.getvalue()
+        return _csv_text(log_columns(n), table)
 
     def write(self, path: str | Path) -> Path:
         """Write :meth:`csv` to ``path`` atomically (a reader sees the old file or the new one).
@@ -170,11 +166,17 @@ class Estimates:
         """
         k = 0 if self.probabilities is None else self.probabilities.shape[1]
         table = np.column_stack([self.t, self.payload_estimate, *([] if k == 0 else [self.probabilities])])
-        out = io.StringIO()
-        out.write(",".join(["t_s", "payload_estimate_kg", *[f"p{j}" for j in range(1, k + 1)]]) + "\n")
-        for row in table:
-            out.write(",".join(repr(float(v)) for v in row) + "\n")
-        return out.getvalue()
+        return _csv_text(["t_s", "payload_estimate_kg", *[f"p{j}" for j in range(1, k + 1)]], table)
+
+
+def _csv_text(header: list[str], table: np.ndarray) -> str:
+    """``header`` and the rows of ``table`` as CSV text, every value to full precision (what
+    :func:`~mmbc_casadi.files.read_csv_numbers` reads back exactly)."""
+    out = io.StringIO()
+    out.write(",".join(header) + "\n")
+    for row in table:
+        out.write(",".join(repr(float(v)) for v in row) + "\n")
+    return out.getvalue()
 
 
 def estimate_log(model: Model, log: Log, *, estimator: str = "mmbc", settings: dict[str, Any] | None = None,

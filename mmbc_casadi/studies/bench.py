@@ -41,6 +41,7 @@ from mmbc_casadi.kernels import generate
 from mmbc_casadi.kernels.declaration import ANALYSIS_KERNELS, KERNELS, KERNELS_BY_NAME
 from mmbc_casadi.kernels.fingerprint import c_basename
 from mmbc_casadi.loop.closed_loop import simulate
+from mmbc_casadi.loop.export_c import c_initializer
 from mmbc_casadi.model import Model, load_model
 from mmbc_casadi.runtime import compiler
 from mmbc_casadi.runtime.loader import analysis_manifest
@@ -152,17 +153,9 @@ def fused_inputs(steps: dict) -> dict[str, list[list[np.ndarray]]]:
     return {f"mmbc_step_k{k}": v for k, v in steps.get("fused_inputs", {}).items()}
 
 
-def _c_array(values: np.ndarray) -> str:
-    return "{" + ", ".join(repr(float(v)) for v in np.ravel(values, order="F")) + "}"
-
-
-def _c_rounded(values: np.ndarray) -> str:
-    """As :func:`_c_array`, at 12 significant digits: for constants computed by LAPACK or ``exp``, whose last
-    bits can differ between machines, so that the committed header is the same wherever it is generated
-    (round-off below 1e-12 of the largest value is written as 0)."""
-    flat = np.ravel(np.asarray(values, dtype=float), order="F")
-    tiny = 1e-12 * float(np.max(np.abs(flat), initial=0.0))
-    return "{" + ", ".join(f"{0.0 if abs(v) < tiny else float(v):.12g}" for v in flat) + "}"
+def _c12(values: np.ndarray) -> str:
+    """:func:`~mmbc_casadi.loop.export_c.c_initializer` at 12 significant digits (machine-independent)."""
+    return c_initializer(values, 12)
 
 
 def example_header(scenario: Scenario, model: Model) -> str:
@@ -191,17 +184,18 @@ def example_header(scenario: Scenario, model: Model) -> str:
     defs = {
         "N_DOF": model.n, "BANK_K": len(bank), "DT": repr(dt),
         "STEPS": round(sim.duration_s * sim.sample_rate_hz),
-        "START": _c_array(np.radians(tr.start_deg)), "END": _c_array(np.radians(tr.end_deg)),
+        "START": c_initializer(np.radians(tr.start_deg)), "END": c_initializer(np.radians(tr.end_deg)),
         "DURATION": repr(tr.duration_s), "WN": repr(ctl.natural_frequency_rad_s),
-        "ZETA": repr(ctl.damping_ratio), "LIMIT": _c_array(model.params.array("torque_limit_nm")),
-        "QUANTUM": _c_array(model.params.quantum), "QUANTIZE": "1.0" if sim.quantization else "0.0",
-        "BANK": _c_array(const["bank_kg"]), "FIT": _c_rounded(const["fit"]), "FLOOR": repr(float(const["floor"][0])),
+        "ZETA": repr(ctl.damping_ratio), "LIMIT": c_initializer(model.params.array("torque_limit_nm")),
+        "QUANTUM": c_initializer(model.params.quantum), "QUANTIZE": "1.0" if sim.quantization else "0.0",
+        "BANK": c_initializer(const["bank_kg"]), "FIT": _c12(const["fit"]), "FLOOR": repr(float(const["floor"][0])),
         "MEMORY": f"{float(const['memory'][0]):.12g}", "INTERPOLATE": repr(float(const["interpolate"][0])),
-        "WINDOW_MEMORIES": _c_rounded(const["window_memories"]), "WINDOW_GAMMA": repr(float(const["window_gamma"][0])),
-        "N_WINDOWS": len(const["window_memories"]), "P0": _c_rounded(p0),
+        "WINDOW_MEMORIES": _c12(const["window_memories"]), "WINDOW_GAMMA": repr(float(const["window_gamma"][0])),
+        "N_WINDOWS": len(const["window_memories"]), "P0": _c12(p0),
         "CLOSED_LOOP": repr(float(filt["closed_loop"][0])), "ABOUT_DESIRED": repr(float(filt["about_desired"][0])),
         "RESTART": repr(float(const["restart"][0])),
-        "QW": _c_array(filt["qw"]), "RVAR": _c_array(filt["r_var"]), "FRICTION": repr(float(filt["friction_scale"][0])),
+        "QW": c_initializer(filt["qw"]), "RVAR": c_initializer(filt["r_var"]),
+        "FRICTION": repr(float(filt["friction_scale"][0])),
         "FORCING": "1.0" if est.forcing else "0.0",
         "PAYLOAD": repr(scenario.payload.mass_kg), "A0": repr(ctl.initial_estimate_kg),
         "LOCK_TOLERANCE": repr(LOCK_TOLERANCE_KG),
