@@ -76,13 +76,16 @@ def time_call(fn: Callable[[], object], repeats: int = 7, min_time: float = 0.05
 
 
 def build_c_program(program: str, headers: dict[str, str], folder: Path, opt: str | None = None,
-                    arm: str = "puma560", generated: Path | None = None, base: str | None = None) -> Path:
+                    arm: str = "puma560", generated: Path | None = None, base: str | None = None,
+                    sources: tuple[str, ...] = (), library: Path | None = None) -> Path:
     """Compile ``codegen/<program>`` with the shipped arm's generated kernels and ``headers`` into ``folder``.
 
     ``opt`` (e.g. ``"-O3"``) replaces the configured optimisation flags.  The program includes
     ``arm_header.h``, which includes the arm's ``mmbc_<arm>.h``.  ``generated``: the folder of generated C
     to take the kernels from instead of the installed package's (another commit's ``generated/``); ``base``: the
-    stem of its files (default the arm's ``mmbc_<arm>``; its analysis library's, say).
+    stem of its files (default the arm's ``mmbc_<arm>``; its analysis library's, say).  ``sources``: more files
+    of ``codegen/`` to copy beside it (its ``.c`` ones compiled with it, the C controller's say); ``library``: a
+    compiled kernel library to link instead of compiling the generated C.
     """
     cc = compiler.find_compiler()
     if cc is None:
@@ -90,7 +93,8 @@ def build_c_program(program: str, headers: dict[str, str], folder: Path, opt: st
     params = load_params(arm)
     gen = generated or shipped("_generated", "generated")
     base = base or c_basename(params)
-    (folder / "kernel.c").write_bytes(gen.joinpath(f"{base}.c").read_bytes())
+    if library is None:
+        (folder / "kernel.c").write_bytes(gen.joinpath(f"{base}.c").read_bytes())
     (folder / "arm_header.h").write_text(f'#include "{base}.h"\n')
     for name in (f"{base}.h", "example_params.h"):
         if gen.joinpath(name).is_file():
@@ -100,10 +104,13 @@ def build_c_program(program: str, headers: dict[str, str], folder: Path, opt: st
     src = folder / program
     csrc = shipped("_csrc", "codegen")
     src.write_bytes(csrc.joinpath(program).read_bytes())
-    (folder / "example_motion.h").write_bytes(csrc.joinpath("example_motion.h").read_bytes())  # the examples' move
+    for name in ("example_motion.h", *sources):  # the examples' move, and what the program is built with
+        (folder / name).write_bytes(csrc.joinpath(name).read_bytes())
     exe = folder / Path(program).stem
     flags = [f for f in compiler.compiler_flags() if f not in ("-shared", "-fPIC")] if opt is None else [opt]
-    cmd = [*shlex.split(cc), *flags, "-I", str(folder), str(src), str(folder / "kernel.c"), "-o", str(exe), "-lm"]
+    kernels = [str(folder / "kernel.c")] if library is None else [str(library), f"-Wl,-rpath,{library.parent}"]
+    extra = [str(folder / n) for n in sources if n.endswith(".c")]
+    cmd = [*shlex.split(cc), *flags, "-I", str(folder), str(src), *extra, *kernels, "-o", str(exe), "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise compiler.CompileError(f"{program}: {proc.stderr.strip()[-400:]}")

@@ -10,7 +10,6 @@ steps, with the whole run's mean, and the two ways' ratio of medians from the sa
 from __future__ import annotations
 
 import json
-import shlex
 import subprocess
 import tempfile
 import time
@@ -19,7 +18,6 @@ from pathlib import Path
 import numpy as np
 
 from mmbc_casadi.config.scenario import parse_scenario, scenario_file
-from mmbc_casadi.files import shipped
 from mmbc_casadi.loop.closed_loop import simulate
 from mmbc_casadi.loop.controller import Controller
 from mmbc_casadi.model import load_model
@@ -96,14 +94,9 @@ def c_controller_figures(arms: dict[str, str] = ARMS, steps: int = C_STEPS) -> d
         No C compiler, or the program does not build.
     """
     from mmbc_casadi.loop.export_c import CONTROLLER_SOURCES, config_header
-    from mmbc_casadi.runtime import compiler
-    from mmbc_casadi.runtime.loader import generated_folder
+    from mmbc_casadi.studies.bench import build_c_program
 
-    cc = compiler.find_compiler()
-    if cc is None:
-        raise compiler.CompileError("no C compiler found")
     out = {}
-    csrc = shipped("_csrc", "codegen")
     for arm, name in arms.items():
         sc = parse_scenario(scenario_file(f"{name}.toml"), {"controller.controllers": ["mmbc"]})
         model = load_model(sc.model, backend="compiled")
@@ -112,19 +105,9 @@ def c_controller_figures(arms: dict[str, str] = ARMS, steps: int = C_STEPS) -> d
         ctrl = Controller.from_scenario(sc, model=model)
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp)
-            (folder / "mmbc_config.h").write_text(config_header(ctrl, name))
-            for source in (*CONTROLLER_SOURCES, "controller_bench.c"):
-                (folder / source).write_bytes((csrc / source).read_bytes())
-            base = f"mmbc_{model.params.name}.h"
-            (folder / base).write_bytes((generated_folder(model.params) / base).read_bytes())
-            exe = folder / "controller_bench"
-            library = Path(str(model.kernels.library))
-            cmd = [*shlex.split(cc), "-O2", "-I", str(folder), str(folder / "controller_bench.c"),
-                   str(folder / "mmbc_controller.c"), str(library), f"-Wl,-rpath,{library.parent}", "-o", str(exe),
-                   "-lm"]
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise compiler.CompileError(f"controller_bench.c: {proc.stderr.strip()[-400:]}")
+            exe = build_c_program("controller_bench.c", {"mmbc_config.h": config_header(ctrl, name)}, folder,
+                                  opt="-O2", arm=model.params.name, sources=CONTROLLER_SOURCES,
+                                  library=Path(str(model.kernels.library)))
             np.ascontiguousarray(rows, dtype=float).tofile(folder / "samples.bin")
             res = subprocess.run([str(exe), str(folder / "samples.bin"), str(steps)], capture_output=True,
                                  text=True, check=True)
